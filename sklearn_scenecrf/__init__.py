@@ -1,0 +1,31 @@
+"""sklearn-scenecrf: label the segments of indoor 3D scenes with a parsimonious MRF.
+
+A scikit-learn implementation of Koppula, Anand, Joachims and Saxena,
+"Labeling 3D scenes for Personal Assistant Robots" (2011).
+"""
+
+from ._version import __version__
+from .classifier import ParsimoniousMRFClassifier
+from .datasets import load_cornell, make_scene_graphs
+from .energy import Energy, InferenceResult
+from .graph import SceneGraph
+from .inference import INFERENCE_METHODS, get_inference
+from .metrics import SCORERS, attribute_scores, fold_average, labelling_scores
+from .mip import InferenceTimeLimitWarning
+
+__all__ = [
+    "__version__",
+    "SceneGraph",
+    "ParsimoniousMRFClassifier",
+    "Energy",
+    "InferenceResult",
+    "get_inference",
+    "INFERENCE_METHODS",
+    "InferenceTimeLimitWarning",
+    "labelling_scores",
+    "attribute_scores",
+    "fold_average",
+    "SCORERS",
+    "make_scene_graphs",
+    "load_cornell",
+]

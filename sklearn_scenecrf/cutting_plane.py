@@ -1,0 +1,173 @@
+"""1-slack cutting-plane training of structural SVMs (Joachims, Finley & Yu 2009).
+
+Solves, with margin rescaling,
+
+    min_w,xi  1/2 ||w||^2 + C xi
+    s.t. for every tuple (ybar_1..ybar_n):
+         1/n sum_i w . (Psi(x_i, y_i) - Psi(x_i, ybar_i)) >= 1/n sum_i Delta(y_i, ybar_i) - xi
+
+by growing a working set of these joint constraints.  The dual on the working
+set, ``max_a a.b - 1/2 a' G a`` s.t. ``a >= 0, sum a <= C``, is solved exactly
+by HiGHS' QP solver.  Constraint caching: each scene keeps the labellings its
+loss-augmented inference returned; while a constraint built from the caches
+alone is violated by more than ``tol``, no inference is run.
+"""
+
+import time
+
+import highspy
+import numpy as np
+import scipy.sparse as sp
+
+from ._highs import new_highs
+
+__all__ = ["OneSlackResult", "solve_dual_qp", "one_slack_cutting_plane"]
+
+
+def solve_dual_qp(G, b, C):
+    """``argmax_a a.b - 1/2 a' G a`` subject to ``a >= 0`` and ``sum(a) <= C``."""
+    m = len(b)
+    h = new_highs()
+    inf = highspy.kHighsInf
+    idx = np.arange(m, dtype=np.int32)
+    h.addVars(m, np.zeros(m), np.full(m, inf))
+    h.changeColsCost(m, idx, -np.asarray(b, dtype=float))
+    h.addRow(-inf, float(C), m, idx, np.ones(m))
+    # a tiny ridge keeps HiGHS' QP solver happy with a numerically singular G
+    L = sp.csc_matrix(np.tril(G + 1e-10 * np.trace(G) / max(m, 1) * np.eye(m)))
+    h.passHessian(m, L.nnz, highspy.HessianFormat.kTriangular,
+                  L.indptr.astype(np.int32), L.indices.astype(np.int32), L.data)
+    h.run()
+    status = h.getModelStatus()
+    if status != highspy.HighsModelStatus.kOptimal:
+        raise RuntimeError(f"HiGHS could not solve the cutting-plane dual QP: {status}")
+    a = np.maximum(np.asarray(h.getSolution().col_value), 0.0)
+    s = a.sum()
+    if s > C:
+        a *= C / s
+    return a
+
+
+class OneSlackResult:
+    """Weights and training trace of :func:`one_slack_cutting_plane`."""
+
+    def __init__(self, w, n_iter, n_inference, converged, history, n_constraints):
+        self.w = w
+        self.n_iter = n_iter
+        self.n_inference = n_inference
+        self.converged = converged
+        self.history = history
+        self.n_constraints = n_constraints
+
+
+def one_slack_cutting_plane(psi_true, oracle, C, *, tol=1e-3, max_iter=500,
+                            cache_size=5, inactive_window=50, verbose=0):
+    """Train by the 1-slack cutting-plane algorithm with constraint caching.
+
+    Parameters
+    ----------
+    psi_true : ndarray of shape (n_samples, n_weights)
+        Joint feature vectors of the true labellings.
+    oracle : callable
+        ``oracle(w) -> (psi_hat, loss)`` with arrays of shape
+        ``(n_samples, n_weights)`` and ``(n_samples,)``: the result of
+        loss-augmented inference ``argmax_y Delta(y_i, y) + w . Psi(x_i, y)``
+        for every sample.
+    C : float
+        Regularisation: weight of the (averaged) slack.
+    tol : float
+        Stop when the most violated constraint is violated by at most ``tol``
+        (in units of the loss).
+    max_iter : int
+        Maximum number of oracle calls.
+    cache_size : int
+        Labellings kept per sample.
+    inactive_window : int
+        Constraints whose dual weight stayed zero this many iterations are
+        dropped from the working set.
+
+    Returns
+    -------
+    OneSlackResult
+    """
+    n, D = psi_true.shape
+    w = np.zeros(D)
+    # per-sample ring buffers of (Psi(y_i) - Psi(ybar), Delta) from past inference
+    cache_dpsi = np.zeros((n, cache_size, D))
+    cache_loss = np.zeros((n, cache_size))
+    cache_fill = 0
+    gbuf = np.zeros((16, D))  # working-set constraints, grown by doubling
+    gs = gbuf[:0]
+    bs = np.zeros(0)
+    idle = np.zeros(0, dtype=int)
+    G = np.zeros((0, 0))
+    history = []
+    converged = False
+    t0 = time.perf_counter()
+    n_iter = n_cached = 0
+    while True:
+        xi = max(0.0, float(np.max(bs - gs @ w))) if len(bs) else 0.0
+        from_cache = False
+        if len(bs) and cache_fill:
+            # the most violated constraint the caches can make; y_i itself
+            # (violation 0) is always a candidate
+            filled = min(cache_fill, cache_size)
+            viol = cache_loss[:, :filled] - cache_dpsi[:, :filled] @ w
+            k = np.argmax(viol, axis=1)
+            use = viol[np.arange(n), k] > 0
+            g = cache_dpsi[np.flatnonzero(use), k[use]].sum(axis=0) / n
+            b = float(cache_loss[np.flatnonzero(use), k[use]].sum()) / n
+            # bounded so that the caches cannot keep the loop busy forever
+            from_cache = b - g @ w > xi + tol and n_cached < 20 * max_iter
+            n_cached += from_cache
+        if not from_cache:
+            if n_iter >= max_iter:
+                break
+            n_iter += 1
+            psi_hat, loss = oracle(w)
+            dpsi = psi_true - psi_hat
+            slot = cache_fill % cache_size
+            cache_dpsi[:, slot] = dpsi
+            cache_loss[:, slot] = loss
+            cache_fill += 1
+            g = dpsi.mean(axis=0)
+            b = float(np.mean(loss))
+            violation = b - g @ w - xi
+            primal = 0.5 * w @ w + C * max(xi, b - g @ w)
+            history.append({"iter": n_iter, "violation": violation, "xi": xi,
+                            "loss": b, "primal": primal,
+                            "seconds": time.perf_counter() - t0,
+                            "n_constraints": len(bs), "n_cached": n_cached})
+            if verbose:
+                print(f"[cutting-plane] iter {n_iter:4d}  violation {violation:.5f}  "
+                      f"xi {xi:.5f}  loss {b:.4f}  primal {primal:.5f}  "
+                      f"constraints {len(bs)}  {time.perf_counter() - t0:.1f}s")
+            if violation <= tol:
+                converged = True
+                break
+        # add the constraint and re-solve the dual
+        row = gs @ g
+        m = len(bs)
+        G2 = np.empty((m + 1, m + 1))
+        G2[:m, :m] = G
+        G2[m, :m] = row
+        G2[:m, m] = row
+        G2[m, m] = g @ g
+        G = G2
+        if m + 1 > len(gbuf):
+            gbuf = np.vstack([gbuf[:m], np.zeros((max(16, m), D))])
+        gbuf[m] = g
+        gs = gbuf[:m + 1]
+        bs = np.append(bs, b)
+        idle = np.append(idle, 0)
+        alpha = solve_dual_qp(G, bs, C)
+        w = alpha @ gs
+        idle = np.where(alpha > 1e-12, 0, idle + 1)
+        keep = idle < inactive_window
+        if not keep.all():
+            kept = np.flatnonzero(keep)
+            gbuf[:len(kept)] = gbuf[kept]
+            gs = gbuf[:len(kept)]
+            bs, idle = bs[keep], idle[keep]
+            G = G[np.ix_(keep, keep)]
+    return OneSlackResult(w, n_iter, n_iter, converged, history, len(bs))

@@ -1,0 +1,147 @@
+"""The labelling problem handed to an inference backend.
+
+An :class:`Energy` is the discriminant function of the paper's Eq. 2 for one
+scene with the weights already applied: a score for every (segment, class)
+indicator and a score for every pair of indicators joined by an edge.  All
+backends *maximise* it.
+"""
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+__all__ = ["Energy", "InferenceResult", "canonical_edges"]
+
+
+def canonical_edges(edges):
+    """Map directed edges to undirected ones with ``i < j``, each once.
+
+    Returns
+    -------
+    uniq : ndarray of shape (n_undirected, 2)
+    inv : ndarray of shape (n_kept,)
+        Index into ``uniq`` of every kept (non-loop) edge.
+    swap : ndarray of shape (n_kept,), bool
+        Whether the kept edge runs ``j -> i`` (its pairwise table transposes).
+    keep : ndarray of shape (n_edges,), bool
+        False for self loops.
+    """
+    edges = np.asarray(edges, dtype=np.intp).reshape(-1, 2)
+    keep = edges[:, 0] != edges[:, 1]
+    e = edges[keep]
+    swap = e[:, 0] > e[:, 1]
+    uniq, inv = np.unique(np.sort(e, axis=1), axis=0, return_inverse=True)
+    return uniq.reshape(-1, 2), inv.ravel(), swap, keep
+
+
+@dataclass
+class Energy:
+    """Scores of one scene: ``sum_ik Y_ik U_ik + sum_e sum_lk Y_il Y_jk P_elk``.
+
+    Parameters
+    ----------
+    unary : ndarray of shape (n_nodes, n_classes)
+        Score of switching on class ``k`` at node ``i``.
+    edges : ndarray of shape (n_edges, 2), int
+        Node pairs ``(i, j)``.  After :meth:`canonical`, ``i < j`` and every
+        pair appears once.
+    pairwise : ndarray of shape (n_edges, n_classes, n_classes)
+        ``pairwise[e, l, k]`` is the score of ``Y[i, l] * Y[j, k]`` for
+        ``(i, j) = edges[e]``.
+    """
+
+    unary: np.ndarray
+    edges: np.ndarray
+    pairwise: np.ndarray
+
+    def __post_init__(self):
+        self.unary = np.asarray(self.unary, dtype=float)
+        self.edges = np.asarray(self.edges, dtype=np.intp).reshape(-1, 2)
+        self.pairwise = np.asarray(self.pairwise, dtype=float)
+        n, k = self.unary.shape
+        if self.pairwise.shape != (len(self.edges), k, k):
+            raise ValueError(
+                f"pairwise must have shape {(len(self.edges), k, k)}, "
+                f"got {self.pairwise.shape}"
+            )
+        if len(self.edges) and (self.edges.min() < 0 or self.edges.max() >= n):
+            raise ValueError("edges refer to nodes outside 0..n_nodes-1")
+
+    @property
+    def n_nodes(self):
+        return self.unary.shape[0]
+
+    @property
+    def n_classes(self):
+        return self.unary.shape[1]
+
+    def canonical(self):
+        """Merge reversed and repeated edges into one edge with ``i < j``.
+
+        The diagonal of a self loop is folded into the unary term
+        (``Y_il * Y_il == Y_il`` for a binary indicator); its off-diagonal
+        terms are dropped.
+        """
+        e, p = self.edges, self.pairwise
+        unary = self.unary.copy()
+        loops = e[:, 0] == e[:, 1]
+        if loops.any():
+            np.add.at(unary, e[loops, 0], np.diagonal(p[loops], axis1=1, axis2=2))
+        uniq, inv, swap, keep = canonical_edges(e)
+        p = p[keep]
+        p = np.where(swap[:, None, None], p.transpose(0, 2, 1), p)
+        merged = np.zeros((len(uniq),) + p.shape[1:])
+        np.add.at(merged, inv, p)
+        return Energy(unary, uniq, merged)
+
+    def score(self, Y):
+        """Value of the energy at an indicator matrix ``Y`` (n_nodes, n_classes).
+
+        ``Y`` may also be a 1-D array of class indices (-1 for unlabelled).
+        """
+        Y = self.as_indicator(Y)
+        s = float(np.sum(Y * self.unary))
+        if len(self.edges):
+            yi = Y[self.edges[:, 0]]
+            yj = Y[self.edges[:, 1]]
+            s += float(np.einsum("el,elk,ek->", yi, self.pairwise, yj))
+        return s
+
+    def as_indicator(self, Y):
+        Y = np.asarray(Y)
+        if Y.ndim == 1:
+            out = np.zeros((self.n_nodes, self.n_classes))
+            ok = Y >= 0
+            out[np.flatnonzero(ok), Y[ok]] = 1.0
+            return out
+        return Y.astype(float, copy=False)
+
+
+@dataclass
+class InferenceResult:
+    """What a backend returns.
+
+    Attributes
+    ----------
+    Y : ndarray of shape (n_nodes, n_classes)
+        Indicator values; a relaxation may return fractional values.
+    Z : ndarray of shape (n_edges, n_classes, n_classes) or None
+        Pairwise indicator values for the edges of the energy that was
+        solved, when they are not simply ``Y[i, l] * Y[j, k]``.
+    labels : ndarray of shape (n_nodes,)
+        One class per node, -1 where the backend left the node unlabelled
+        (or gave it several classes).
+    objective : float
+        Energy of the returned solution (of the relaxation for fractional Y).
+    optimal : bool
+        Whether the backend proved the solution optimal for its problem.
+    info : dict
+        Backend-specific extras (status, timings, time-limit hits).
+    """
+
+    Y: np.ndarray
+    labels: np.ndarray
+    objective: float
+    Z: np.ndarray = None
+    optimal: bool = True
+    info: dict = field(default_factory=dict)

@@ -1,0 +1,175 @@
+"""`SceneGraph`: the classifier's input, one over-segmented scene."""
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+__all__ = ["SceneGraph"]
+
+
+def _as_float_matrix(name, value, n_rows=None):
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise TypeError(f"{name} must be a numeric array: {exc}") from None
+    if arr.ndim == 1 and n_rows is not None and arr.size == 0 and n_rows == 0:
+        arr = arr.reshape(0, 0)
+    if arr.ndim != 2:
+        raise ValueError(f"{name} must be 2-D, got shape {arr.shape}")
+    if n_rows is not None and arr.shape[0] != n_rows:
+        raise ValueError(f"{name} has {arr.shape[0]} rows, expected {n_rows}")
+    if not np.all(np.isfinite(arr)):
+        bad = np.argwhere(~np.isfinite(arr))[0]
+        raise ValueError(
+            f"{name} contains NaN or infinite values (first at row {bad[0]}, "
+            f"column {bad[1]})"
+        )
+    return arr
+
+
+@dataclass(eq=False)
+class SceneGraph:
+    """A segmented scene as a graph: segments are nodes, context edges join them.
+
+    Plain numpy arrays only, so it pickles and can be used as one sample of
+    ``X`` in scikit-learn model selection.
+
+    Parameters
+    ----------
+    node_features : array-like of shape (n_nodes, n_node_features)
+        One row per segment (the paper's N1-N9, binned or raw).
+    edges : array-like of shape (n_edges, 2), int, default=empty
+        Directed node pairs ``(i, j)``.  Features of ``(i, j)`` and
+        ``(j, i)`` may differ ("on top of" is not symmetric).
+    edge_features : dict of str to array-like of shape (n_edges, d_t)
+        Edge features grouped by *type*, e.g. ``"associative"`` and
+        ``"non_associative"``.  The classifier decides which class pairs each
+        type is used on.
+    labels : array-like of shape (n_nodes,), default=None
+        Class of each segment (ints or strings).
+    attributes : array-like of shape (n_nodes, n_attributes), default=None
+        0/1 attribute indicators for multi-label mode.
+    scene_id : str, default=None
+        Name of the scene (used as the group in cross-validation).
+    segment_ids : array-like of shape (n_nodes,), default=None
+        Segment identifiers in the source data.
+    metadata : dict, default={}
+        Free-form extras.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from sklearn_scenecrf import SceneGraph
+    >>> g = SceneGraph(np.eye(3), edges=[[0, 1], [1, 0]],
+    ...                edge_features={"associative": np.ones((2, 1))},
+    ...                labels=["wall", "floor", "wall"])
+    >>> g.n_nodes, g.n_edges
+    (3, 2)
+    """
+
+    node_features: np.ndarray
+    edges: np.ndarray = None
+    edge_features: dict = field(default_factory=dict)
+    labels: np.ndarray = None
+    attributes: np.ndarray = None
+    scene_id: str = None
+    segment_ids: np.ndarray = None
+    metadata: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        self.node_features = _as_float_matrix("node_features", self.node_features)
+        n = self.node_features.shape[0]
+        if n == 0:
+            raise ValueError("SceneGraph has no nodes (empty graph)")
+        if self.edges is None:
+            self.edges = np.empty((0, 2), dtype=np.intp)
+        edges = np.asarray(self.edges)
+        if edges.size == 0:
+            edges = np.empty((0, 2), dtype=np.intp)
+        if edges.ndim != 2 or edges.shape[1] != 2:
+            raise ValueError(f"edges must have shape (n_edges, 2), got {edges.shape}")
+        if not np.issubdtype(edges.dtype, np.integer):
+            if not np.all(np.mod(edges, 1) == 0):
+                raise TypeError("edges must hold integer node indices")
+        edges = edges.astype(np.intp)
+        if len(edges) and (edges.min() < 0 or edges.max() >= n):
+            raise ValueError(
+                f"edges refer to node {edges.max() if edges.max() >= n else edges.min()}"
+                f", outside 0..{n - 1}"
+            )
+        self.edges = edges
+        if not isinstance(self.edge_features, dict):
+            raise TypeError(
+                "edge_features must be a dict mapping a type name to an "
+                f"(n_edges, d) array, got {type(self.edge_features).__name__}"
+            )
+        self.edge_features = {
+            str(t): _as_float_matrix(f"edge_features[{t!r}]", f, len(edges))
+            for t, f in self.edge_features.items()
+        }
+        if self.labels is not None:
+            labels = np.asarray(self.labels)
+            if labels.shape != (n,):
+                raise ValueError(
+                    f"labels has shape {labels.shape}, expected ({n},) "
+                    "(one label per node)"
+                )
+            self.labels = labels
+        if self.attributes is not None:
+            att = _as_float_matrix("attributes", self.attributes, n)
+            if not np.all((att == 0) | (att == 1)):
+                raise ValueError("attributes must be a 0/1 indicator matrix")
+            self.attributes = att.astype(np.int8)
+        if self.segment_ids is not None:
+            seg = np.asarray(self.segment_ids)
+            if seg.shape != (n,):
+                raise ValueError(
+                    f"segment_ids has shape {seg.shape}, expected ({n},)"
+                )
+            self.segment_ids = seg
+
+    @property
+    def n_nodes(self):
+        return self.node_features.shape[0]
+
+    @property
+    def n_edges(self):
+        return self.edges.shape[0]
+
+    def with_labels(self, labels):
+        """A copy of this graph with other node labels."""
+        return SceneGraph(
+            self.node_features, self.edges, dict(self.edge_features), labels,
+            self.attributes, self.scene_id, self.segment_ids, dict(self.metadata),
+        )
+
+    def __repr__(self):
+        types = ", ".join(f"{t}: {f.shape[1]}" for t, f in self.edge_features.items())
+        return (
+            f"SceneGraph(scene_id={self.scene_id!r}, n_nodes={self.n_nodes}, "
+            f"n_node_features={self.node_features.shape[1]}, n_edges={self.n_edges}, "
+            f"edge_features={{{types}}}, labelled={self.labels is not None})"
+        )
+
+
+def check_graphs(X, name="X"):
+    """Validate a list of SceneGraph and return it as a list."""
+    if isinstance(X, SceneGraph):
+        raise TypeError(f"{name} must be a list of SceneGraph, got a single SceneGraph")
+    try:
+        graphs = list(X)
+    except TypeError:
+        raise TypeError(
+            f"{name} must be a list of SceneGraph, got {type(X).__name__}"
+        ) from None
+    if not graphs:
+        raise ValueError(f"{name} is empty: need at least one SceneGraph")
+    for i, g in enumerate(graphs):
+        if not isinstance(g, SceneGraph):
+            raise TypeError(
+                f"{name}[{i}] is a {type(g).__name__}, expected SceneGraph"
+            )
+    d = {g.node_features.shape[1] for g in graphs}
+    if len(d) > 1:
+        raise ValueError(f"{name}: graphs have different node feature sizes {sorted(d)}")
+    return graphs

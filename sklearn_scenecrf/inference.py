@@ -1,0 +1,99 @@
+"""Inference backends behind one interface, selected by name.
+
+A backend is ``f(energy, *, multilabel=False, time_limit=None) ->
+InferenceResult``.  Names:
+
+``"mip"``
+    Exact: the integer program on the local polytope, HiGHS through SciPy.
+``"lp"``
+    Its LP relaxation; fractional ``Y``/``Z`` (for learning), rounded labels.
+``"qpbo"``
+    The paper's graph cut: sum-to-one dropped, roof duality by max-flow.
+    Half-integral ``Y``; segments with no or several classes are unlabelled.
+``"qpbo_complete"``
+    QPBO's unique labels kept, the rest solved exactly with sum-to-one, then
+    ICM: every segment labelled, at graph-cut speed.
+``"pulp"`` or ``"pulp:<SOLVER>"``
+    The MIP through PuLP (CBC by default, or GLPK, Gurobi, CPLEX, ...).
+
+Any callable with the signature above is accepted as well.
+"""
+
+import functools
+import warnings
+
+from . import mip as _mip
+
+__all__ = ["get_inference", "INFERENCE_METHODS", "InferenceFallbackWarning"]
+
+INFERENCE_METHODS = ("mip", "lp", "qpbo", "qpbo_complete", "pulp")
+
+
+class InferenceFallbackWarning(UserWarning):
+    """A backend failed and a documented fallback solved the scene instead."""
+
+
+def _qpbo(energy, *, multilabel=False, time_limit=None):
+    from .qpbo import solve_qpbo
+
+    return solve_qpbo(energy, multilabel=multilabel)
+
+
+def _qpbo_complete(energy, *, multilabel=False, time_limit=None):
+    from .qpbo import solve_qpbo_complete
+
+    if multilabel:
+        raise ValueError("qpbo_complete is for single-label mode; use 'qpbo' or 'mip'")
+    exact = functools.partial(_mip.solve_mip, time_limit=time_limit)
+    return solve_qpbo_complete(energy, exact_solver=exact)
+
+
+def _pulp(energy, *, multilabel=False, time_limit=None, solver=None):
+    return _mip.solve_pulp(energy, multilabel=multilabel, time_limit=time_limit,
+                           solver=solver)
+
+
+_BACKENDS = {
+    "mip": _mip.solve_mip,
+    "lp": _mip.solve_lp,
+    "qpbo": _qpbo,
+    "qpbo_complete": _qpbo_complete,
+    "pulp": _pulp,
+}
+
+
+def _with_fallback(name, fn):
+    """Run ``fn``; if it fails (not by a bad argument), warn and solve by MIP."""
+
+    @functools.wraps(fn)
+    def run(energy, *, multilabel=False, time_limit=None):
+        try:
+            return fn(energy, multilabel=multilabel, time_limit=time_limit)
+        except (ValueError, TypeError):
+            raise
+        except Exception as exc:  # solver crash, missing binary, licence error
+            if name == "mip":
+                raise
+            warnings.warn(
+                f"inference backend {name!r} failed ({type(exc).__name__}: {exc}); "
+                "falling back to 'mip'", InferenceFallbackWarning, stacklevel=3)
+            return _mip.solve_mip(energy, multilabel=multilabel, time_limit=time_limit)
+
+    return run
+
+
+def get_inference(method):
+    """The backend callable for a name (or the callable itself)."""
+    if callable(method):
+        return method
+    if not isinstance(method, str):
+        raise TypeError(f"inference must be a name or a callable, got {type(method).__name__}")
+    base, _, solver = method.partition(":")
+    if base not in _BACKENDS or (solver and base != "pulp"):
+        raise ValueError(
+            f"unknown inference method {method!r}; expected one of "
+            f"{INFERENCE_METHODS} (or 'pulp:<SOLVER>') or a callable")
+    fn = _BACKENDS[base]
+    if solver:
+        fn = functools.partial(_pulp, solver=solver)
+    return _with_fallback(base, fn)

@@ -1,0 +1,326 @@
+"""Exact MIP inference and its LP relaxation, with HiGHS (SciPy) or PuLP.
+
+The paper's integer program linearises ``y_i^l y_j^k`` with three
+inequalities per pair.  We use the local-polytope (marginalisation)
+formulation instead: for every edge ``sum_k z_ij^lk = y_i^l`` and
+``sum_l z_ij^lk = y_j^k``.  With integral ``y`` and sum-to-one it has the same
+integer solutions, but its LP relaxation is far tighter, so branch and bound
+has little to do (on home scenes the LP is usually integral already).
+
+Multi-label mode has no sum-to-one; each product of two binaries is then
+linearised by the inequalities it actually needs: ``z <= y_i, z <= y_j`` for a
+positive score, ``z >= y_i + y_j - 1`` for a negative one.
+"""
+
+import time
+import warnings
+
+import highspy
+import numpy as np
+import scipy.sparse as sp
+from scipy.optimize import Bounds, LinearConstraint, milp
+
+from ._highs import new_highs
+from .energy import Energy, InferenceResult, canonical_edges
+
+__all__ = [
+    "solve_mip", "solve_lp", "solve_pulp", "build_program", "WarmStartLP",
+    "InferenceTimeLimitWarning",
+]
+
+
+class InferenceTimeLimitWarning(UserWarning):
+    """Inference stopped at its time limit and returned its best solution."""
+
+
+def build_program(energy, multilabel=False):
+    """Sparse linear program of a canonical energy (maximisation as min of -c).
+
+    Returns ``(c, A, lo, hi, n_y, z_index)``: cost vector over ``[y, z]``,
+    constraint matrix with row bounds, the number of ``y`` variables and, for
+    multi-label mode, the (edge, l, k) entries that got a ``z`` variable.
+    """
+    n, K = energy.unary.shape
+    E = len(energy.edges)
+    ny = n * K
+    yid = np.arange(ny).reshape(n, K)
+    if not multilabel:
+        nz = E * K * K
+        zid = ny + np.arange(nz).reshape(E, K, K)
+        i, j = energy.edges[:, 0], energy.edges[:, 1]
+        rows, cols, vals = [], [], []
+        # sum-to-one rows
+        rows.append(np.repeat(np.arange(n), K)); cols.append(yid.ravel())
+        vals.append(np.ones(ny))
+        r0 = n
+        # sum_k z[e,l,k] - y[i,l] = 0
+        r = r0 + np.arange(E * K).reshape(E, K)
+        rows += [np.repeat(r.ravel(), K), r.ravel()]
+        cols += [zid.ravel(), yid[i].ravel()]
+        vals += [np.ones(nz), -np.ones(E * K)]
+        r0 += E * K
+        # sum_l z[e,l,k] - y[j,k] = 0
+        r = r0 + np.arange(E * K).reshape(E, K)
+        rows += [np.broadcast_to(r[:, None, :], (E, K, K)).ravel(), r.ravel()]
+        cols += [zid.ravel(), yid[j].ravel()]
+        vals += [np.ones(nz), -np.ones(E * K)]
+        n_rows = r0 + E * K
+        A = sp.csr_array(
+            (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+            shape=(n_rows, ny + nz),
+        )
+        lo = np.zeros(n_rows)
+        lo[:n] = 1.0
+        hi = lo.copy()
+        c = -np.concatenate([energy.unary.ravel(), energy.pairwise.ravel()])
+        return c, A, lo, hi, ny, None
+    # multi-label: only the non-zero products get a variable
+    e, l, k = np.nonzero(energy.pairwise)
+    p = energy.pairwise[e, l, k]
+    nz = len(p)
+    a = yid[energy.edges[e, 0], l]
+    b = yid[energy.edges[e, 1], k]
+    z = ny + np.arange(nz)
+    pos = np.flatnonzero(p > 0)
+    neg = np.flatnonzero(p < 0)
+    rows, cols, vals = [], [], []
+    # z - y_a <= 0 and z - y_b <= 0 for positive scores
+    rp = np.arange(len(pos))
+    for other, off in ((a, 0), (b, len(pos))):
+        rows += [rp + off, rp + off]
+        cols += [z[pos], other[pos]]
+        vals += [np.ones(len(pos)), -np.ones(len(pos))]
+    # y_a + y_b - z <= 1 for negative scores
+    rn = 2 * len(pos) + np.arange(len(neg))
+    rows += [rn, rn, rn]
+    cols += [a[neg], b[neg], z[neg]]
+    vals += [np.ones(len(neg)), np.ones(len(neg)), -np.ones(len(neg))]
+    n_rows = 2 * len(pos) + len(neg)
+    A = sp.csr_array(
+        (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+        shape=(n_rows, ny + nz),
+    )
+    hi = np.concatenate([np.zeros(2 * len(pos)), np.ones(len(neg))])
+    lo = np.full(n_rows, -np.inf)
+    c = -np.concatenate([energy.unary.ravel(), p])
+    return c, A, lo, hi, ny, (e, l, k)
+
+
+def _unpack(energy, x, ny, z_index, multilabel):
+    n, K = energy.unary.shape
+    Y = np.clip(x[:ny].reshape(n, K), 0.0, 1.0)
+    E = len(energy.edges)
+    if multilabel:
+        Z = np.zeros((E, K, K))
+        Z[z_index] = np.clip(x[ny:], 0.0, 1.0)
+    else:
+        Z = np.clip(x[ny:].reshape(E, K, K), 0.0, 1.0)
+    return Y, Z
+
+
+def _round(Y, multilabel):
+    if multilabel:
+        return np.full(len(Y), -1), (Y > 0.5).astype(float)
+    labels = np.argmax(Y, axis=1)
+    R = np.zeros_like(Y)
+    R[np.arange(len(Y)), labels] = 1.0
+    return labels, R
+
+
+def solve_mip(energy, *, multilabel=False, time_limit=None, relax=False,
+              mip_rel_gap=1e-6):
+    """Exact MAP labelling by mixed-integer programming (HiGHS via SciPy).
+
+    Parameters
+    ----------
+    energy : Energy
+    multilabel : bool, default=False
+        Drop the sum-to-one constraint (attribute mode).
+    time_limit : float, default=None
+        Seconds; when hit, the best solution found is returned with an
+        :class:`InferenceTimeLimitWarning` (the LP solution rounded if HiGHS
+        had no incumbent yet).
+    relax : bool, default=False
+        Solve the LP relaxation instead (see :func:`solve_lp`).
+
+    Returns
+    -------
+    InferenceResult
+    """
+    t0 = time.perf_counter()
+    energy = energy.canonical()
+    c, A, lo, hi, ny, z_index = build_program(energy, multilabel)
+    integrality = np.zeros(len(c), dtype=np.uint8)
+    if not relax:
+        integrality[:ny] = 1
+    options = {"disp": False, "presolve": True}
+    if time_limit is not None:
+        options["time_limit"] = float(time_limit)
+    if not relax:
+        options["mip_rel_gap"] = mip_rel_gap
+    res = milp(c, constraints=LinearConstraint(A, lo, hi), integrality=integrality,
+               bounds=Bounds(0.0, 1.0), options=options)
+    info = {"status": res.status, "message": res.message,
+            "edges": energy.edges, "seconds": None}
+    hit_limit = res.status == 1
+    if res.x is None:
+        if not hit_limit:
+            raise RuntimeError(f"HiGHS failed on the labelling program: {res.message}")
+        # no incumbent before the time limit: fall back to the rounded LP
+        warnings.warn(
+            f"MIP inference hit its time limit of {time_limit} s with no "
+            "integer solution; returning the rounded LP relaxation",
+            InferenceTimeLimitWarning, stacklevel=2)
+        out = solve_mip(energy, multilabel=multilabel, relax=True)
+        labels, R = _round(out.Y, multilabel)
+        info.update(fallback="lp", seconds=time.perf_counter() - t0)
+        return InferenceResult(R, labels, energy.score(R), optimal=False, info=info)
+    if hit_limit:
+        warnings.warn(
+            f"MIP inference hit its time limit of {time_limit} s; returning the "
+            f"best solution found (gap {getattr(res, 'mip_gap', float('nan')):.3g})",
+            InferenceTimeLimitWarning, stacklevel=2)
+    Y, Z = _unpack(energy, res.x, ny, z_index, multilabel)
+    info["seconds"] = time.perf_counter() - t0
+    if relax:
+        labels, R = _round(Y, multilabel)
+        info["rounded_objective"] = energy.score(R)
+        return InferenceResult(Y, labels, -res.fun, Z=Z,
+                               optimal=res.status == 0, info=info)
+    labels, R = _round(Y, multilabel)
+    return InferenceResult(R, labels, energy.score(R), optimal=res.status == 0,
+                           info=info)
+
+
+def solve_lp(energy, *, multilabel=False, time_limit=None):
+    """LP relaxation of :func:`solve_mip`, with its fractional solution.
+
+    ``Y`` and ``Z`` are the (possibly fractional) LP optimum, which is what
+    relaxed loss-augmented inference needs while learning; ``labels`` is the
+    rounding (argmax per node, or ``Y > 0.5`` in multi-label mode).
+    """
+    return solve_mip(energy, multilabel=multilabel, time_limit=time_limit, relax=True)
+
+
+def solve_pulp(energy, *, multilabel=False, time_limit=None, solver=None, relax=False):
+    """:func:`solve_mip` through PuLP, so that CBC, GLPK, Gurobi or CPLEX can solve it.
+
+    Parameters
+    ----------
+    solver : pulp solver or str, default=None
+        A PuLP solver object (``pulp.GUROBI_CMD()``, ...) or its name for
+        ``pulp.getSolver``; default PuLP's CBC.
+    """
+    import pulp
+
+    t0 = time.perf_counter()
+    energy = energy.canonical()
+    c, A, lo, hi, ny, z_index = build_program(energy, multilabel)
+    prob = pulp.LpProblem("scene_labelling", pulp.LpMinimize)
+    cat = pulp.LpContinuous if relax else pulp.LpBinary
+    x = [pulp.LpVariable(f"y{i}", 0, 1, cat) for i in range(ny)]
+    x += [pulp.LpVariable(f"z{i}", 0, 1) for i in range(len(c) - ny)]
+    nzc = np.flatnonzero(c)
+    prob += pulp.LpAffineExpression([(x[i], c[i]) for i in nzc])
+    A = A.tocsr()
+    for r in range(A.shape[0]):
+        s, e = A.indptr[r], A.indptr[r + 1]
+        expr = pulp.LpAffineExpression(
+            [(x[j], v) for j, v in zip(A.indices[s:e], A.data[s:e])])
+        if lo[r] == hi[r]:
+            prob += expr == hi[r]
+        else:
+            prob += expr <= hi[r]
+    if solver is None:
+        solver = pulp.PULP_CBC_CMD(msg=False, timeLimit=time_limit)
+    elif isinstance(solver, str):
+        kwargs = {"msg": False}
+        if time_limit is not None:
+            kwargs["timeLimit"] = time_limit
+        solver = pulp.getSolver(solver, **kwargs)
+    prob.solve(solver)
+    status = pulp.LpStatus[prob.status]
+    if status != "Optimal":
+        values = [v.value() for v in x]
+        if any(v is None for v in values):
+            raise RuntimeError(f"PuLP solver returned status {status!r} with no solution")
+        warnings.warn(f"PuLP solver stopped with status {status!r}",
+                      InferenceTimeLimitWarning, stacklevel=2)
+    xv = np.array([v.value() or 0.0 for v in x])
+    Y, Z = _unpack(energy, xv, ny, z_index, multilabel)
+    labels, R = _round(Y, multilabel)
+    info = {"status": status, "edges": energy.edges, "seconds": time.perf_counter() - t0}
+    if relax:
+        return InferenceResult(Y, labels, float(-(c @ xv)), Z=Z,
+                               optimal=status == "Optimal", info=info)
+    return InferenceResult(R, labels, energy.score(R), optimal=status == "Optimal",
+                           info=info)
+
+
+class WarmStartLP:
+    """The LP relaxation of one scene, kept in HiGHS between solves.
+
+    While learning, the same scene is solved again and again with new
+    weights: the constraint matrix depends only on the graph, so the model is
+    built once and every later solve changes the costs and restarts the dual
+    simplex from the previous basis (tens of milliseconds instead of about
+    half a second cold on a home scene).  Single-label mode only.
+
+    Parameters
+    ----------
+    edges : ndarray of shape (n_edges, 2)
+        The scene's (directed) edges.
+    n_nodes, n_classes : int
+    """
+
+    def __init__(self, edges, n_nodes, n_classes):
+        uniq = canonical_edges(edges)[0]
+        K = n_classes
+        template = Energy(np.zeros((n_nodes, K)), uniq, np.zeros((len(uniq), K, K)))
+        c, A, lo, hi, ny, _ = build_program(template)
+        A = sp.csc_matrix(A)
+        lp = highspy.HighsLp()
+        lp.num_col_ = len(c)
+        lp.num_row_ = A.shape[0]
+        lp.col_cost_ = c
+        lp.col_lower_ = np.zeros(len(c))
+        lp.col_upper_ = np.ones(len(c))
+        lp.row_lower_ = lo
+        lp.row_upper_ = hi
+        lp.a_matrix_.format_ = highspy.MatrixFormat.kColwise
+        lp.a_matrix_.start_ = A.indptr
+        lp.a_matrix_.index_ = A.indices
+        lp.a_matrix_.value_ = A.data
+        self._h = new_highs()
+        self._h.passModel(lp)
+        self._n = len(c)
+        self._idx = np.arange(self._n, dtype=np.int32)
+        self._ny = ny
+        self.edges = uniq
+
+    def solve(self, energy, *, multilabel=False, time_limit=None):
+        """Solve the relaxation for an energy on the same graph."""
+        if multilabel:
+            return solve_lp(energy, multilabel=True, time_limit=time_limit)
+        t0 = time.perf_counter()
+        energy = energy.canonical()
+        if energy.edges.shape != self.edges.shape or np.any(energy.edges != self.edges):
+            raise ValueError("WarmStartLP: the energy is on another graph")
+        c = -np.concatenate([energy.unary.ravel(), energy.pairwise.ravel()])
+        h = self._h
+        h.setOptionValue("time_limit", float(time_limit) if time_limit else highspy.kHighsInf)
+        h.changeColsCost(self._n, self._idx, c)
+        h.run()
+        status = h.getModelStatus()
+        ok = status == highspy.HighsModelStatus.kOptimal
+        if not ok and status != highspy.HighsModelStatus.kTimeLimit:
+            raise RuntimeError(f"HiGHS failed on the LP relaxation: {status}")
+        if not ok:
+            warnings.warn(f"LP inference hit its time limit of {time_limit} s",
+                          InferenceTimeLimitWarning, stacklevel=2)
+        x = np.asarray(h.getSolution().col_value)
+        Y, Z = _unpack(energy, x, self._ny, None, False)
+        labels, R = _round(Y, False)
+        info = {"status": str(status), "edges": energy.edges,
+                "seconds": time.perf_counter() - t0, "rounded_objective": energy.score(R)}
+        return InferenceResult(Y, labels, float(-(c @ x)), Z=Z, optimal=ok, info=info)

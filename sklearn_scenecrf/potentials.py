@@ -1,0 +1,186 @@
+"""The joint feature map Psi(x, y) of the paper's Eq. 2 and its class-pair sets.
+
+Weights are one flat vector laid out as blocks: the node block ``(K, d_n)``
+first, then for every edge-feature type ``t`` a block ``(|T_t|, d_t)`` with one
+weight vector per class pair ``(l, k)`` in ``T_t``.  A constant feature is
+appended to the node features and to every edge-feature block, so each
+potential has an offset (class priors, and label co-occurrence terms).
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .energy import Energy, canonical_edges
+
+__all__ = ["PotentialBlock", "JointFeatureMap", "class_pair_mask", "POTENTIALS"]
+
+POTENTIALS = ("parsimonious", "associative", "non_associative", "node_only")
+PAIR_SETS = ("associative", "non_associative", "object_associative")
+
+
+def class_pair_mask(kind, n_classes, object_parts=None):
+    """Boolean (K, K) matrix of the class pairs ``T_t`` a feature type is used on.
+
+    Parameters
+    ----------
+    kind : {"associative", "non_associative", "object_associative"}
+        ``{(k, k)}``, all ``K**2`` ordered pairs, or the pairs of parts of one
+        object (which include ``(k, k)`` for every class).
+    n_classes : int
+    object_parts : list of list of int, default=None
+        Class indices of the parts of each object (object-associative only).
+    """
+    if kind == "associative":
+        return np.eye(n_classes, dtype=bool)
+    if kind == "non_associative":
+        return np.ones((n_classes, n_classes), dtype=bool)
+    if kind == "object_associative":
+        mask = np.eye(n_classes, dtype=bool)
+        for parts in object_parts or ():
+            parts = np.asarray(parts, dtype=np.intp)
+            mask[np.ix_(parts, parts)] = True
+        return mask
+    raise ValueError(f"unknown class-pair set {kind!r}; expected one of {PAIR_SETS}")
+
+
+@dataclass
+class PotentialBlock:
+    """One edge potential: the feature types it reads and its class pairs."""
+
+    name: str
+    feature_types: tuple
+    mask: np.ndarray
+    n_features: int  # including the appended constant
+
+    @property
+    def n_pairs(self):
+        return int(self.mask.sum())
+
+    @property
+    def size(self):
+        return self.n_pairs * self.n_features
+
+
+def _edge_block(graph, types):
+    feats = [graph.edge_features[t] for t in types]
+    feats.append(np.ones((graph.n_edges, 1)))
+    return np.hstack(feats)
+
+
+class JointFeatureMap:
+    """Psi(x, y) for a fixed class count, feature sizes and choice of potentials.
+
+    Parameters
+    ----------
+    n_classes : int
+    n_node_features : int
+    edge_feature_sizes : dict of str to int
+        Width of every edge-feature type present in the data.
+    potentials : str or dict
+        ``"parsimonious"`` (type ``"associative"`` on object-part pairs, every
+        other type on all pairs), ``"associative"`` / ``"non_associative"``
+        (all edge features concatenated, on ``{(k, k)}`` / all pairs),
+        ``"node_only"``, or a dict mapping each edge-feature type to one of
+        ``"associative"``, ``"non_associative"``, ``"object_associative"``.
+    object_parts : list of list of int, default=None
+        Class indices of the parts of every object.
+    """
+
+    def __init__(self, n_classes, n_node_features, edge_feature_sizes,
+                 potentials="parsimonious", object_parts=None):
+        self.n_classes = int(n_classes)
+        self.n_node_features = int(n_node_features) + 1
+        K = self.n_classes
+        types = sorted(edge_feature_sizes)
+        blocks = []
+        if isinstance(potentials, dict):
+            unknown = set(potentials) - set(types)
+            if unknown:
+                raise ValueError(
+                    f"potentials names edge-feature types {sorted(unknown)} that the "
+                    f"graphs do not have (they have {types})"
+                )
+            for t, kind in sorted(potentials.items()):
+                blocks.append(PotentialBlock(
+                    t, (t,), class_pair_mask(kind, K, object_parts),
+                    edge_feature_sizes[t] + 1))
+        elif potentials == "node_only" or not types:
+            pass
+        elif potentials in ("associative", "non_associative"):
+            blocks.append(PotentialBlock(
+                potentials, tuple(types), class_pair_mask(potentials, K),
+                sum(edge_feature_sizes[t] for t in types) + 1))
+        elif potentials == "parsimonious":
+            for t in types:
+                kind = "object_associative" if t == "associative" else "non_associative"
+                blocks.append(PotentialBlock(
+                    t, (t,), class_pair_mask(kind, K, object_parts),
+                    edge_feature_sizes[t] + 1))
+        else:
+            raise ValueError(
+                f"unknown potentials {potentials!r}; expected one of {POTENTIALS} "
+                "or a dict of edge-feature type to class-pair set"
+            )
+        self.blocks = blocks
+        self.node_size = K * self.n_node_features
+        self.size = self.node_size + sum(b.size for b in blocks)
+
+    # -- per-scene preprocessing -------------------------------------------------
+    def prepare(self, graph):
+        """Arrays of one graph that every call below reuses."""
+        X = np.hstack([graph.node_features, np.ones((graph.n_nodes, 1))])
+        blocks = [_edge_block(graph, b.feature_types) for b in self.blocks]
+        uniq, inv, swap, keep = canonical_edges(graph.edges)
+        return {
+            "X": X, "F": blocks, "edges": graph.edges, "canon": uniq,
+            "inv": inv, "swap": swap, "keep": keep,
+        }
+
+    def split(self, w):
+        """Views of the flat weight vector: node (K, d_n) and one per block."""
+        K = self.n_classes
+        parts = [w[: self.node_size].reshape(K, self.n_node_features)]
+        start = self.node_size
+        for b in self.blocks:
+            parts.append(w[start:start + b.size].reshape(b.n_pairs, b.n_features))
+            start += b.size
+        return parts
+
+    def energy(self, prep, w, unary_extra=None):
+        """The scene's :class:`Energy` under weights ``w`` (directed edges)."""
+        K = self.n_classes
+        parts = self.split(w)
+        unary = prep["X"] @ parts[0].T
+        if unary_extra is not None:
+            unary = unary + unary_extra
+        if not self.blocks:
+            return Energy(unary, np.empty((0, 2), dtype=np.intp), np.empty((0, K, K)))
+        n_edges = len(prep["edges"])
+        pair = np.zeros((n_edges, K * K))
+        for b, F, W in zip(self.blocks, prep["F"], parts[1:]):
+            pair[:, b.mask.ravel()] += F @ W.T
+        return Energy(unary, prep["edges"], pair.reshape(n_edges, K, K))
+
+    def directed_Z(self, prep, Y, Z=None):
+        """Pairwise indicators per directed edge, from canonical Z or from Y."""
+        edges = prep["edges"]
+        if Z is None:
+            return Y[edges[:, 0], :, None] * Y[edges[:, 1], None, :]
+        K = self.n_classes
+        out = np.empty((len(edges), K, K))
+        Zk = Z[prep["inv"]]
+        out[prep["keep"]] = np.where(prep["swap"][:, None, None], Zk.transpose(0, 2, 1), Zk)
+        loops = ~prep["keep"]
+        if loops.any():
+            out[loops] = Y[edges[loops, 0], :, None] * np.eye(K)
+        return out
+
+    def psi(self, prep, Y, Z=None):
+        """Flat joint feature vector for indicators ``Y`` (and canonical ``Z``)."""
+        out = [(Y.T @ prep["X"]).ravel()]
+        if self.blocks:
+            Zd = self.directed_Z(prep, Y, Z).reshape(len(prep["edges"]), -1)
+            for b, F in zip(self.blocks, prep["F"]):
+                out.append((Zd[:, b.mask.ravel()].T @ F).ravel())
+        return np.concatenate(out)

@@ -1,0 +1,664 @@
+"""Graph-cut inference by roof duality (QPBO).
+
+Koppula et al. (2011) solve the labelling problem by dropping the
+sum-to-one constraint, so that every (node, class) indicator becomes an
+independent binary variable and the problem is a quadratic pseudo-boolean
+optimisation over ``n_nodes * n_classes`` binaries.  Its roof dual (the LP
+relaxation of the paper, without sum-to-one) is computed with one max flow
+on the doubled graph of Kolmogorov & Rother (2007), "Minimizing nonsubmodular
+functions with graph cuts: a review": every variable ``a`` has a node for the
+literal ``x_a`` and one for ``1 - x_a``; a node on the sink side means that its
+literal is true.  The residual graph of the max flow gives the strong
+persistencies (nodes reachable from the source) and, through its strongly
+connected components, the weak ones.
+
+:func:`solve_qpbo` returns the half-integral LP optimum (0/1 for persistent
+variables, 0.5 for the others).  :func:`solve_qpbo_complete` turns it into a
+full single-label assignment: nodes with one persistent class keep it, the
+rest is solved with the sum-to-one constraint conditioned on them
+(:func:`condition`), exactly when small enough, and polished by :func:`icm`.
+
+Integer capacities
+------------------
+:func:`scipy.sparse.csgraph.maximum_flow` runs on ``int32`` capacities (larger
+integers are silently wrapped by its ``astype``), and Dinic's algorithm keeps
+residual capacities in place, so an arc may hold up to ``cap(u, v) +
+cap(v, u)``.  The graph built here never has arcs in both directions between
+two nodes, nor parallel arcs, so it suffices that every capacity is at most
+``2**31 - 1``.  The default scale is the largest power of two with
+``scale * max|coefficient| <= 2**31 - 1``; capacities are
+``rint(scale * |coefficient|)``.  A power of two keeps integer (or dyadic)
+energies exact; otherwise each posiform coefficient moves by at most
+``0.5 / scale`` (relative error about ``2**-31`` of the largest one).  The
+labelling is exactly the roof-dual solution of that rounded energy, so its
+persistencies can differ from those of the float energy only where optima
+tie to within the rounding error; ``objective`` is always evaluated on the
+original float energy, ``info["flow_bound"]`` is the bound of the rounded
+one.  Pass ``scale`` to choose another factor (checked for overflow).
+
+Timing (n=30, K=17, 150 dense edges, this implementation): about 10 ms per
+scene, half of it in ``maximum_flow`` itself; see ``info["timings"]``.
+"""
+
+import time
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.csgraph import (
+    breadth_first_order,
+    connected_components,
+    maximum_flow,
+)
+
+from .energy import Energy, InferenceResult
+
+__all__ = ["solve_qpbo", "solve_qpbo_complete", "condition", "icm"]
+
+#: Largest capacity :func:`scipy.sparse.csgraph.maximum_flow` can hold (int32).
+INT_CAPACITY_MAX = int(np.iinfo(np.int32).max)
+
+_ICM_POLISH_SWEEPS = 50
+
+# Graphs up to this many nodes are sorted as packed int64 keys
+# (tail, head: 16 bits each, capacity: 31 bits).
+_PACKED_SORT_MAX_NODES = 1 << 16
+
+
+# --------------------------------------------------------------------------
+# roof duality
+# --------------------------------------------------------------------------
+
+
+def _canonical(energy):
+    """``energy.canonical()``, with a fast path for the common cases.
+
+    ``Energy.canonical`` merges with ``np.unique(axis=0)`` and ``np.add.at``,
+    which cost more than the rest of a small solve.  Without self loops and
+    repeated pairs, canonicalising is just orienting and sorting the edges;
+    anything else is left to ``Energy.canonical``.
+    """
+    e = energy.edges
+    if not len(e):
+        return energy
+    if np.any(e[:, 0] == e[:, 1]):
+        return energy.canonical()
+    swap = e[:, 0] > e[:, 1]
+    lo = np.where(swap, e[:, 1], e[:, 0])
+    hi = np.where(swap, e[:, 0], e[:, 1])
+    key = lo * energy.n_nodes + hi
+    if not swap.any() and np.all(key[1:] > key[:-1]):
+        return energy
+    order = np.argsort(key, kind="stable")
+    if np.any(key[order[1:]] == key[order[:-1]]):
+        return energy.canonical()
+    p = energy.pairwise
+    if swap.any():
+        p = np.where(swap[:, None, None], p.transpose(0, 2, 1), p)
+    return Energy(energy.unary, np.stack([lo, hi], axis=1)[order], p[order])
+
+
+def _posiform(energy):
+    """Minimisation posiform of ``-score`` over the n*K binaries.
+
+    Returns the pairwise coefficients ``w`` (E, K, K) of ``x_a x_b`` with
+    ``a = i*K + l``, ``b = j*K + k`` for the edge ``(i, j)``, and the unary
+    coefficients ``c`` (n*K,) after every submodular term ``w < 0`` has moved
+    its linear part into the unary of ``a``:
+    ``w x_a x_b = w x_a + |w| x_a (1 - x_b)``.
+    """
+    n, K = energy.unary.shape
+    e = energy.edges
+    w = -energy.pairwise
+    c = -energy.unary.ravel().copy()
+    if len(e):
+        lin = np.minimum(w, 0.0).sum(axis=2)  # (E, K), belongs to node i
+        idx = (e[:, 0, None] * K + np.arange(K)).ravel()
+        c += np.bincount(idx, weights=lin.ravel(), minlength=n * K)
+    return w, c
+
+
+def _default_scale(max_coef):
+    """Largest power of two with ``scale * max_coef <= INT_CAPACITY_MAX``."""
+    if max_coef <= 0:
+        return 1.0
+    return float(2.0 ** np.floor(np.log2(INT_CAPACITY_MAX / max_coef)))
+
+
+def _overflow(scale, cap):
+    raise ValueError(
+        f"scale={scale:g} gives capacity {cap:.0f} above the int32 limit "
+        f"{INT_CAPACITY_MAX} of scipy's maximum_flow"
+    )
+
+
+def _capacities(x, scale):
+    """``rint(scale * |x|)`` as int32, refusing to overflow."""
+    cap = np.abs(x)
+    cap *= scale
+    np.rint(cap, out=cap)
+    if cap.size and cap.max() > INT_CAPACITY_MAX:
+        _overflow(scale, cap.max())
+    return cap.astype(np.int32)
+
+
+def _build_graph(energy, w, c, scale):
+    """Integer doubled graph of Kolmogorov & Rother as a CSR matrix.
+
+    Variable ``a = i*K + l`` has the node ``a`` for the literal ``x_a`` and
+    ``N + a`` for ``1 - x_a``; ``2N`` is the source, ``2N + 1`` the sink.  A
+    node on the sink side means its literal is true.  A term
+    ``coef * l1 * l2`` over two literals becomes the arcs ``not(l1) -> l2``
+    and ``not(l2) -> l1``, a unary ``coef * l`` the arcs ``s -> l`` and
+    ``not(l) -> t``; every arc carries the full coefficient, so a consistent
+    cut costs twice the energy.  For a term ``(a, b)`` with ``a`` on the
+    lower node that gives
+
+    * ``w > 0`` (``x_a x_b``): ``N+a -> b`` and ``N+b -> a``;
+    * ``w < 0`` (``|w| x_a (1 - x_b)``): ``N+a -> N+b`` and ``b -> a``.
+
+    The graph is mirror symmetric (``u -> v`` and ``not(v) -> not(u)`` have
+    the same integer capacity), which the persistency read-out relies on.
+    Since every pair of variables has at most one term (canonical edges),
+    there are no parallel arcs and no arcs both ways between two nodes.
+    Arcs whose capacity rounds to 0 are left out.  (This node order makes
+    scipy's Dinic ~1.5x faster than interleaving ``x_a`` and ``1 - x_a``.)
+
+    Returns
+    -------
+    graph : csr_array of int32, shape (2N + 2, 2N + 2), sorted indices
+    """
+    n, K = energy.unary.shape
+    N = n * K
+    M = 2 * N + 2
+    e = energy.edges
+    kk = np.arange(K)
+    a = ((e[:, 0] * K)[:, None, None] + kk[None, :, None]).repeat(K, axis=2).ravel()
+    b = ((e[:, 1] * K)[:, None, None] + kk[None, None, :]).repeat(K, axis=1).ravel()
+    w = w.ravel()
+    cap = _capacities(w, scale)
+    keep = cap > 0
+    if not keep.all():
+        a, b, w, cap = a[keep], b[keep], w[keep], cap[keep]
+    pos = w > 0
+    cap_c = _capacities(c, scale)
+    v = np.flatnonzero(cap_c)
+    cneg = c[v] < 0
+    cap_c = cap_c[v]
+    tails = np.concatenate([N + a, b + N * pos, np.full(len(v), M - 2), v + N * ~cneg])
+    heads = np.concatenate([b + N * ~pos, a, v + N * cneg, np.full(len(v), M - 1)])
+    caps = np.concatenate([cap, cap, cap_c, cap_c])
+    bits = max(1, int(M - 1).bit_length())
+    if M <= _PACKED_SORT_MAX_NODES:
+        # One value sort of (tail, head, capacity) packed into an int64 is
+        # several times cheaper than argsort or scipy's COO -> CSR.
+        packed = (((tails << bits) | heads) << 31) | caps
+        packed.sort()
+        caps = (packed & INT_CAPACITY_MAX).astype(np.int32)
+        packed >>= 31
+        indices = (packed & ((1 << bits) - 1)).astype(np.int32)
+        packed >>= bits
+        indptr = np.zeros(M + 1, dtype=np.int32)
+        np.cumsum(np.bincount(packed, minlength=M), out=indptr[1:])
+        graph = sp.csr_array((caps, indices, indptr), shape=(M, M))
+        graph.has_sorted_indices = True
+        return graph
+    graph = sp.coo_array(
+        (caps, (tails.astype(np.int32), heads.astype(np.int32))), shape=(M, M)
+    ).tocsr()
+    graph.sort_indices()
+    return graph
+
+
+def _residual(graph, flow):
+    """Residual arcs (capacity > 0) of a max flow, as a CSR matrix.
+
+    ``flow.flow`` is antisymmetric on the pattern of ``graph`` plus the
+    reversed arcs, so ``graph - flow`` is the residual capacity everywhere
+    (int32 is safe: no node pair has arcs both ways).
+    """
+    R = graph - flow.flow
+    np.maximum(R.data, 0, out=R.data)
+    R.eliminate_zeros()  # scipy's traversals treat stored zeros as arcs
+    return R
+
+
+def _reverse_topological_rank(labels, n_comp, tails, heads):
+    """Rank of the SCCs such that every arc goes from a higher to a lower rank.
+
+    Fallback for when the labels of ``connected_components`` are not already
+    in reverse topological order (they are with the Tarjan-type algorithm of
+    current scipy; this is only a guard against implementation changes).
+    """
+    lt, lh = labels[tails], labels[heads]
+    d = lt != lh
+    arcs = np.unique(np.stack([lt[d], lh[d]], axis=1), axis=0)
+    outdeg = np.bincount(arcs[:, 0], minlength=n_comp)
+    order = np.argsort(arcs[:, 1], kind="stable")
+    preds = arcs[order, 0]
+    ptr = np.concatenate([[0], np.cumsum(np.bincount(arcs[:, 1], minlength=n_comp))])
+    stack = list(np.flatnonzero(outdeg == 0))
+    rank = np.empty(n_comp, dtype=np.int64)
+    r = 0
+    while stack:
+        x = stack.pop()
+        rank[x] = r
+        r += 1
+        for p in preds[ptr[x] : ptr[x + 1]]:
+            outdeg[p] -= 1
+            if outdeg[p] == 0:
+                stack.append(p)
+    return rank
+
+
+def _lp_value(energy, Y):
+    """Optimal z for a fixed y and the resulting LP value (maximisation)."""
+    P = energy.pairwise
+    e = energy.edges
+    yi = Y[e[:, 0]][:, :, None]
+    yj = Y[e[:, 1]][:, None, :]
+    # For P > 0 the LP pushes z up to min(y, y'); for P < 0 down to the
+    # linearisation bound max(0, y + y' - 1), which is also used for P == 0
+    # so that Z stays feasible (and equals y y' where both are integral).
+    Z = np.where(P > 0, np.minimum(yi, yj), np.maximum(0.0, yi + yj - 1.0))
+    value = float(np.sum(energy.unary * Y) + np.sum(P * Z))
+    return Z, value
+
+
+def _labels_from_Y(Y):
+    """Class k where row i is exactly the indicator of k, else -1."""
+    nz = (Y != 0).sum(axis=1)
+    unique = (nz == 1) & (Y.max(axis=1, initial=0.0) == 1.0)
+    if Y.shape[1] == 0:
+        return np.full(Y.shape[0], -1)
+    return np.where(unique, np.argmax(Y, axis=1), -1)
+
+
+def solve_qpbo(energy, *, multilabel=False, resolve_weak=True, scale=None):
+    """Roof-dual (QPBO) inference without the sum-to-one constraint.
+
+    Every indicator ``Y[i, k]`` is a free binary variable and ``-score`` is
+    minimised by roof duality: one max flow on the doubled graph, strong
+    persistencies from the residual graph, and optionally weak ones from its
+    strongly connected components (Kolmogorov & Rother 2007).
+
+    Parameters
+    ----------
+    energy : Energy
+        Problem to maximise; it is made canonical first.
+    multilabel : bool, default False
+        Only changes the reported ``labels``: all -1, since several classes
+        per node are allowed and ``Y`` is the answer.  The solve is the same
+        (there is no sum-to-one constraint either way).
+    resolve_weak : bool, default True
+        Also label the weakly persistent variables, i.e. every variable whose
+        two literal nodes are in different strongly connected components of
+        the residual graph.  This is the largest set any roof-dual labelling
+        can fix.  With False only the strong persistencies (shared by all
+        optima) are labelled.
+    scale : float, optional
+        Factor turning the float coefficients into int32 capacities
+        (``rint(scale * |coef|)``).  Default: the largest power of two that
+        keeps every capacity <= ``2**31 - 1``.  A ValueError is raised if a
+        given scale overflows.
+
+    Returns
+    -------
+    InferenceResult
+        ``Y`` (n_nodes, n_classes) half-integral optimum of the LP relaxation
+        (0/1 persistent, 0.5 unlabelled); ``Z`` (n_edges_canonical, K, K)
+        the optimal pairwise variables for that ``Y`` on the edges
+        ``info["edges"]`` of the canonical energy; ``labels`` the class of
+        each node whose row of ``Y`` is one indicator, else -1;
+        ``objective`` the LP value of ``(Y, Z)``, i.e. the roof-dual upper
+        bound on the score; ``optimal`` True when every variable is labelled
+        (``Y`` is then a global optimum).  ``info`` holds the counts
+        ``n_unlabelled_variables``, ``n_unlabelled_nodes`` (nodes with a 0.5
+        entry), ``n_strong``, ``n_weak``, the ``scale``, the flow-based bound
+        ``flow_bound`` (of the rounded energy), ``seconds`` and a
+        ``timings`` breakdown.
+    """
+    t0 = time.perf_counter()
+    canon = _canonical(energy)
+    n, K = canon.unary.shape
+    N = n * K
+    timings = {}
+
+    w, c = _posiform(canon)
+    max_w = float(np.abs(w).max(initial=0.0))  # NaN propagates through max
+    max_c = float(np.abs(c).max(initial=0.0))
+    if not (np.isfinite(max_w) and np.isfinite(max_c)):
+        raise ValueError("energy contains non-finite values")
+    max_coef = max(max_w, max_c)
+    if scale is None:
+        scale = _default_scale(max_coef)
+    elif not scale > 0:
+        raise ValueError("scale must be positive")
+    scale = float(scale)
+    graph = _build_graph(canon, w, c, scale)
+    s, t = 2 * N, 2 * N + 1
+    # Constant of the posiform (c x = c + |c| (1 - x) for c < 0), in the
+    # rounded integer units of the graph.
+    const_int = -float(np.sum(np.rint(np.abs(c[c < 0]) * scale)))
+    t1 = time.perf_counter()
+    timings["build"] = t1 - t0
+
+    if N:
+        flow = maximum_flow(graph, s, t, method="dinic")
+        flow_value = int(flow.flow_value)
+        t15 = time.perf_counter()
+        timings["maxflow"] = t15 - t1
+        resid = _residual(graph, flow)
+    else:
+        flow_value = 0
+        t15 = time.perf_counter()
+        timings["maxflow"] = t15 - t1
+        resid = sp.csr_array((2 * N + 2, 2 * N + 2), dtype=np.int8)
+    t2 = time.perf_counter()
+    timings["residual"] = t2 - t15
+
+    # Strong persistency: nodes reachable from s are on the source side of
+    # every min cut (literal false).  By the mirror symmetry, "not(l)
+    # reachable from s" is the same as "l reaches t", so one search suffices.
+    reach = np.zeros(2 * N + 2, dtype=bool)
+    reach[breadth_first_order(resid, s, directed=True, return_predecessors=False)] = (
+        True
+    )
+    strong0 = reach[:N]
+    strong1 = reach[N : 2 * N]
+    t3 = time.perf_counter()
+    timings["reach"] = t3 - t2
+
+    y = np.full(N, 0.5)
+    if resolve_weak and N:
+        n_comp, comp = connected_components(resid, directed=True, connection="strong")
+        # scipy labels the SCCs in reverse topological order (every arc
+        # goes to an equal or lower label); check it rather than rely on it.
+        if np.all(np.repeat(comp, np.diff(resid.indptr)) >= comp[resid.indices]):
+            rank = comp
+        else:
+            tails = np.repeat(np.arange(2 * N + 2), np.diff(resid.indptr))
+            rank = _reverse_topological_rank(comp, n_comp, tails, resid.indices)
+        # Kolmogorov & Rother, weak persistency: sweep the SCCs in reverse
+        # topological order and put the first of each mirror pair (C, not C)
+        # on the source side.  Everything C reaches comes earlier and is
+        # already on the source side, so this is a closed set, i.e. a min
+        # cut; SCCs holding both literals of a variable stay unlabelled.
+        r_pos, r_neg = rank[:N], rank[N : 2 * N]
+        y[r_pos < r_neg] = 0.0
+        y[r_pos > r_neg] = 1.0
+    y[strong0] = 0.0
+    y[strong1] = 1.0
+    t4 = time.perf_counter()
+    timings["scc"] = t4 - t3
+
+    Y = y.reshape(n, K)
+    Z, value = _lp_value(canon, Y)
+    labels = np.full(n, -1) if multilabel else _labels_from_Y(Y)
+    unl = Y == 0.5
+    n_unl = int(unl.sum())
+    strong = int(np.count_nonzero(strong0 | strong1))
+    info = {
+        "n_unlabelled_variables": n_unl,
+        "n_unlabelled_nodes": int(unl.any(axis=1).sum()),
+        "n_strong": strong,
+        "n_weak": N - n_unl - strong,
+        "scale": scale,
+        # Roof-dual bound from the flow, of the rounded energy (maximisation).
+        "flow_bound": -float(const_int + flow_value / 2.0) / scale,
+        "edges": canon.edges,
+        "multilabel": bool(multilabel),
+    }
+    timings["finish"] = time.perf_counter() - t4
+    info["seconds"] = time.perf_counter() - t0
+    info["timings"] = timings
+    return InferenceResult(
+        Y=Y, labels=labels, objective=value, Z=Z, optimal=n_unl == 0, info=info
+    )
+
+
+# --------------------------------------------------------------------------
+# sum-to-one completion
+# --------------------------------------------------------------------------
+
+
+def condition(energy, fixed_labels):
+    """Single-label energy of the free nodes given labels of the others.
+
+    Parameters
+    ----------
+    energy : Energy
+        Problem (any edge list; parallel and reversed edges are fine).
+    fixed_labels : array-like of shape (n_nodes,)
+        Class of every fixed node, -1 for a free node.
+
+    Returns
+    -------
+    reduced : Energy
+        Energy over the free nodes, numbered in the order of ``free``.  Its
+        unary absorbs the pairwise terms to fixed neighbours.
+    free : ndarray of int
+        Indices (into ``energy``) of the free nodes.
+    constant : float
+        Score of the fixed nodes among themselves, so that for a
+        single-label ``Y`` agreeing with ``fixed_labels``
+        ``energy.score(Y) == constant + reduced.score(Y[free])``.
+    """
+    fl = np.asarray(fixed_labels, dtype=np.intp).ravel()
+    n, K = energy.unary.shape
+    if fl.shape != (n,):
+        raise ValueError(f"fixed_labels must have shape ({n},)")
+    if np.any(fl >= K):
+        raise ValueError("fixed_labels contains a class >= n_classes")
+    U, e, P = energy.unary, energy.edges, energy.pairwise
+    fixed = fl >= 0
+    free = np.flatnonzero(~fixed)
+    new = np.full(n, -1, dtype=np.intp)
+    new[free] = np.arange(len(free))
+    const = float(U[fixed, fl[fixed]].sum())
+    unary = U[free].copy()
+    i, j = e[:, 0], e[:, 1]
+    fi, fj = fixed[i], fixed[j]
+    both = fi & fj
+    const += float(P[both, fl[i[both]], fl[j[both]]].sum())
+    m = ~fi & fj  # free i, fixed j: row of P at j's class
+    np.add.at(unary, new[i[m]], P[m, :, fl[j[m]]])
+    m = fi & ~fj  # fixed i, free j
+    np.add.at(unary, new[j[m]], P[m, fl[i[m]], :])
+    m = ~fi & ~fj
+    reduced = Energy(unary, new[e[m]], P[m])
+    return reduced, free, const
+
+
+def _neighbourhoods(energy):
+    """Per-node arrays (rows into D, neighbours) for local score updates.
+
+    ``D[r, l, k]`` is the score of the node taking ``l`` while the neighbour
+    ``dst[r]`` takes ``k``, for both directions of every canonical edge.
+    """
+    e, P = energy.edges, energy.pairwise
+    D = np.concatenate([P, P.transpose(0, 2, 1)])
+    src = np.concatenate([e[:, 0], e[:, 1]])
+    dst = np.concatenate([e[:, 1], e[:, 0]])
+    order = np.argsort(src, kind="stable")
+    ptr = np.concatenate([[0], np.cumsum(np.bincount(src, minlength=energy.n_nodes))])
+    return D, order, dst[order], ptr
+
+
+def icm(energy, labels, max_sweeps=20):
+    """Iterated conditional modes on the single-label (sum-to-one) problem.
+
+    Nodes are visited in index order; a node moves to the class maximising
+    its local score only on a strict improvement, so the score never
+    decreases and the loop cannot cycle.
+
+    Parameters
+    ----------
+    energy : Energy
+        Problem to maximise (made canonical internally).
+    labels : array-like of shape (n_nodes,)
+        Starting classes; -1 entries start at the unary argmax.
+    max_sweeps : int, default 20
+        Maximum number of passes over all nodes; stops earlier at a local
+        optimum (a pass without change).
+
+    Returns
+    -------
+    ndarray of shape (n_nodes,)
+        The improved labels.
+    """
+    canon = _canonical(energy)
+    U = canon.unary
+    n, K = U.shape
+    lab = np.array(labels, dtype=np.intp).ravel()
+    if lab.shape != (n,):
+        raise ValueError(f"labels must have shape ({n},)")
+    if n == 0 or K == 0:
+        return lab
+    missing = lab < 0
+    lab[missing] = np.argmax(U[missing], axis=1)
+    D, rows, nbr, ptr = _neighbourhoods(canon)
+    node_rows = [rows[ptr[i] : ptr[i + 1]] for i in range(n)]
+    node_nbr = [nbr[ptr[i] : ptr[i + 1]] for i in range(n)]
+    for _ in range(int(max_sweeps)):
+        changed = False
+        for i in range(n):
+            r = node_rows[i]
+            local = U[i] + D[r, :, lab[node_nbr[i]]].sum(axis=0) if len(r) else U[i]
+            best = int(np.argmax(local))
+            cur = lab[i]
+            if local[best] > local[cur] + 1e-12 * max(1.0, abs(local[cur])):
+                lab[i] = best
+                changed = True
+        if not changed:
+            break
+    return lab
+
+
+def _enumerate(energy):
+    """Exact single-label optimum of a small energy by vectorised enumeration."""
+    n, K = energy.unary.shape
+    e, P, U = energy.edges, energy.pairwise, energy.unary
+    total = K**n
+    best_val, best = -np.inf, None
+    # Chunks keep the (assignments x edges) index arrays around 1M entries.
+    chunk = max(1, (1 << 20) // max(1, len(e), n))
+    for start in range(0, total, chunk):
+        codes = np.arange(start, min(total, start + chunk))
+        combos = np.stack(np.unravel_index(codes, (K,) * n), axis=1)
+        vals = U[np.arange(n), combos].sum(axis=1)
+        if len(e):
+            vals = vals + P[
+                np.arange(len(e)), combos[:, e[:, 0]], combos[:, e[:, 1]]
+            ].sum(axis=1)
+        k = int(np.argmax(vals))
+        if vals[k] > best_val:
+            best_val, best = vals[k], combos[k]
+    return best
+
+
+def solve_qpbo_complete(energy, *, exact_solver=None, max_enumeration=100000):
+    """Single-label assignment of every node from QPBO plus exact completion.
+
+    Nodes whose QPBO row is a single persistent 1 keep that class.  The
+    remaining nodes are solved with the sum-to-one constraint, conditioned on
+    the kept ones (:func:`condition`), per connected component of the
+    reduced problem: by exhaustive enumeration when ``K**size <=
+    max_enumeration``, else by ``exact_solver`` if given, else by ICM from
+    the unary argmax.  Finally ICM over all nodes polishes the result (strict
+    improvements only).
+
+    Parameters
+    ----------
+    energy : Energy
+        Problem to maximise.
+    exact_solver : callable, optional
+        ``exact_solver(reduced_energy) -> InferenceResult`` for components
+        too large to enumerate; its ``labels`` are used (they must label
+        every node).
+    max_enumeration : int, default 100000
+        Largest number of joint assignments enumerated for one component.
+
+    Returns
+    -------
+    InferenceResult
+        Integral one-hot ``Y``, ``labels`` (no -1), ``objective`` its score,
+        ``Z`` None, ``optimal`` True only when provably optimal for the
+        sum-to-one problem (QPBO alone gave a complete one-hot labelling, or
+        no node was kept from QPBO and every component was solved exactly).
+        ``info``: ``n_fixed_by_qpbo``, ``n_enumerated``, ``n_exact_solver``,
+        ``n_icm`` (nodes completed each way), ``n_components``,
+        ``n_changed_by_polish``, ``qpbo`` (the info of :func:`solve_qpbo`),
+        ``seconds``.
+    """
+    t0 = time.perf_counter()
+    canon = _canonical(energy)
+    n, K = canon.unary.shape
+    res = solve_qpbo(canon)
+    labels = res.labels.copy()
+    fixed = labels >= 0
+    info = {
+        "n_fixed_by_qpbo": int(fixed.sum()),
+        "n_enumerated": 0,
+        "n_exact_solver": 0,
+        "n_icm": 0,
+        "n_components": 0,
+    }
+    all_exact = True
+    if K and not fixed.all():
+        reduced, free, _ = condition(canon, labels)
+        red = _canonical(reduced)
+        # Edges with only zero scores do not couple their nodes.
+        coupled = np.any(red.pairwise != 0, axis=(1, 2))
+        ce, cp = red.edges[coupled], red.pairwise[coupled]
+        m = len(free)
+        adj = sp.csr_array((np.ones(len(ce)), (ce[:, 0], ce[:, 1])), shape=(m, m))
+        n_comp, comp = connected_components(adj, directed=False)
+        info["n_components"] = int(n_comp)
+        node_order = np.argsort(comp, kind="stable")
+        node_ptr = np.concatenate([[0], np.cumsum(np.bincount(comp, minlength=n_comp))])
+        ecomp = comp[ce[:, 0]] if len(ce) else np.zeros(0, dtype=np.intp)
+        edge_order = np.argsort(ecomp, kind="stable")
+        edge_ptr = np.concatenate(
+            [[0], np.cumsum(np.bincount(ecomp, minlength=n_comp))]
+        )
+        local = np.empty(m, dtype=np.intp)
+        local[node_order] = np.arange(m) - np.repeat(node_ptr[:-1], np.diff(node_ptr))
+        sub_labels = np.empty(m, dtype=np.intp)
+        for q in range(n_comp):
+            nodes = node_order[node_ptr[q] : node_ptr[q + 1]]
+            es = edge_order[edge_ptr[q] : edge_ptr[q + 1]]
+            sub = Energy(red.unary[nodes], local[ce[es]], cp[es])
+            size = len(nodes)
+            if K**size <= max_enumeration:
+                sub_labels[nodes] = _enumerate(sub)
+                info["n_enumerated"] += size
+            elif exact_solver is not None:
+                out = exact_solver(sub)
+                lab = np.asarray(out.labels, dtype=np.intp).ravel()
+                if lab.shape != (size,) or np.any(lab < 0) or np.any(lab >= K):
+                    raise ValueError("exact_solver must label every node")
+                sub_labels[nodes] = lab
+                info["n_exact_solver"] += size
+                all_exact &= bool(getattr(out, "optimal", False))
+            else:
+                sub_labels[nodes] = icm(sub, np.argmax(sub.unary, axis=1))
+                info["n_icm"] += size
+                all_exact = False
+        labels[free] = sub_labels
+    before = labels.copy()
+    if K:
+        labels = icm(canon, labels, max_sweeps=_ICM_POLISH_SWEEPS)
+    info["n_changed_by_polish"] = int(np.count_nonzero(labels != before))
+    Y = canon.as_indicator(labels)
+    qpbo_exact = res.optimal and bool(fixed.all())
+    optimal = bool(K) and (qpbo_exact or (not fixed.any() and all_exact))
+    info["qpbo"] = res.info
+    info["seconds"] = time.perf_counter() - t0
+    return InferenceResult(
+        Y=Y,
+        labels=labels,
+        objective=canon.score(labels),
+        Z=None,
+        optimal=bool(optimal),
+        info=info,
+    )
