@@ -326,7 +326,9 @@ class ParsimoniousMRFClassifier(ClassifierMixin, BaseEstimator):
         warm = None
         if method == "lp" and not self.multilabel:
             # one persistent LP per scene: only the costs change between rounds
-            warm = [WarmStartLP(p["edges"], len(Y), len(self.classes_))
+            no_edges = np.empty((0, 2), dtype=np.intp)
+            warm = [WarmStartLP(p["edges"] if jfm.blocks else no_edges, len(Y),
+                                len(self.classes_))
                     for p, Y in zip(preps, Ys)]
 
         def warm_one(i, w):

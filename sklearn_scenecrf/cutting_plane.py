@@ -24,28 +24,67 @@ from ._highs import new_highs
 __all__ = ["OneSlackResult", "solve_dual_qp", "one_slack_cutting_plane"]
 
 
-def solve_dual_qp(G, b, C):
-    """``argmax_a a.b - 1/2 a' G a`` subject to ``a >= 0`` and ``sum(a) <= C``."""
+def _project_capped_simplex(v, cap=1.0):
+    """Euclidean projection onto ``{x >= 0, sum(x) <= cap}``."""
+    x = np.maximum(v, 0.0)
+    if x.sum() <= cap:
+        return x
+    u = np.sort(v)[::-1]
+    css = np.cumsum(u) - cap
+    k = np.arange(1, len(v) + 1)
+    rho = np.nonzero(u - css / k > 0)[0][-1]
+    return np.maximum(v - css[rho] / (rho + 1.0), 0.0)
+
+
+def _dual_pg(Q, b, cap, x0, n_iter=20000, tol=1e-13):
+    """Accelerated projected gradient: ``max x.b - 1/2 x'Qx``, ``x >= 0``, ``sum(x) <= cap``."""
+    L = max(np.linalg.eigvalsh(Q)[-1], 1e-12)
+    x = y = _project_capped_simplex(x0, cap)
+    t = 1.0
+    for _ in range(n_iter):
+        x_new = _project_capped_simplex(y + (b - Q @ y) / L, cap)
+        t_new = 0.5 * (1.0 + np.sqrt(1.0 + 4.0 * t * t))
+        y = x_new + (t - 1.0) / t_new * (x_new - x)
+        if np.abs(x_new - x).max() <= tol * max(1.0, np.abs(x_new).max()):
+            x = x_new
+            break
+        x, t = x_new, t_new
+    return x
+
+
+def solve_dual_qp(G, b, C, x0=None):
+    """``argmax_a a.b - 1/2 a' G a`` subject to ``a >= 0`` and ``sum(a) <= C``.
+
+    Solved exactly by HiGHS' active-set QP solver after rescaling: with
+    ``s = max diag(G)`` and ``a = u / s`` the problem becomes
+    ``max u.b - 1/2 u'(G/s)u`` with ``sum(u) <= C s``, where every number is
+    of order one (the raw Gram matrix of joint-feature differences is of
+    order 1e8, which stalls the solver or drowns in its tolerances).  If
+    HiGHS does not finish, accelerated projected gradient takes over.
+    """
     m = len(b)
+    b = np.asarray(b, dtype=float)
+    s = max(float(np.max(np.diag(G))), 1e-300)
+    Q = np.asarray(G, dtype=float) / s
+    cap = C * s
     h = new_highs()
+    h.setOptionValue("qp_iteration_limit", 20 * m + 1000)
+    h.setOptionValue("time_limit", 10.0)
     inf = highspy.kHighsInf
     idx = np.arange(m, dtype=np.int32)
     h.addVars(m, np.zeros(m), np.full(m, inf))
-    h.changeColsCost(m, idx, -np.asarray(b, dtype=float))
-    h.addRow(-inf, float(C), m, idx, np.ones(m))
-    # a tiny ridge keeps HiGHS' QP solver happy with a numerically singular G
-    L = sp.csc_matrix(np.tril(G + 1e-10 * np.trace(G) / max(m, 1) * np.eye(m)))
+    h.changeColsCost(m, idx, -b)
+    h.addRow(-inf, cap, m, idx, np.ones(m))
+    L = sp.csc_matrix(np.tril(Q + 1e-12 * np.eye(m)))
     h.passHessian(m, L.nnz, highspy.HessianFormat.kTriangular,
                   L.indptr.astype(np.int32), L.indices.astype(np.int32), L.data)
     h.run()
-    status = h.getModelStatus()
-    if status != highspy.HighsModelStatus.kOptimal:
-        raise RuntimeError(f"HiGHS could not solve the cutting-plane dual QP: {status}")
-    a = np.maximum(np.asarray(h.getSolution().col_value), 0.0)
-    s = a.sum()
-    if s > C:
-        a *= C / s
-    return a
+    u = np.maximum(np.asarray(h.getSolution().col_value, dtype=float), 0.0)
+    if len(u) != m or not np.all(np.isfinite(u)):
+        u = np.zeros(m) if x0 is None else np.asarray(x0) * s
+    if h.getModelStatus() != highspy.HighsModelStatus.kOptimal:
+        u = _dual_pg(Q, b, cap, u)
+    return _project_capped_simplex(u, cap) / s
 
 
 class OneSlackResult:
@@ -61,7 +100,8 @@ class OneSlackResult:
 
 
 def one_slack_cutting_plane(psi_true, oracle, C, *, tol=1e-3, max_iter=500,
-                            cache_size=5, inactive_window=50, verbose=0):
+                            cache_size=5, inactive_window=50, max_cache_rounds=5,
+                            verbose=0):
     """Train by the 1-slack cutting-plane algorithm with constraint caching.
 
     Parameters
@@ -85,6 +125,8 @@ def one_slack_cutting_plane(psi_true, oracle, C, *, tol=1e-3, max_iter=500,
     inactive_window : int
         Constraints whose dual weight stayed zero this many iterations are
         dropped from the working set.
+    max_cache_rounds : int
+        Constraints taken from the caches in a row before inference runs again.
 
     Returns
     -------
@@ -104,7 +146,7 @@ def one_slack_cutting_plane(psi_true, oracle, C, *, tol=1e-3, max_iter=500,
     history = []
     converged = False
     t0 = time.perf_counter()
-    n_iter = n_cached = 0
+    n_iter = n_cached = streak = 0
     while True:
         xi = max(0.0, float(np.max(bs - gs @ w))) if len(bs) else 0.0
         from_cache = False
@@ -117,9 +159,11 @@ def one_slack_cutting_plane(psi_true, oracle, C, *, tol=1e-3, max_iter=500,
             use = viol[np.arange(n), k] > 0
             g = cache_dpsi[np.flatnonzero(use), k[use]].sum(axis=0) / n
             b = float(cache_loss[np.flatnonzero(use), k[use]].sum()) / n
-            # bounded so that the caches cannot keep the loop busy forever
-            from_cache = b - g @ w > xi + tol and n_cached < 20 * max_iter
+            # a few cheap rounds between inference calls; more cost more in
+            # QP solves than they save
+            from_cache = b - g @ w > xi + tol and streak < max_cache_rounds
             n_cached += from_cache
+            streak = streak + 1 if from_cache else 0
         if not from_cache:
             if n_iter >= max_iter:
                 break

@@ -10,6 +10,10 @@ InferenceResult``.  Names:
 ``"qpbo"``
     The paper's graph cut: sum-to-one dropped, roof duality by max-flow.
     Half-integral ``Y``; segments with no or several classes are unlabelled.
+    In single-label mode the energy is first re-parametrised (same scores on
+    every single-label labelling, see
+    :func:`~sklearn_scenecrf.qpbo.sum_to_one_reparametrization`), which lets
+    QPBO label far more segments than on the raw energy.
 ``"qpbo_complete"``
     QPBO's unique labels kept, the rest solved exactly with sum-to-one, then
     ICM: every segment labelled, at graph-cut speed.
@@ -34,8 +38,10 @@ class InferenceFallbackWarning(UserWarning):
 
 
 def _qpbo(energy, *, multilabel=False, time_limit=None):
-    from .qpbo import solve_qpbo
+    from .qpbo import solve_qpbo, sum_to_one_reparametrization
 
+    if not multilabel:
+        energy = sum_to_one_reparametrization(energy)
     return solve_qpbo(energy, multilabel=multilabel)
 
 
@@ -44,8 +50,10 @@ def _qpbo_complete(energy, *, multilabel=False, time_limit=None):
 
     if multilabel:
         raise ValueError("qpbo_complete is for single-label mode; use 'qpbo' or 'mip'")
+    from .qpbo import sum_to_one_reparametrization
+
     exact = functools.partial(_mip.solve_mip, time_limit=time_limit)
-    return solve_qpbo_complete(energy, exact_solver=exact)
+    return solve_qpbo_complete(sum_to_one_reparametrization(energy), exact_solver=exact)
 
 
 def _pulp(energy, *, multilabel=False, time_limit=None, solver=None):

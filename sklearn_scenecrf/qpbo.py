@@ -52,7 +52,8 @@ from scipy.sparse.csgraph import (
 
 from .energy import Energy, InferenceResult
 
-__all__ = ["solve_qpbo", "solve_qpbo_complete", "condition", "icm"]
+__all__ = ["solve_qpbo", "solve_qpbo_complete", "condition", "icm",
+           "sum_to_one_reparametrization"]
 
 #: Largest capacity :func:`scipy.sparse.csgraph.maximum_flow` can hold (int32).
 INT_CAPACITY_MAX = int(np.iinfo(np.int32).max)
@@ -271,6 +272,37 @@ def _labels_from_Y(Y):
     if Y.shape[1] == 0:
         return np.full(Y.shape[0], -1)
     return np.where(unique, np.argmax(Y, axis=1), -1)
+
+
+def sum_to_one_reparametrization(energy):
+    """An energy with the same scores on every single-label labelling, tuned for QPBO.
+
+    Under sum-to-one, adding ``a_l + b_k`` to an edge's table ``P[l, k]`` is
+    the same as adding ``a`` to node ``i``'s scores and ``b`` to node
+    ``j``'s, and adding a constant to all scores of a node changes every
+    labelling's score by that constant.  Dropping sum-to-one (as QPBO does)
+    breaks this equivalence, so the choice of representative matters: we
+    double-centre every pairwise table (row and column means move into the
+    unary terms) and shift each node's scores so that only its best class is
+    positive.  QPBO then rarely switches on several classes of one node, and
+    labels many more segments than on the raw energy.
+    """
+    from .energy import Energy
+
+    e = energy.canonical()
+    U = e.unary.copy()
+    P = e.pairwise
+    if len(e.edges):
+        row = P.mean(axis=2, keepdims=True)
+        P = P - row
+        col = P.mean(axis=1, keepdims=True)
+        P = P - col
+        np.add.at(U, e.edges[:, 0], row[:, :, 0])
+        np.add.at(U, e.edges[:, 1], col[:, 0, :])
+    if U.shape[1] > 1:
+        top2 = -np.partition(-U, 1, axis=1)[:, :2]
+        U = U - top2.mean(axis=1, keepdims=True)
+    return Energy(U, e.edges, P)
 
 
 def solve_qpbo(energy, *, multilabel=False, resolve_weak=True, scale=None):

@@ -1,0 +1,167 @@
+import pickle
+
+import numpy as np
+import pytest
+from sklearn.base import clone
+from sklearn.model_selection import GridSearchCV, GroupKFold, cross_val_score
+from sklearn.utils.estimator_checks import (check_get_params_invariance,
+                                            check_no_attributes_set_in_init,
+                                            check_parameters_default_constructible,
+                                            check_set_params)
+
+from sklearn_scenecrf import SCORERS, ParsimoniousMRFClassifier, SceneGraph, make_scene_graphs
+from sklearn_scenecrf.attributes import HOME_ATTRIBUTES, attribute_matrix
+
+
+def top_accuracy(graphs, preds):
+    yt = np.concatenate([g.labels for g in graphs])
+    yp = np.concatenate(preds)
+    top = np.char.endswith(yt.astype(str), "_top")
+    return np.mean(yt[top] == yp[top])
+
+
+@pytest.fixture(scope="module")
+def fitted(context_graphs):
+    graphs, parts = context_graphs
+    train = graphs[:16]
+    models = {}
+    for pot in ("node_only", "parsimonious", "non_associative"):
+        models[pot] = ParsimoniousMRFClassifier(
+            C=10.0, potentials=pot, object_parts=parts).fit(train)
+    return models
+
+
+def test_context_separates_what_node_features_cannot(context_graphs, fitted):
+    graphs, _ = context_graphs
+    test = graphs[16:]
+    node = top_accuracy(test, fitted["node_only"].predict(test))
+    pars = top_accuracy(test, fitted["parsimonious"].predict(test))
+    nona = top_accuracy(test, fitted["non_associative"].predict(test))
+    assert node < 0.75  # two look-alike top classes: near chance (0.5)
+    assert pars > 0.95 and nona > 0.95
+    assert fitted["parsimonious"].score(test) > 0.95
+    assert fitted["parsimonious"].converged_
+
+
+@pytest.mark.parametrize("inference", ["lp", "qpbo", "qpbo_complete"])
+def test_other_backends_agree_on_an_easy_model(context_graphs, fitted, inference):
+    graphs, _ = context_graphs
+    test = graphs[16:]
+    clf = fitted["parsimonious"]
+    ref = clf.predict(test)
+    pred = clf.predict(test, inference=inference)
+    agree = np.mean(np.concatenate(ref) == np.concatenate(pred))
+    assert agree > (0.6 if inference == "qpbo" else 0.95)
+
+
+def test_qpbo_training_and_macro_loss(context_graphs):
+    graphs, parts = context_graphs
+    clf = ParsimoniousMRFClassifier(C=10.0, object_parts=parts, train_inference="qpbo_complete",
+                                    loss="macro").fit(graphs[:16])
+    assert clf.score(graphs[16:]) > 0.9
+
+
+def test_clone_pickle_and_same_predictions(context_graphs, fitted):
+    graphs, _ = context_graphs
+    clf = fitted["parsimonious"]
+    again = pickle.loads(pickle.dumps(clf))
+    for a, b in zip(clf.predict(graphs[16:]), again.predict(graphs[16:])):
+        np.testing.assert_array_equal(a, b)
+    c = clone(clf)
+    assert not hasattr(c, "coef_")
+    c.fit(graphs[:16])
+    np.testing.assert_allclose(c.coef_, clf.coef_)
+
+
+def test_fit_returns_self_and_y_can_be_passed(context_graphs):
+    graphs, parts = context_graphs
+    clf = ParsimoniousMRFClassifier(C=10.0, potentials="node_only")
+    y = [g.labels for g in graphs[:8]]
+    bare = [SceneGraph(g.node_features, g.edges, g.edge_features) for g in graphs[:8]]
+    assert clf.fit(bare, y) is clf
+    assert set(clf.classes_) <= set(np.concatenate(y))
+
+
+def test_sklearn_api_checks():
+    est = ParsimoniousMRFClassifier()
+    name = type(est).__name__
+    check_no_attributes_set_in_init(name, est)
+    check_get_params_invariance(name, est)
+    check_set_params(name, est)
+    check_parameters_default_constructible(name, est)
+    assert "C=3" in repr(ParsimoniousMRFClassifier(C=3))
+    tags = est.__sklearn_tags__()
+    assert tags.input_tags.two_d_array is False
+
+
+def test_grid_search_with_group_kfold(context_graphs):
+    graphs, parts = context_graphs
+    groups = np.arange(12) // 3
+    gs = GridSearchCV(ParsimoniousMRFClassifier(object_parts=parts),
+                      {"C": [0.1, 10.0], "potentials": ["node_only", "parsimonious"]},
+                      cv=GroupKFold(4), scoring=SCORERS["micro_recall"])
+    gs.fit(graphs[:12], groups=groups)
+    assert gs.best_params_["potentials"] == "parsimonious"
+    scores = cross_val_score(ParsimoniousMRFClassifier(C=10.0, object_parts=parts),
+                             graphs[:12], cv=GroupKFold(3), groups=groups)
+    assert scores.mean() > 0.9
+
+
+def test_multilabel_attribute_mode():
+    graphs = make_scene_graphs(12, random_state=1)
+    # attributes: "is a top" and "belongs to object 0"
+    for g in graphs:
+        lab = np.asarray(g.labels)
+        g.attributes = np.column_stack([np.char.endswith(lab, "_top"),
+                                        np.char.startswith(lab, "obj0")]).astype(np.int8)
+    clf = ParsimoniousMRFClassifier(C=10.0, multilabel=True, potentials="non_associative")
+    clf.fit(graphs[:8])
+    pred = clf.predict(graphs[8:])
+    assert pred[0].shape == graphs[8].attributes.shape
+    assert set(np.unique(np.concatenate(pred))) <= {0, 1}
+    assert clf.score(graphs[8:]) > 0.9
+    assert list(clf.classes_) == [0, 1]
+
+
+def test_paper_attribute_map():
+    assert len({a for attrs in HOME_ATTRIBUTES.values() for a in attrs}) >= 8
+    A = attribute_matrix(["wall", "pillow"], "home")
+    assert A.shape[0] == 2 and A[0].sum() >= 1
+
+
+def test_graphs_without_edges_work_like_node_only(context_graphs):
+    graphs, parts = context_graphs
+    bare = [SceneGraph(g.node_features, labels=g.labels) for g in graphs[:10]]
+    a = ParsimoniousMRFClassifier(C=10.0).fit(bare)
+    b = ParsimoniousMRFClassifier(C=10.0, potentials="node_only").fit(bare)
+    for p, q in zip(a.predict(bare), b.predict(bare)):
+        np.testing.assert_array_equal(p, q)
+
+
+def test_error_cases(context_graphs):
+    graphs, parts = context_graphs
+    clf = ParsimoniousMRFClassifier(C=1.0)
+    with pytest.raises(ValueError, match="3 graphs but y has 2"):
+        clf.fit(graphs[:3], [g.labels for g in graphs[:2]])
+    with pytest.raises(ValueError, match="shape"):
+        clf.fit(graphs[:2], [g.labels[:-1] for g in graphs[:2]])
+    with pytest.raises(ValueError, match="carry no labels"):
+        clf.fit([SceneGraph(np.ones((3, 6)))])
+    with pytest.raises(ValueError, match="not in the training labels"):
+        ParsimoniousMRFClassifier(object_parts=[["nope", "obj0_top"]]).fit(graphs[:3])
+    with pytest.raises(ValueError, match="reserved"):
+        clf.fit([graphs[0].with_labels(np.array(["unlabelled"] * graphs[0].n_nodes))])
+    with pytest.raises(ValueError):
+        ParsimoniousMRFClassifier(C=-1).fit(graphs[:2])
+    with pytest.raises(ValueError):
+        ParsimoniousMRFClassifier(potentials="bogus").fit(graphs[:2])
+    fitted = ParsimoniousMRFClassifier(C=1.0, potentials="node_only").fit(graphs[:4])
+    with pytest.raises(ValueError, match="node features"):
+        fitted.predict([SceneGraph(np.ones((3, 2)))])
+    with pytest.raises(ValueError, match="unknown to the classifier"):
+        fitted._encode([np.array(["martian"])])
+    with pytest.raises(TypeError):
+        fitted.predict(np.ones((3, 6)))
+    from sklearn.exceptions import NotFittedError
+    with pytest.raises(NotFittedError):
+        ParsimoniousMRFClassifier().predict(graphs[:1])

@@ -1,0 +1,82 @@
+import numpy as np
+import pytest
+
+from sklearn_scenecrf import SceneGraph
+from sklearn_scenecrf.potentials import JointFeatureMap, class_pair_mask
+
+
+def random_graph(rng, n=5, d=3, sizes={"associative": 2, "non_associative": 3}):
+    i, j = np.nonzero(~np.eye(n, dtype=bool))
+    keep = rng.random(len(i)) < 0.6
+    edges = np.column_stack([i[keep], j[keep]])
+    feats = {t: rng.normal(size=(len(edges), s)) for t, s in sizes.items()}
+    return SceneGraph(rng.normal(size=(n, d)), edges, feats)
+
+
+def test_class_pair_sets():
+    assert class_pair_mask("associative", 3).sum() == 3
+    assert class_pair_mask("non_associative", 3).sum() == 9
+    m = class_pair_mask("object_associative", 4, [[0, 2]])
+    assert m[0, 2] and m[2, 0] and m[1, 1] and not m[0, 1]
+    assert m.sum() == 6
+    with pytest.raises(ValueError, match="unknown class-pair set"):
+        class_pair_mask("bogus", 3)
+
+
+@pytest.mark.parametrize("potentials", ["parsimonious", "associative", "non_associative",
+                                        "node_only", {"non_associative": "associative"}])
+def test_score_is_linear_in_joint_features(rng, potentials):
+    K = 3
+    g = random_graph(rng)
+    jfm = JointFeatureMap(K, 3, {"associative": 2, "non_associative": 3}, potentials, [[0, 1]])
+    prep = jfm.prepare(g)
+    w = rng.normal(size=jfm.size)
+    energy = jfm.energy(prep, w)
+    for _ in range(10):
+        y = rng.integers(0, K, g.n_nodes)
+        Y = np.eye(K)[y]
+        assert np.isclose(w @ jfm.psi(prep, Y), energy.score(y))
+        assert np.isclose(energy.canonical().score(y), energy.score(y))
+
+
+def test_parameter_counts_follow_the_class_pair_sets():
+    K, sizes = 4, {"associative": 2, "non_associative": 3}
+    par = JointFeatureMap(K, 5, sizes, "parsimonious", [[0, 1, 2]])
+    # node (K x (5+1)), object pairs (4 + 6) x (2+1), all pairs 16 x (3+1)
+    assert par.size == K * 6 + 10 * 3 + 16 * 4
+    assoc = JointFeatureMap(K, 5, sizes, "associative")
+    assert assoc.size == K * 6 + K * 6
+    nona = JointFeatureMap(K, 5, sizes, "non_associative")
+    assert nona.size == K * 6 + 16 * 6
+    assert JointFeatureMap(K, 5, sizes, "node_only").size == K * 6
+
+
+def test_hand_made_joint_features():
+    # two nodes, one directed edge 0 -> 1 with feature 2.0
+    g = SceneGraph(np.array([[1.0], [3.0]]), [[0, 1]], {"non_associative": [[2.0]]})
+    jfm = JointFeatureMap(2, 1, {"non_associative": 1}, "non_associative")
+    prep = jfm.prepare(g)
+    psi = jfm.psi(prep, np.eye(2)[[1, 0]])
+    node = psi[:4].reshape(2, 2)
+    np.testing.assert_allclose(node, [[3.0, 1.0], [1.0, 1.0]])  # class 0 <- node 1
+    pair = psi[4:].reshape(4, 2)
+    # only pair (l=1, k=0), index 2, is on: feature 2 and the constant 1
+    np.testing.assert_allclose(pair, [[0, 0], [0, 0], [2, 1], [0, 0]])
+
+
+def test_fractional_Z_on_reversed_edges(rng):
+    g = SceneGraph(np.ones((2, 1)), [[1, 0]], {"non_associative": [[1.0]]})
+    jfm = JointFeatureMap(2, 1, {"non_associative": 1}, "non_associative")
+    prep = jfm.prepare(g)
+    Z = np.array([[[0.0, 0.7], [0.3, 0.0]]])  # canonical edge (0, 1)
+    psi = jfm.psi(prep, np.full((2, 2), 0.5), Z)
+    pair = psi[4:].reshape(4, 2)[:, 0]
+    # the directed edge 1 -> 0 sees Z transposed
+    np.testing.assert_allclose(pair, [0.0, 0.3, 0.7, 0.0])
+
+
+def test_unknown_potentials():
+    with pytest.raises(ValueError, match="unknown potentials"):
+        JointFeatureMap(2, 1, {"a": 1}, "bogus")
+    with pytest.raises(ValueError, match="do not have"):
+        JointFeatureMap(2, 1, {"a": 1}, {"b": "associative"})
