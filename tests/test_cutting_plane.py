@@ -1,0 +1,42 @@
+import numpy as np
+import pytest
+
+from sklearn_scenecrf.cutting_plane import _dual_pg, one_slack_cutting_plane, solve_dual_qp
+
+
+@pytest.mark.parametrize("C", [1e-4, 1.0, 1e4])
+def test_dual_qp_matches_projected_gradient(C):
+    rng = np.random.default_rng(0)
+    g = rng.normal(size=(20, 40)) * 1e3
+    G, b = g @ g.T, rng.random(20)
+    a = solve_dual_qp(G, b, C)
+    assert a.min() >= 0 and a.sum() <= C * (1 + 1e-9)
+    s = G.diagonal().max()
+    ref = _dual_pg(G / s, b, C * s, np.zeros(20), n_iter=200000) / s
+    f = lambda x: x @ b - 0.5 * x @ G @ x  # noqa: E731
+    assert f(a) >= f(ref) - 1e-9 * abs(f(ref))
+
+
+def test_learns_a_separable_multiclass_problem():
+    # a 3-class linear problem as a structured one: Psi(x, y) = e_y (x) x
+    rng = np.random.default_rng(0)
+    W = rng.normal(size=(3, 4))
+    X = rng.normal(size=(60, 4))
+    y = np.argmax(X @ W.T, axis=1)
+
+    def psi(x, k):
+        out = np.zeros(12)
+        out[4 * k:4 * k + 4] = x
+        return out
+
+    psi_true = np.array([psi(x, k) for x, k in zip(X, y)])
+
+    def oracle(w):
+        scores = X @ w.reshape(3, 4).T + (np.arange(3)[None] != y[:, None])
+        k = np.argmax(scores, axis=1)
+        return np.array([psi(x, j) for x, j in zip(X, k)]), (k != y).astype(float)
+
+    res = one_slack_cutting_plane(psi_true, oracle, C=100.0, tol=1e-4)
+    assert res.converged
+    pred = np.argmax(X @ res.w.reshape(3, 4).T, axis=1)
+    assert np.mean(pred == y) > 0.95
