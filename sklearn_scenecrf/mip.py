@@ -218,8 +218,12 @@ def solve_pulp(energy, *, multilabel=False, time_limit=None, solver=None, relax=
     c, A, lo, hi, ny, z_index = build_program(energy, multilabel)
     prob = pulp.LpProblem("scene_labelling", pulp.LpMinimize)
     cat = pulp.LpContinuous if relax else pulp.LpBinary
-    x = [pulp.LpVariable(f"y{i}", 0, 1, cat) for i in range(ny)]
-    x += [pulp.LpVariable(f"z{i}", 0, 1) for i in range(len(c) - ny)]
+    if hasattr(prob, "add_variable"):  # PuLP >= 3.3
+        new = lambda name, cat: prob.add_variable(name, 0, 1, cat=cat)  # noqa: E731
+    else:
+        new = lambda name, cat: pulp.LpVariable(name, 0, 1, cat)  # noqa: E731
+    x = [new(f"y{i}", cat) for i in range(ny)]
+    x += [new(f"z{i}", pulp.LpContinuous) for i in range(len(c) - ny)]
     nzc = np.flatnonzero(c)
     prob += pulp.LpAffineExpression([(x[i], c[i]) for i in nzc])
     A = A.tocsr()
@@ -232,7 +236,14 @@ def solve_pulp(energy, *, multilabel=False, time_limit=None, solver=None, relax=
         else:
             prob += expr <= hi[r]
     if solver is None:
-        solver = pulp.PULP_CBC_CMD(msg=False, timeLimit=time_limit)
+        # PuLP 3 prefers an installed CBC (COIN_CMD) over its bundled one
+        coin = pulp.COIN_CMD(msg=False, timeLimit=time_limit)
+        if coin.available():
+            solver = coin
+        else:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", DeprecationWarning)
+                solver = pulp.PULP_CBC_CMD(msg=False, timeLimit=time_limit)
     elif isinstance(solver, str):
         kwargs = {"msg": False}
         if time_limit is not None:
