@@ -110,7 +110,7 @@ def run_row(name, make, graphs, folds, grid, log, inference=None):
             t = time.perf_counter()
             runs = clf._infer(test, inf)
             sec = [r[3] if r[3] is not None else np.nan for r in runs]
-            pred = clf.predict(test, inference=inf) if inf else clf.predict(test)
+            pred = clf._decode(runs)
             s = labelling_scores([g.labels for g in test], pred)
             per_fold.append((inf, s))
             secs.append((inf, np.nanmedian(sec) if np.isfinite(sec).any() else

@@ -454,8 +454,12 @@ class ParsimoniousMRFClassifier(ClassifierMixin, BaseEstimator):
             segment without a single label.  In multi-label mode, 0/1
             matrices ``(n_nodes, n_attributes)``.
         """
+        return self._decode(self._infer(X, inference))
+
+    def _decode(self, runs):
+        """Class labels (or indicator matrices) from backend results."""
         out = []
-        for labels, Y, _, _ in self._infer(X, inference):
+        for labels, Y, _, _ in runs:
             if self.multilabel:
                 out.append((Y > 0.5).astype(np.int8))
                 continue
