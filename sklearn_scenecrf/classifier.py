@@ -20,6 +20,16 @@ from .potentials import POTENTIALS, JointFeatureMap
 __all__ = ["ParsimoniousMRFClassifier"]
 
 
+def _fast_train_inference(energy, *, multilabel=False, time_limit=None):
+    """Graph cut plus enumeration/ICM: a labelling in milliseconds, not always the best."""
+    from .qpbo import solve_qpbo_complete, sum_to_one_reparametrization
+
+    return solve_qpbo_complete(sum_to_one_reparametrization(energy))
+
+
+_FAST_TRAIN_INFERENCE = _fast_train_inference
+
+
 def _chunks(n, n_chunks):
     return [c for c in np.array_split(np.arange(n), max(1, min(n, n_chunks))) if len(c)]
 
@@ -94,7 +104,11 @@ class ParsimoniousMRFClassifier(ClassifierMixin, BaseEstimator):
     train_inference : str or callable, default="lp"
         Backend for loss-augmented inference while learning.  Relaxations
         (``"lp"``, ``"qpbo"``) return fractional labellings, which the
-        learner uses as they are (Finley & Joachims 2008).
+        learner uses as they are (Finley & Joachims 2008).  With ``"lp"`` or
+        ``"mip"`` the rounds start with a fast graph-cut oracle (QPBO, then
+        enumeration or ICM for the rest) and switch to the named backend
+        once it finds no violated constraint, so that the named backend
+        certifies convergence but runs far fewer times.
     loss : {"micro", "macro"}, default="micro"
         Hamming loss over segments (``"micro"``) or with every segment
         weighted by the inverse frequency of its true class in the training
@@ -359,9 +373,14 @@ class ParsimoniousMRFClassifier(ClassifierMixin, BaseEstimator):
             timings.append(time.perf_counter() - t)
             return np.asarray(psis), np.asarray(losses)
 
+        oracles = [oracle]
+        if method in ("lp", "mip") and not self.multilabel and jfm.blocks:
+            # cheap graph-cut rounds first; the named oracle certifies the end
+            oracles.insert(0, self._fast_oracle(jfm, preps, loss_unary, loss_const, chunks,
+                                                parallel, timings))
         t0 = time.perf_counter()
         result = one_slack_cutting_plane(
-            psi_true, oracle, self.C, tol=self.tol, max_iter=self.max_iter,
+            psi_true, oracles, self.C, tol=self.tol, max_iter=self.max_iter,
             verbose=self.verbose)
         self.fit_seconds_ = time.perf_counter() - t0
         self.inference_seconds_ = float(np.sum(timings))
@@ -375,6 +394,22 @@ class ParsimoniousMRFClassifier(ClassifierMixin, BaseEstimator):
         self.converged_ = result.converged
         self.training_history_ = result.history
         return self
+
+    def _fast_oracle(self, jfm, preps, loss_unary, loss_const, chunks, parallel, timings):
+        method = _FAST_TRAIN_INFERENCE
+
+        def oracle(w):
+            t = time.perf_counter()
+            res = parallel(delayed(_loss_augmented_chunk)(
+                jfm, [preps[i] for i in c], [loss_unary[i] for i in c],
+                [loss_const[i] for i in c], w, method, False, None) for c in chunks) \
+                if len(chunks) > 1 else [_loss_augmented_chunk(
+                    jfm, preps, loss_unary, loss_const, w, method, False, None)]
+            timings.append(time.perf_counter() - t)
+            return (np.asarray([p for r in res for p in r[0]]),
+                    np.asarray([v for r in res for v in r[1]]))
+
+        return oracle
 
     def _n_workers(self):
         from joblib import effective_n_jobs

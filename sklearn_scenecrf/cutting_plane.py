@@ -108,11 +108,14 @@ def one_slack_cutting_plane(psi_true, oracle, C, *, tol=1e-3, max_iter=500,
     ----------
     psi_true : ndarray of shape (n_samples, n_weights)
         Joint feature vectors of the true labellings.
-    oracle : callable
+    oracle : callable or sequence of callables
         ``oracle(w) -> (psi_hat, loss)`` with arrays of shape
         ``(n_samples, n_weights)`` and ``(n_samples,)``: the result of
         loss-augmented inference ``argmax_y Delta(y_i, y) + w . Psi(x_i, y)``
-        for every sample.
+        for every sample.  With several, each is used until it finds no
+        constraint violated by more than ``tol``, then the next takes over
+        from the same working set: cheap approximate oracles first, the one
+        that certifies convergence last.
     C : float
         Regularisation: weight of the (averaged) slack.
     tol : float
@@ -132,6 +135,8 @@ def one_slack_cutting_plane(psi_true, oracle, C, *, tol=1e-3, max_iter=500,
     -------
     OneSlackResult
     """
+    oracles = list(oracle) if isinstance(oracle, (list, tuple)) else [oracle]
+    stage = 0
     n, D = psi_true.shape
     w = np.zeros(D)
     # per-sample ring buffers of (Psi(y_i) - Psi(ybar), Delta) from past inference
@@ -168,7 +173,7 @@ def one_slack_cutting_plane(psi_true, oracle, C, *, tol=1e-3, max_iter=500,
             if n_iter >= max_iter:
                 break
             n_iter += 1
-            psi_hat, loss = oracle(w)
+            psi_hat, loss = oracles[stage](w)
             dpsi = psi_true - psi_hat
             slot = cache_fill % cache_size
             cache_dpsi[:, slot] = dpsi
@@ -178,7 +183,7 @@ def one_slack_cutting_plane(psi_true, oracle, C, *, tol=1e-3, max_iter=500,
             b = float(np.mean(loss))
             violation = b - g @ w - xi
             primal = 0.5 * w @ w + C * max(xi, b - g @ w)
-            history.append({"iter": n_iter, "violation": violation, "xi": xi,
+            history.append({"iter": n_iter, "oracle": stage, "violation": violation, "xi": xi,
                             "loss": b, "primal": primal,
                             "seconds": time.perf_counter() - t0,
                             "n_constraints": len(bs), "n_cached": n_cached})
@@ -187,8 +192,14 @@ def one_slack_cutting_plane(psi_true, oracle, C, *, tol=1e-3, max_iter=500,
                       f"xi {xi:.5f}  loss {b:.4f}  primal {primal:.5f}  "
                       f"constraints {len(bs)}  {time.perf_counter() - t0:.1f}s")
             if violation <= tol:
-                converged = True
-                break
+                if stage == len(oracles) - 1:
+                    converged = True
+                    break
+                if verbose:
+                    print(f"[cutting-plane] oracle {stage + 1} found nothing to add: "
+                          f"oracle {stage + 2} takes over")
+                stage += 1
+                continue
         # add the constraint and re-solve the dual
         row = gs @ g
         m = len(bs)

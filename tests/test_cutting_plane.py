@@ -40,3 +40,26 @@ def test_learns_a_separable_multiclass_problem():
     assert res.converged
     pred = np.argmax(X @ res.w.reshape(3, 4).T, axis=1)
     assert np.mean(pred == y) > 0.95
+
+
+def test_a_weak_oracle_hands_over_to_the_certifying_one():
+    rng = np.random.default_rng(1)
+    W = rng.normal(size=(3, 4))
+    X = rng.normal(size=(40, 4))
+    y = np.argmax(X @ W.T, axis=1)
+    eye = np.eye(3)
+    psi = lambda k: (eye[k][:, :, None] * X[:, None, :]).reshape(len(X), -1)  # noqa: E731
+    psi_true = psi(y)
+
+    def exact(w):
+        k = np.argmax(X @ w.reshape(3, 4).T + (np.arange(3)[None] != y[:, None]), axis=1)
+        return psi(k), (k != y).astype(float)
+
+    def useless(w):  # never finds a violated constraint
+        return psi_true, np.zeros(len(X))
+
+    res = one_slack_cutting_plane(psi_true, [useless, exact], C=100.0, tol=1e-4)
+    assert res.converged
+    assert [h["oracle"] for h in res.history][:1] == [0]
+    assert res.history[-1]["oracle"] == 1
+    assert np.mean(np.argmax(X @ res.w.reshape(3, 4).T, axis=1) == y) > 0.95
