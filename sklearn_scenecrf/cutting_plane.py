@@ -101,7 +101,7 @@ class OneSlackResult:
 
 def one_slack_cutting_plane(psi_true, oracle, C, *, tol=1e-3, max_iter=500,
                             cache_size=5, inactive_window=50, max_cache_rounds=5,
-                            verbose=0):
+                            cycle=True, verbose=0):
     """Train by the 1-slack cutting-plane algorithm with constraint caching.
 
     Parameters
@@ -130,6 +130,10 @@ def one_slack_cutting_plane(psi_true, oracle, C, *, tol=1e-3, max_iter=500,
         dropped from the working set.
     max_cache_rounds : int
         Constraints taken from the caches in a row before inference runs again.
+    cycle : bool
+        With several oracles, go back to the first after every round in which
+        a later one found a violated constraint (its cheap rounds then follow
+        the new ``w``); convergence is still certified by the last oracle.
 
     Returns
     -------
@@ -200,6 +204,9 @@ def one_slack_cutting_plane(psi_true, oracle, C, *, tol=1e-3, max_iter=500,
                           f"oracle {stage + 2} takes over")
                 stage += 1
                 continue
+            if cycle:
+                # a costlier oracle is about to move w: cheap ones go first again
+                stage = 0
         # add the constraint and re-solve the dual
         row = gs @ g
         m = len(bs)
