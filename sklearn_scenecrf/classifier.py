@@ -123,8 +123,10 @@ class ParsimoniousMRFClassifier(ClassifierMixin, BaseEstimator):
     max_iter : int, default=300
         Maximum number of rounds of loss-augmented inference.
     time_limit : float, default=None
-        Seconds allowed per scene for MIP inference; when hit, the best
-        solution found is used and a warning is issued.
+        Seconds allowed per scene for inference in :meth:`predict` (and for
+        MIP loss-augmented inference); when hit, the best solution found is
+        used and a warning is issued.  The warm-started LP of learning runs
+        without a limit, since only an optimal LP certifies convergence.
     n_jobs : int, default=None
         Scenes solved in parallel, through ``sklearn.utils.parallel``.
     verbose : int, default=0
@@ -347,7 +349,8 @@ class ParsimoniousMRFClassifier(ClassifierMixin, BaseEstimator):
 
         def warm_one(i, w):
             energy = jfm.energy(preps[i], w, unary_extra=loss_unary[i])
-            res = warm[i].solve(energy, time_limit=self.time_limit)
+            # no time limit while learning: a stopped LP is no valid cutting plane
+            res = warm[i].solve(energy)
             return (jfm.psi(preps[i], res.Y, res.Z),
                     loss_const[i] + float(np.sum(loss_unary[i] * res.Y)))
 
