@@ -307,6 +307,8 @@ class WarmStartLP:
         self._n = len(c)
         self._idx = np.arange(self._n, dtype=np.int32)
         self._ny = ny
+        self._cold_seconds = None
+        self.n_restarts = 0
         self.edges = uniq
 
     def solve(self, energy, *, multilabel=False, time_limit=None):
@@ -319,10 +321,30 @@ class WarmStartLP:
             raise ValueError("WarmStartLP: the energy is on another graph")
         c = -np.concatenate([energy.unary.ravel(), energy.pairwise.ravel()])
         h = self._h
-        h.setOptionValue("time_limit", float(time_limit) if time_limit else highspy.kHighsInf)
         h.changeColsCost(self._n, self._idx, c)
+        limit = float(time_limit) if time_limit else highspy.kHighsInf
+        warm = self._cold_seconds is not None
+        if warm:
+            # a warm dual simplex now and then stalls for minutes on these
+            # degenerate programs; past a few cold-solve times, start afresh
+            h.setOptionValue("time_limit", min(limit, max(2.0, 5 * self._cold_seconds)))
+        else:
+            h.setOptionValue("time_limit", limit)
+        t_run = time.perf_counter()
         h.run()
         status = h.getModelStatus()
+        if warm and status == highspy.HighsModelStatus.kTimeLimit \
+                and time.perf_counter() - t0 < limit:
+            h.clearSolver()
+            h.setOptionValue("time_limit", max(limit - (time.perf_counter() - t0), 1e-3)
+                             if time_limit else highspy.kHighsInf)
+            t_run = time.perf_counter()
+            h.run()
+            status = h.getModelStatus()
+            self.n_restarts += 1
+            warm = False
+        if not warm:
+            self._cold_seconds = time.perf_counter() - t_run
         ok = status == highspy.HighsModelStatus.kOptimal
         if not ok and status != highspy.HighsModelStatus.kTimeLimit:
             raise RuntimeError(f"HiGHS failed on the LP relaxation: {status}")
