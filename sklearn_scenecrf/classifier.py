@@ -1,5 +1,6 @@
 """`ParsimoniousMRFClassifier`: the paper's MRF learned by a structural SVM."""
 
+import functools
 import time
 import warnings
 from numbers import Integral, Real
@@ -12,7 +13,7 @@ from sklearn.utils.validation import check_is_fitted
 
 from .cutting_plane import one_slack_cutting_plane
 from .graph import check_graphs
-from .inference import INFERENCE_METHODS, get_inference
+from .inference import INFERENCE_METHODS, _qpbo_complete, get_inference
 from .metrics import UNLABELLED
 from .mip import WarmStartLP
 from .potentials import POTENTIALS, JointFeatureMap
@@ -20,14 +21,8 @@ from .potentials import POTENTIALS, JointFeatureMap
 __all__ = ["ParsimoniousMRFClassifier"]
 
 
-def _fast_train_inference(energy, *, multilabel=False, time_limit=None):
-    """Graph cut plus enumeration/ICM: a labelling in milliseconds, not always the best."""
-    from .qpbo import solve_qpbo_complete, sum_to_one_reparametrization
-
-    return solve_qpbo_complete(sum_to_one_reparametrization(energy))
-
-
-_FAST_TRAIN_INFERENCE = _fast_train_inference
+# graph cut plus enumeration/ICM: a labelling in milliseconds, not always the best
+_fast_train_inference = functools.partial(_qpbo_complete, exact=False)
 
 
 def _chunks(n, n_chunks):
@@ -336,51 +331,54 @@ class ParsimoniousMRFClassifier(ClassifierMixin, BaseEstimator):
         get_inference(method)  # fail early on a bad name
         chunks = _chunks(len(graphs), self._n_workers())
         parallel = Parallel(n_jobs=self.n_jobs)
-        self.n_inference_calls_ = 0
         timings = []
 
-        warm = None
+        def timed(solve):
+            def oracle(w):
+                t = time.perf_counter()
+                psis, losses = solve(w)
+                timings.append(time.perf_counter() - t)
+                return np.asarray(psis), np.asarray(losses)
+
+            return oracle
+
+        def chunked(infer, multilabel, time_limit):
+            def solve(w):
+                args = [(jfm, [preps[i] for i in c], [loss_unary[i] for i in c],
+                         [loss_const[i] for i in c], w, infer, multilabel, time_limit)
+                        for c in chunks]
+                f = _loss_augmented_chunk
+                # one chunk: no worker pool to start
+                res = parallel(delayed(f)(*a) for a in args) if len(args) > 1 \
+                    else [f(*a) for a in args]
+                return [p for r in res for p in r[0]], [v for r in res for v in r[1]]
+
+            return timed(solve)
+
         if method == "lp" and not self.multilabel:
-            # one persistent LP per scene: only the costs change between rounds
-            no_edges = np.empty((0, 2), dtype=np.intp)
-            warm = [WarmStartLP(p["edges"] if jfm.blocks else no_edges, len(Y),
-                                len(self.classes_))
-                    for p, Y in zip(preps, Ys)]
+            # one persistent LP per scene, built on its first energy: only the
+            # costs change between rounds
+            warm = [None] * len(preps)
+            threads = Parallel(n_jobs=self.n_jobs, prefer="threads")
 
-        def warm_one(i, w):
-            energy = jfm.energy(preps[i], w, unary_extra=loss_unary[i])
-            # no time limit while learning: a stopped LP is no valid cutting plane
-            res = warm[i].solve(energy)
-            return (jfm.psi(preps[i], res.Y, res.Z),
-                    loss_const[i] + float(np.sum(loss_unary[i] * res.Y)))
+            def warm_one(i, w):
+                energy = jfm.energy(preps[i], w, unary_extra=loss_unary[i])
+                if warm[i] is None:
+                    warm[i] = WarmStartLP(energy.edges, *energy.unary.shape)
+                # no time limit while learning: a stopped LP is no valid cutting plane
+                res = warm[i].solve(energy)
+                return (jfm.psi(preps[i], res.Y, res.Z),
+                        loss_const[i] + float(np.sum(loss_unary[i] * res.Y)))
 
-        threads = Parallel(n_jobs=self.n_jobs, prefer="threads")
-
-        def oracle(w):
-            t = time.perf_counter()
-            if warm is not None:
-                # HiGHS releases the GIL, so threads share the persistent models
-                out = threads(delayed(warm_one)(i, w) for i in range(len(preps)))
-                psis, losses = zip(*out)
-            elif len(chunks) == 1:
-                psis, losses = _loss_augmented_chunk(
-                    jfm, preps, loss_unary, loss_const, w, method, self.multilabel,
-                    self.time_limit)
-            else:
-                res = parallel(delayed(_loss_augmented_chunk)(
-                    jfm, [preps[i] for i in c], [loss_unary[i] for i in c],
-                    [loss_const[i] for i in c], w, method, self.multilabel,
-                    self.time_limit) for c in chunks)
-                psis = [p for r in res for p in r[0]]
-                losses = [v for r in res for v in r[1]]
-            timings.append(time.perf_counter() - t)
-            return np.asarray(psis), np.asarray(losses)
-
+            # HiGHS releases the GIL, so threads share the persistent models
+            oracle = timed(lambda w: zip(*threads(
+                delayed(warm_one)(i, w) for i in range(len(preps)))))
+        else:
+            oracle = chunked(method, self.multilabel, self.time_limit)
         oracles = [oracle]
         if method in ("lp", "mip") and not self.multilabel and jfm.blocks:
             # cheap graph-cut rounds first; the named oracle certifies the end
-            oracles.insert(0, self._fast_oracle(jfm, preps, loss_unary, loss_const, chunks,
-                                                parallel, timings))
+            oracles.insert(0, chunked(_fast_train_inference, False, None))
         t0 = time.perf_counter()
         result = one_slack_cutting_plane(
             psi_true, oracles, self.C, tol=self.tol, max_iter=self.max_iter,
@@ -397,22 +395,6 @@ class ParsimoniousMRFClassifier(ClassifierMixin, BaseEstimator):
         self.converged_ = result.converged
         self.training_history_ = result.history
         return self
-
-    def _fast_oracle(self, jfm, preps, loss_unary, loss_const, chunks, parallel, timings):
-        method = _FAST_TRAIN_INFERENCE
-
-        def oracle(w):
-            t = time.perf_counter()
-            res = parallel(delayed(_loss_augmented_chunk)(
-                jfm, [preps[i] for i in c], [loss_unary[i] for i in c],
-                [loss_const[i] for i in c], w, method, False, None) for c in chunks) \
-                if len(chunks) > 1 else [_loss_augmented_chunk(
-                    jfm, preps, loss_unary, loss_const, w, method, False, None)]
-            timings.append(time.perf_counter() - t)
-            return (np.asarray([p for r in res for p in r[0]]),
-                    np.asarray([v for r in res for v in r[1]]))
-
-        return oracle
 
     def _n_workers(self):
         from joblib import effective_n_jobs

@@ -52,7 +52,7 @@ def _dual_pg(Q, b, cap, x0, n_iter=20000, tol=1e-13):
     return x
 
 
-def solve_dual_qp(G, b, C, x0=None):
+def solve_dual_qp(G, b, C):
     """``argmax_a a.b - 1/2 a' G a`` subject to ``a >= 0`` and ``sum(a) <= C``.
 
     Solved exactly by HiGHS' active-set QP solver after rescaling: with
@@ -81,7 +81,7 @@ def solve_dual_qp(G, b, C, x0=None):
     h.run()
     u = np.maximum(np.asarray(h.getSolution().col_value, dtype=float), 0.0)
     if len(u) != m or not np.all(np.isfinite(u)):
-        u = np.zeros(m) if x0 is None else np.asarray(x0) * s
+        u = np.zeros(m)
     if h.getModelStatus() != highspy.HighsModelStatus.kOptimal:
         u = _dual_pg(Q, b, cap, u)
     return _project_capped_simplex(u, cap) / s

@@ -45,15 +45,14 @@ def _qpbo(energy, *, multilabel=False, time_limit=None):
     return solve_qpbo(energy, multilabel=multilabel)
 
 
-def _qpbo_complete(energy, *, multilabel=False, time_limit=None):
-    from .qpbo import solve_qpbo_complete
+def _qpbo_complete(energy, *, multilabel=False, time_limit=None, exact=True):
+    """With ``exact=False`` large remainders get ICM instead of the MIP (learning)."""
+    from .qpbo import solve_qpbo_complete, sum_to_one_reparametrization
 
     if multilabel:
         raise ValueError("qpbo_complete is for single-label mode; use 'qpbo' or 'mip'")
-    from .qpbo import sum_to_one_reparametrization
-
-    exact = functools.partial(_mip.solve_mip, time_limit=time_limit)
-    return solve_qpbo_complete(sum_to_one_reparametrization(energy), exact_solver=exact)
+    solver = functools.partial(_mip.solve_mip, time_limit=time_limit) if exact else None
+    return solve_qpbo_complete(sum_to_one_reparametrization(energy), exact_solver=solver)
 
 
 def _pulp(energy, *, multilabel=False, time_limit=None, solver=None):
