@@ -1,6 +1,5 @@
 """`ParsimoniousMRFClassifier`: the paper's MRF learned by a structural SVM."""
 
-import functools
 import time
 import warnings
 from numbers import Integral, Real
@@ -21,8 +20,8 @@ from .potentials import POTENTIALS, JointFeatureMap
 __all__ = ["ParsimoniousMRFClassifier"]
 
 
-# graph cut plus enumeration/ICM: a labelling in milliseconds, not always the best
-_fast_train_inference = functools.partial(_qpbo_complete, exact=False)
+# graph cut, expansion moves and ICM: a labelling in milliseconds, not always the best
+_fast_train_inference = _qpbo_complete
 
 
 def _chunks(n, n_chunks):
@@ -69,14 +68,17 @@ class ParsimoniousMRFClassifier(ClassifierMixin, BaseEstimator):
     Parameters
     ----------
     C : float, default=1.0
-        Weight of the average structured hinge loss against ``1/2 ||w||^2``.
-        It multiplies the slack of the mean over scenes of the normalised
-        per-scene loss (a share of wrong segments).  SVM-struct's n-slack
-        ``-c`` (their objective ``1/2 ||w||^2 + c/n sum_i xi_i`` with the
-        loss summed over the ``N K`` node indicators) corresponds to
-        ``C = c * 2 * N`` with ``N`` the typical number of segments per
-        scene; with binary features that have hundreds of ones, useful
-        values lie over several decades, so search it on a log grid.
+        Weight of the slack against ``1/2 ||w||^2``; the slack bounds the
+        mean over scenes of the per-scene loss, a share of wrong segments.
+        SVM-struct (used by the paper's authors, n-slack, objective
+        ``1/2 ||w||^2 + c/n sum_i xi_i``) with the loss normalised by the
+        ``N K`` node indicators (a wrong segment flips two of them, so their
+        loss is ``2/K`` times ours) has the same optimum as ours with
+        ``C = c K / 2``: their ``c = 0.001`` is ``C ~ 0.0085`` for ``K = 17``
+        at ``edge_scale=1``.  With binary features that have hundreds of
+        ones the training scenes are often separable, and then every ``C``
+        above some value gives the same model; search it on a log grid
+        over several decades, down to where it starts to matter.
     potentials : {"parsimonious", "associative", "non_associative", \
             "node_only"} or dict, default="parsimonious"
         Which class pairs every edge-feature type is used on.
@@ -94,7 +96,7 @@ class ParsimoniousMRFClassifier(ClassifierMixin, BaseEstimator):
     inference : str or callable, default="mip"
         Backend used by :meth:`predict`: ``"mip"`` (exact), ``"lp"``
         (relaxation, rounded), ``"qpbo"`` (graph cut; may leave segments
-        unlabelled), ``"qpbo_complete"`` (graph cut, then the rest exactly),
+        unlabelled), ``"qpbo_complete"`` (graph cut, then expansion moves: every segment labelled),
         ``"pulp"`` / ``"pulp:<SOLVER>"``, or a callable.
     train_inference : str or callable, default="lp"
         Backend for loss-augmented inference while learning.  Relaxations
@@ -104,6 +106,15 @@ class ParsimoniousMRFClassifier(ClassifierMixin, BaseEstimator):
         enumeration or ICM for the rest) and switch to the named backend
         once it finds no violated constraint, so that the named backend
         certifies convergence but runs far fewer times.
+    edge_scale : float or "auto", default="auto"
+        Factor on every edge feature (not on the constant that gives each
+        class pair its prior).  With one ``C`` for all weights it sets how
+        strongly the pairwise weights are regularised against the node
+        weights: their penalty is divided by ``edge_scale**2``.  ``"auto"``
+        gives the edge features, summed over the training scenes, the same
+        squared norm as the node features, so that scenes with many more
+        edges than nodes do not let the pairwise terms fit the training
+        scenes almost for free (see ``edge_scale_``).
     loss : {"micro", "macro"}, default="micro"
         Hamming loss over segments (``"micro"``) or with every segment
         weighted by the inverse frequency of its true class in the training
@@ -146,6 +157,8 @@ class ParsimoniousMRFClassifier(ClassifierMixin, BaseEstimator):
         Violation, slack, loss and seconds per round.
     n_features_in_ : int
         Number of node features.
+    edge_scale_ : float
+        The factor applied to the edge features.
 
     Examples
     --------
@@ -163,6 +176,7 @@ class ParsimoniousMRFClassifier(ClassifierMixin, BaseEstimator):
         "object_parts": [list, tuple, None],
         "inference": [StrOptions(set(INFERENCE_METHODS)), str, callable],
         "train_inference": [StrOptions(set(INFERENCE_METHODS)), str, callable],
+        "edge_scale": [Interval(Real, 0, None, closed="neither"), StrOptions({"auto"})],
         "loss": [StrOptions({"micro", "macro"})],
         "multilabel": ["boolean"],
         "tol": [Interval(Real, 0, None, closed="left")],
@@ -174,7 +188,7 @@ class ParsimoniousMRFClassifier(ClassifierMixin, BaseEstimator):
     }
 
     def __init__(self, *, C=1.0, potentials="parsimonious", object_parts=None,
-                 inference="mip", train_inference="lp", loss="micro",
+                 inference="mip", train_inference="lp", edge_scale="auto", loss="micro",
                  multilabel=False, tol=1e-3, max_iter=300, time_limit=None,
                  n_jobs=None, verbose=0, random_state=None):
         self.C = C
@@ -182,6 +196,7 @@ class ParsimoniousMRFClassifier(ClassifierMixin, BaseEstimator):
         self.object_parts = object_parts
         self.inference = inference
         self.train_inference = train_inference
+        self.edge_scale = edge_scale
         self.loss = loss
         self.multilabel = multilabel
         self.tol = tol
@@ -321,8 +336,9 @@ class ParsimoniousMRFClassifier(ClassifierMixin, BaseEstimator):
                     f"others have {sorted(types)}")
         self.n_features_in_ = graphs[0].node_features.shape[1]
         self.edge_feature_sizes_ = dict(types)
+        self.edge_scale_ = self._edge_scale(graphs)
         jfm = JointFeatureMap(len(self.classes_), self.n_features_in_, types,
-                              self.potentials, self._object_parts_idx())
+                              self.potentials, self._object_parts_idx(), self.edge_scale_)
         self.feature_map_ = jfm
         preps = [self._prepare(g) for g in graphs]
         psi_true = np.array([jfm.psi(p, Y) for p, Y in zip(preps, Ys)])
@@ -395,6 +411,13 @@ class ParsimoniousMRFClassifier(ClassifierMixin, BaseEstimator):
         self.converged_ = result.converged
         self.training_history_ = result.history
         return self
+
+    def _edge_scale(self, graphs):
+        if self.edge_scale != "auto":
+            return float(self.edge_scale)
+        node = sum(float(np.sum(g.node_features ** 2)) for g in graphs)
+        edge = sum(float(np.sum(f ** 2)) for g in graphs for f in g.edge_features.values())
+        return float(np.sqrt(node / edge)) if edge > 0 and node > 0 else 1.0
 
     def _n_workers(self):
         from joblib import effective_n_jobs

@@ -15,8 +15,9 @@ InferenceResult``.  Names:
     :func:`~sklearn_scenecrf.qpbo.sum_to_one_reparametrization`), which lets
     QPBO label far more segments than on the raw energy.
 ``"qpbo_complete"``
-    QPBO's unique labels kept, the rest solved exactly with sum-to-one, then
-    ICM: every segment labelled, at graph-cut speed.
+    QPBO's unique labels kept, small remainders enumerated exactly, then
+    alpha-expansion with QPBO moves and ICM: every segment labelled, at
+    graph-cut speed (tens of milliseconds on a home scene).
 ``"pulp"`` or ``"pulp:<SOLVER>"``
     The MIP through PuLP (CBC by default, or GLPK, Gurobi, CPLEX, ...).
 
@@ -45,8 +46,8 @@ def _qpbo(energy, *, multilabel=False, time_limit=None):
     return solve_qpbo(energy, multilabel=multilabel)
 
 
-def _qpbo_complete(energy, *, multilabel=False, time_limit=None, exact=True):
-    """With ``exact=False`` large remainders get ICM instead of the MIP (learning)."""
+def _qpbo_complete(energy, *, multilabel=False, time_limit=None, exact=False):
+    """With ``exact=True`` remainders too large to enumerate go to the MIP."""
     from .qpbo import solve_qpbo_complete, sum_to_one_reparametrization
 
     if multilabel:

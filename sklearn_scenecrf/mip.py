@@ -1,4 +1,4 @@
-"""Exact MIP inference and its LP relaxation, with HiGHS (SciPy) or PuLP.
+"""Exact MIP inference and its LP relaxation, with HiGHS or PuLP.
 
 The paper's integer program linearises ``y_i^l y_j^k`` with three
 inequalities per pair.  We use the local-polytope (marginalisation)
@@ -127,6 +127,64 @@ def _round(Y, multilabel):
     return labels, R
 
 
+def _highs_model(c, A, lo, hi, integrality=None):
+    A = sp.csc_matrix(A)
+    lp = highspy.HighsLp()
+    lp.num_col_ = len(c)
+    lp.num_row_ = A.shape[0]
+    lp.col_cost_ = c
+    lp.col_lower_ = np.zeros(len(c))
+    lp.col_upper_ = np.ones(len(c))
+    lp.row_lower_ = lo
+    lp.row_upper_ = hi
+    lp.a_matrix_.format_ = highspy.MatrixFormat.kColwise
+    lp.a_matrix_.start_ = A.indptr
+    lp.a_matrix_.index_ = A.indices
+    lp.a_matrix_.value_ = A.data
+    if integrality is not None:
+        lp.integrality_ = [highspy.HighsVarType.kInteger if v else
+                           highspy.HighsVarType.kContinuous for v in integrality]
+    h = new_highs()
+    h.passModel(lp)
+    return h
+
+
+def _seeded_mip(energy, c, A, lo, hi, ny, time_limit, mip_rel_gap):
+    """Single-label MIP in HiGHS, started from the graph-cut labelling.
+
+    The incumbent prunes the search from the start, and a search stopped by
+    the time limit can only return something at least as good.
+    """
+    from .qpbo import solve_qpbo_complete, sum_to_one_reparametrization
+
+    seed = solve_qpbo_complete(sum_to_one_reparametrization(energy)).labels
+    n, K = energy.unary.shape
+    Y0 = np.zeros((n, K))
+    Y0[np.arange(n), seed] = 1.0
+    Z0 = Y0[energy.edges[:, 0], :, None] * Y0[energy.edges[:, 1], None, :]
+    integrality = np.zeros(len(c), dtype=bool)
+    integrality[:ny] = True
+    h = _highs_model(c, A, lo, hi, integrality)
+    h.setOptionValue("mip_rel_gap", float(mip_rel_gap))
+    if time_limit is not None:
+        h.setOptionValue("time_limit", float(time_limit))
+    sol = highspy.HighsSolution()
+    sol.col_value = np.concatenate([Y0.ravel(), Z0.ravel()]).tolist()
+    h.setSolution(sol)
+    h.run()
+    status = h.getModelStatus()
+    x = np.asarray(h.getSolution().col_value, dtype=float)
+    if status == highspy.HighsModelStatus.kOptimal:
+        return x, 0, "optimal", 0.0
+    gap = float(h.getInfo().mip_gap)
+    if status == highspy.HighsModelStatus.kTimeLimit:
+        if len(x) != len(c) or not np.all(np.isfinite(x)) or c @ x > c @ np.concatenate(
+                [Y0.ravel(), Z0.ravel()]):
+            x = np.concatenate([Y0.ravel(), Z0.ravel()])
+        return x, 1, "time limit reached", gap
+    raise RuntimeError(f"HiGHS failed on the labelling program: {status}")
+
+
 def solve_mip(energy, *, multilabel=False, time_limit=None, relax=False,
               mip_rel_gap=1e-6):
     """Exact MAP labelling by mixed-integer programming (HiGHS via SciPy).
@@ -146,10 +204,31 @@ def solve_mip(energy, *, multilabel=False, time_limit=None, relax=False,
     Returns
     -------
     InferenceResult
+
+    Notes
+    -----
+    In single-label mode HiGHS starts from the labelling of
+    ``"qpbo_complete"`` (graph cut, expansion moves), so the search prunes
+    from its first node and a search stopped by the time limit returns a
+    labelling at least as good as that one.
     """
     t0 = time.perf_counter()
     energy = energy.canonical()
     c, A, lo, hi, ny, z_index = build_program(energy, multilabel)
+    if not multilabel and not relax and energy.n_classes:
+        x, status, message, gap = _seeded_mip(energy, c, A, lo, hi, ny, time_limit,
+                                               mip_rel_gap)
+        info = {"status": status, "message": message, "edges": energy.edges,
+                "mip_gap": gap}
+        if status == 1:
+            warnings.warn(
+                f"MIP inference hit its time limit of {time_limit} s; returning the "
+                f"best solution found (gap {gap:.3g})",
+                InferenceTimeLimitWarning, stacklevel=2)
+        Y, _ = _unpack(energy, x, ny, z_index, False)
+        labels, R = _round(Y, False)
+        info["seconds"] = time.perf_counter() - t0
+        return InferenceResult(R, labels, energy.score(R), optimal=status == 0, info=info)
     integrality = np.zeros(len(c), dtype=np.uint8)
     if not relax:
         integrality[:ny] = 1
@@ -289,21 +368,7 @@ class WarmStartLP:
         K = n_classes
         template = Energy(np.zeros((n_nodes, K)), uniq, np.zeros((len(uniq), K, K)))
         c, A, lo, hi, ny, _ = build_program(template)
-        A = sp.csc_matrix(A)
-        lp = highspy.HighsLp()
-        lp.num_col_ = len(c)
-        lp.num_row_ = A.shape[0]
-        lp.col_cost_ = c
-        lp.col_lower_ = np.zeros(len(c))
-        lp.col_upper_ = np.ones(len(c))
-        lp.row_lower_ = lo
-        lp.row_upper_ = hi
-        lp.a_matrix_.format_ = highspy.MatrixFormat.kColwise
-        lp.a_matrix_.start_ = A.indptr
-        lp.a_matrix_.index_ = A.indices
-        lp.a_matrix_.value_ = A.data
-        self._h = new_highs()
-        self._h.passModel(lp)
+        self._h = _highs_model(c, A, lo, hi)
         self._n = len(c)
         self._idx = np.arange(self._n, dtype=np.int32)
         self._ny = ny

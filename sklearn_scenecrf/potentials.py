@@ -62,8 +62,9 @@ class PotentialBlock:
         return self.n_pairs * self.n_features
 
 
-def _edge_block(graph, types):
-    feats = [graph.edge_features[t] for t in types]
+def _edge_block(graph, types, scale=1.0):
+    # the constant (a class-pair co-occurrence prior) is left unscaled
+    feats = [scale * graph.edge_features[t] for t in types]
     feats.append(np.ones((graph.n_edges, 1)))
     return np.hstack(feats)
 
@@ -85,11 +86,16 @@ class JointFeatureMap:
         ``"associative"``, ``"non_associative"``, ``"object_associative"``.
     object_parts : list of list of int, default=None
         Class indices of the parts of every object.
+    edge_scale : float, default=1.0
+        Factor on every edge feature (not on the appended constant).  Under one
+        ``1/2 ||w||^2`` it divides the penalty on the pairwise weights by
+        ``edge_scale**2`` relative to the node weights.
     """
 
     def __init__(self, n_classes, n_node_features, edge_feature_sizes,
-                 potentials="parsimonious", object_parts=None):
+                 potentials="parsimonious", object_parts=None, edge_scale=1.0):
         self.n_classes = int(n_classes)
+        self.edge_scale = float(edge_scale)
         self.n_node_features = int(n_node_features) + 1
         K = self.n_classes
         types = sorted(edge_feature_sizes)
@@ -130,7 +136,7 @@ class JointFeatureMap:
     def prepare(self, graph):
         """Arrays of one graph that every call below reuses."""
         X = np.hstack([graph.node_features, np.ones((graph.n_nodes, 1))])
-        blocks = [_edge_block(graph, b.feature_types) for b in self.blocks]
+        blocks = [_edge_block(graph, b.feature_types, self.edge_scale) for b in self.blocks]
         uniq, inv, swap, keep = canonical_edges(graph.edges)
         return {
             "X": X, "F": blocks, "edges": graph.edges, "canon": uniq,

@@ -52,7 +52,7 @@ from scipy.sparse.csgraph import (
 
 from .energy import Energy, InferenceResult
 
-__all__ = ["solve_qpbo", "solve_qpbo_complete", "condition", "icm",
+__all__ = ["solve_qpbo", "solve_qpbo_complete", "condition", "icm", "expansion",
            "sum_to_one_reparametrization"]
 
 #: Largest capacity :func:`scipy.sparse.csgraph.maximum_flow` can hold (int32).
@@ -566,6 +566,70 @@ def icm(energy, labels, max_sweeps=20):
     return lab
 
 
+def _labelling_score(U, e, P, lab):
+    s = U[np.arange(len(lab)), lab].sum()
+    return s + P[np.arange(len(e)), lab[e[:, 0]], lab[e[:, 1]]].sum() if len(e) else s
+
+
+def expansion(energy, labels, max_sweeps=5):
+    """Alpha-expansion with QPBO moves (fusion moves) on the single-label problem.
+
+    For every class ``a`` in turn, every node may switch from its current
+    class to ``a``: a binary problem over the nodes, solved by roof duality
+    (:func:`solve_qpbo`).  Its persistent switches are applied and the
+    others left (Kolmogorov & Rother 2007's fusion move), and a move is kept
+    only if it raises the score, so the score never decreases.  Unlike ICM,
+    a move changes many nodes at once, which lets labels of an object
+    change together.
+
+    Parameters
+    ----------
+    energy : Energy
+        Problem to maximise (made canonical internally).
+    labels : array-like of shape (n_nodes,)
+        Starting classes (all in ``0..K-1``).
+    max_sweeps : int, default 5
+        Passes over all classes; stops after a pass without improvement.
+
+    Returns
+    -------
+    ndarray of shape (n_nodes,)
+    """
+    canon = _canonical(energy)
+    U, e, P = canon.unary, canon.edges, canon.pairwise
+    n, K = U.shape
+    lab = np.array(labels, dtype=np.intp).ravel()
+    if lab.shape != (n,) or np.any(lab < 0) or np.any(lab >= K):
+        raise ValueError(f"labels must be {n} classes in 0..{K - 1}")
+    if n == 0 or len(e) == 0:
+        return np.argmax(U, axis=1) if n else lab
+    i, j = e[:, 0], e[:, 1]
+    ar = np.arange(len(e))
+    best = _labelling_score(U, e, P, lab)
+    for _ in range(int(max_sweeps)):
+        improved = False
+        for a in range(K):
+            # x_i = 1: node i switches to a.  Pairwise score as a function of
+            # (x_i, x_j): A + (C - A) x_i + (B - A) x_j + (A - B - C + D) x_i x_j
+            A = P[ar, lab[i], lab[j]]
+            B = P[ar, lab[i], a]
+            C = P[ar, a, lab[j]]
+            D = P[ar, a, a]
+            u = U[:, a] - U[np.arange(n), lab]
+            u = u + np.bincount(i, C - A, minlength=n) + np.bincount(j, B - A, minlength=n)
+            move = Energy(u[:, None], e, (A - B - C + D)[:, None, None])
+            x = solve_qpbo(move, multilabel=True).Y[:, 0] == 1.0
+            if not x.any():
+                continue
+            new = np.where(x, a, lab)
+            val = _labelling_score(U, e, P, new)
+            if val > best + 1e-12 * max(1.0, abs(best)):
+                lab, best, improved = new, val, True
+        if not improved:
+            break
+    return lab
+
+
 def _enumerate(energy):
     """Exact single-label optimum of a small energy by vectorised enumeration."""
     n, K = energy.unary.shape
@@ -596,7 +660,8 @@ def solve_qpbo_complete(energy, *, exact_solver=None, max_enumeration=100000):
     the kept ones (:func:`condition`), per connected component of the
     reduced problem: by exhaustive enumeration when ``K**size <=
     max_enumeration``, else by ``exact_solver`` if given, else by ICM from
-    the unary argmax.  Finally ICM over all nodes polishes the result (strict
+    the unary argmax and then :func:`expansion`.  Without an exact solver,
+    expansion moves over all nodes follow; ICM polishes the result (strict
     improvements only).
 
     Parameters
@@ -673,12 +738,15 @@ def solve_qpbo_complete(energy, *, exact_solver=None, max_enumeration=100000):
                 info["n_exact_solver"] += size
                 all_exact &= bool(getattr(out, "optimal", False))
             else:
-                sub_labels[nodes] = icm(sub, np.argmax(sub.unary, axis=1))
+                start = icm(sub, np.argmax(sub.unary, axis=1))
+                sub_labels[nodes] = expansion(sub, start)
                 info["n_icm"] += size
                 all_exact = False
         labels[free] = sub_labels
     before = labels.copy()
     if K:
+        if not all_exact:
+            labels = expansion(canon, labels)
         labels = icm(canon, labels, max_sweeps=_ICM_POLISH_SWEEPS)
     info["n_changed_by_polish"] = int(np.count_nonzero(labels != before))
     Y = canon.as_indicator(labels)

@@ -138,6 +138,28 @@ def test_graphs_without_edges_work_like_node_only(context_graphs):
         np.testing.assert_array_equal(p, q)
 
 
+def test_edge_scale_balances_the_blocks_and_scales_the_pairwise_terms(context_graphs):
+    graphs, parts = context_graphs
+    train = graphs[:8]
+    auto = ParsimoniousMRFClassifier(C=10.0, object_parts=parts, max_iter=5, tol=1.0).fit(train)
+    node = sum(np.sum(g.node_features ** 2) for g in train)
+    edge = sum(np.sum(f ** 2) for g in train for f in g.edge_features.values())
+    assert auto.edge_scale_ == pytest.approx(np.sqrt(node / edge))
+    # the same weights under another scale: unary scores stay, pairwise ones
+    # scale except for the class-pair priors (the constant feature)
+    other = clone(auto).set_params(edge_scale=2 * auto.edge_scale_).fit(train)
+    w = auto.coef_.copy()
+    auto.coef_ = other.coef_ = w
+    e1, e2 = auto.energies(graphs[8:9])[0], other.energies(graphs[8:9])[0]
+    np.testing.assert_allclose(e2.unary, e1.unary)
+    for part in auto.feature_map_.split(w)[1:]:
+        part[:, -1] = 0.0  # no priors: the pairwise scores then double
+    e1, e2 = auto.energies(graphs[8:9])[0], other.energies(graphs[8:9])[0]
+    np.testing.assert_allclose(e2.pairwise, 2 * e1.pairwise)
+    with pytest.raises(ValueError, match="edge_scale"):
+        ParsimoniousMRFClassifier(edge_scale=0.0).fit(train)
+
+
 def test_error_cases(context_graphs):
     graphs, parts = context_graphs
     clf = ParsimoniousMRFClassifier(C=1.0)

@@ -635,3 +635,24 @@ def test_cross_check_with_thinqpbo():
         assert np.all(ref_strong[mine] == strong[mine])
         n_partial += bool(np.any(weak == 0.5))
     assert n_partial >= 3  # the comparison covered unlabelled variables
+
+
+@pytest.mark.parametrize("kind", ["mixed", "submodular", "nonsubmodular"])
+def test_expansion_never_lowers_the_score_and_escapes_icm(kind):
+    rng = np.random.default_rng(11)
+    n_better = 0
+    for _ in range(30):
+        energy = random_energy(rng, 6, 3, kind)
+        start = rng.integers(0, 3, size=6)
+        local = icm(energy, start)
+        out = qpbo.expansion(energy, local)
+        assert out.shape == (6,) and out.min() >= 0 and out.max() < 3
+        assert energy.score(out) >= energy.score(local) - 1e-9
+        L, v = brute_single_label(energy)
+        assert energy.score(out) <= v.max() + 1e-9
+        n_better += energy.score(out) > energy.score(local) + 1e-9
+    if kind == "submodular":
+        # attractive terms: joint moves find what single-node moves cannot
+        assert n_better > 0
+    with pytest.raises(ValueError, match="labels"):
+        qpbo.expansion(energy, np.full(6, 3))
