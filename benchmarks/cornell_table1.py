@@ -2,7 +2,8 @@
 
     python benchmarks/cornell_table1.py --data ../shared/data/cornell [--json out.json]
         [--kind home|office] [--rows chance,svm_node_only_image,...] [--C 100]
-        [--C-grid 1,10,100,1000] [--train-inference lp] [--max-iter 300] [--n-jobs 2]
+        [--C-grid 0.01,1,100] [--edge-scale auto] [--train-inference lp] [--max-iter 300]
+        [--n-jobs 2]
 
 4-fold cross-validation on the authors' split, figures averaged over folds as
 in the paper.  C is chosen per outer fold by an inner 3-fold GroupKFold on the
@@ -132,7 +133,9 @@ def main(argv=None):
     p.add_argument("--kind", default="home", choices=["home", "office"])
     p.add_argument("--rows", default=",".join(ALL_ROWS))
     p.add_argument("--C", type=float, default=None, help="skip the inner search")
-    p.add_argument("--C-grid", default="10,100,1000")
+    p.add_argument("--C-grid", default="0.01,1,100")
+    p.add_argument("--edge-scale", default="auto",
+                   help="edge-feature scale of the MRF rows: a number or 'auto'")
     p.add_argument("--train-inference", default="lp")
     p.add_argument("--max-iter", type=int, default=300)
     p.add_argument("--n-jobs", type=int, default=None)
@@ -143,6 +146,7 @@ def main(argv=None):
     if unknown:
         p.error(f"unknown rows {sorted(unknown)}; choose from {ALL_ROWS}")
     grid = [args.C] if args.C is not None else [float(c) for c in args.C_grid.split(",")]
+    edge_scale = args.edge_scale if args.edge_scale == "auto" else float(args.edge_scale)
 
     def log(msg):
         print(msg, file=sys.stderr, flush=True)
@@ -214,7 +218,7 @@ def main(argv=None):
             if row not in rows and not want_inf:
                 continue
             make = lambda C, pot=pot: ParsimoniousMRFClassifier(  # noqa: E731
-                C=C, potentials=pot, object_parts=object_parts,
+                C=C, potentials=pot, object_parts=object_parts, edge_scale=edge_scale,
                 train_inference=args.train_inference, max_iter=args.max_iter,
                 time_limit=30.0, n_jobs=args.n_jobs)
             infs = ["mip", "lp", "qpbo", "qpbo_complete"] if want_inf else ["mip"]
