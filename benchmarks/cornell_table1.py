@@ -3,7 +3,7 @@
     python benchmarks/cornell_table1.py --data ../shared/data/cornell [--json out.json]
         [--kind home|office] [--rows chance,svm_node_only_image,...] [--C 100]
         [--C-grid 0.01,1,100] [--edge-scale auto] [--train-inference lp] [--max-iter 300]
-        [--n-jobs 2]
+        [--tol 0.001] [--time-limit 10] [--n-jobs 2]
 
 4-fold cross-validation on the authors' split, figures averaged over folds as
 in the paper.  C is chosen per outer fold by an inner 3-fold GroupKFold on the
@@ -138,6 +138,10 @@ def main(argv=None):
                    help="edge-feature scale of the MRF rows: a number or 'auto'")
     p.add_argument("--train-inference", default="lp")
     p.add_argument("--max-iter", type=int, default=300)
+    p.add_argument("--tol", type=float, default=1e-3,
+                   help="cutting-plane tolerance of the MRF rows (a share of segments)")
+    p.add_argument("--time-limit", type=float, default=10.0,
+                   help="seconds per scene for inference in prediction")
     p.add_argument("--n-jobs", type=int, default=None)
     p.add_argument("--json", default=None)
     args = p.parse_args(argv)
@@ -220,7 +224,7 @@ def main(argv=None):
             make = lambda C, pot=pot: ParsimoniousMRFClassifier(  # noqa: E731
                 C=C, potentials=pot, object_parts=object_parts, edge_scale=edge_scale,
                 train_inference=args.train_inference, max_iter=args.max_iter,
-                time_limit=30.0, n_jobs=args.n_jobs)
+                tol=args.tol, time_limit=args.time_limit, n_jobs=args.n_jobs)
             infs = ["mip", "lp", "qpbo", "qpbo_complete"] if want_inf else ["mip"]
             for inf, avg, sec, chosen in run_row(row, make, bunch.graphs, folds, grid, log, infs):
                 if inf == "mip" and row in rows:

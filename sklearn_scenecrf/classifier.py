@@ -20,10 +20,6 @@ from .potentials import POTENTIALS, JointFeatureMap
 __all__ = ["ParsimoniousMRFClassifier"]
 
 
-# graph cut, expansion moves and ICM: a labelling in milliseconds, not always the best
-_fast_train_inference = _qpbo_complete
-
-
 def _chunks(n, n_chunks):
     return [c for c in np.array_split(np.arange(n), max(1, min(n, n_chunks))) if len(c)]
 
@@ -96,14 +92,15 @@ class ParsimoniousMRFClassifier(ClassifierMixin, BaseEstimator):
     inference : str or callable, default="mip"
         Backend used by :meth:`predict`: ``"mip"`` (exact), ``"lp"``
         (relaxation, rounded), ``"qpbo"`` (graph cut; may leave segments
-        unlabelled), ``"qpbo_complete"`` (graph cut, then expansion moves: every segment labelled),
+        unlabelled), ``"qpbo_complete"`` (graph cut, then expansion moves:
+        every segment labelled),
         ``"pulp"`` / ``"pulp:<SOLVER>"``, or a callable.
     train_inference : str or callable, default="lp"
         Backend for loss-augmented inference while learning.  Relaxations
         (``"lp"``, ``"qpbo"``) return fractional labellings, which the
         learner uses as they are (Finley & Joachims 2008).  With ``"lp"`` or
-        ``"mip"`` the rounds start with a fast graph-cut oracle (QPBO, then
-        enumeration or ICM for the rest) and switch to the named backend
+        ``"mip"`` the rounds start with the fast ``"qpbo_complete"`` oracle (QPBO,
+        then expansion moves) and switch to the named backend
         once it finds no violated constraint, so that the named backend
         certifies convergence but runs far fewer times.
     edge_scale : float or "auto", default="auto"
@@ -394,7 +391,8 @@ class ParsimoniousMRFClassifier(ClassifierMixin, BaseEstimator):
         oracles = [oracle]
         if method in ("lp", "mip") and not self.multilabel and jfm.blocks:
             # cheap graph-cut rounds first; the named oracle certifies the end
-            oracles.insert(0, chunked(_fast_train_inference, False, None))
+            # (graph cut and expansion moves: milliseconds, not always the best)
+            oracles.insert(0, chunked(_qpbo_complete, False, None))
         t0 = time.perf_counter()
         result = one_slack_cutting_plane(
             psi_true, oracles, self.C, tol=self.tol, max_iter=self.max_iter,

@@ -5,7 +5,7 @@ inequalities per pair.  We use the local-polytope (marginalisation)
 formulation instead: for every edge ``sum_k z_ij^lk = y_i^l`` and
 ``sum_l z_ij^lk = y_j^k``.  With integral ``y`` and sum-to-one it has the same
 integer solutions, but its LP relaxation is far tighter, so branch and bound
-has little to do (on home scenes the LP is usually integral already).
+has far less to do.
 
 Multi-label mode has no sum-to-one; each product of two binaries is then
 linearised by the inequalities it actually needs: ``z <= y_i, z <= y_j`` for a
@@ -187,7 +187,7 @@ def _seeded_mip(energy, c, A, lo, hi, ny, time_limit, mip_rel_gap):
 
 def solve_mip(energy, *, multilabel=False, time_limit=None, relax=False,
               mip_rel_gap=1e-6):
-    """Exact MAP labelling by mixed-integer programming (HiGHS via SciPy).
+    """Exact MAP labelling by mixed-integer programming (HiGHS).
 
     Parameters
     ----------
@@ -207,6 +207,8 @@ def solve_mip(energy, *, multilabel=False, time_limit=None, relax=False,
 
     Notes
     -----
+    Single-label problems go to HiGHS through highspy, which accepts a
+    starting solution; multi-label ones through :func:`scipy.optimize.milp`.
     In single-label mode HiGHS starts from the labelling of
     ``"qpbo_complete"`` (graph cut, expansion moves), so the search prunes
     from its first node and a search stopped by the time limit returns a
