@@ -119,6 +119,7 @@ def run_row(name, make, graphs, folds, grid, log, inference=None):
             log(f"  {name} fold {f + 1} C={C:g} inference={inf or clf.inference}: "
                 f"micro P {100 * s['micro_precision']:.2f} R {100 * s['micro_recall']:.2f} "
                 f"macro P {100 * s['macro_precision']:.2f} R {100 * s['macro_recall']:.2f} "
+                f"median {secs[-1][1]:.3f} s/scene "
                 f"(fit {fit_s:.1f}s, {clf.n_iter_} rounds{', inner ' + str(inner) if inner else ''})")
     out = []
     for inf in inference or [None]:
