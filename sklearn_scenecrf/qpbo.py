@@ -577,7 +577,7 @@ def expansion(energy, labels, max_sweeps=5):
     For every class ``a`` in turn, every node may switch from its current
     class to ``a``: a binary problem over the nodes, solved by roof duality
     (:func:`solve_qpbo`).  Its persistent switches are applied and the
-    others left (Kolmogorov & Rother 2007's fusion move), and a move is kept
+    others left (a fusion move, Lempitsky et al. 2010), and a move is kept
     only if it raises the score, so the score never decreases.  Unlike ICM,
     a move changes many nodes at once, which lets labels of an object
     change together.
