@@ -90,10 +90,9 @@ def solve_dual_qp(G, b, C):
 class OneSlackResult:
     """Weights and training trace of :func:`one_slack_cutting_plane`."""
 
-    def __init__(self, w, n_iter, n_inference, converged, history, n_constraints):
+    def __init__(self, w, n_iter, converged, history, n_constraints):
         self.w = w
         self.n_iter = n_iter
-        self.n_inference = n_inference
         self.converged = converged
         self.history = history
         self.n_constraints = n_constraints
@@ -232,4 +231,4 @@ def one_slack_cutting_plane(psi_true, oracle, C, *, tol=1e-3, max_iter=500,
             gs = gbuf[:len(kept)]
             bs, idle = bs[keep], idle[keep]
             G = G[np.ix_(keep, keep)]
-    return OneSlackResult(w, n_iter, n_iter, converged, history, len(bs))
+    return OneSlackResult(w, n_iter, converged, history, len(bs))

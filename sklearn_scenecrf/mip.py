@@ -162,6 +162,7 @@ def _seeded_mip(energy, c, A, lo, hi, ny, time_limit, mip_rel_gap):
     Y0 = np.zeros((n, K))
     Y0[np.arange(n), seed] = 1.0
     Z0 = Y0[energy.edges[:, 0], :, None] * Y0[energy.edges[:, 1], None, :]
+    x0 = np.concatenate([Y0.ravel(), Z0.ravel()])
     integrality = np.zeros(len(c), dtype=bool)
     integrality[:ny] = True
     h = _highs_model(c, A, lo, hi, integrality)
@@ -169,7 +170,7 @@ def _seeded_mip(energy, c, A, lo, hi, ny, time_limit, mip_rel_gap):
     if time_limit is not None:
         h.setOptionValue("time_limit", float(time_limit))
     sol = highspy.HighsSolution()
-    sol.col_value = np.concatenate([Y0.ravel(), Z0.ravel()]).tolist()
+    sol.col_value = x0.tolist()
     h.setSolution(sol)
     h.run()
     status = h.getModelStatus()
@@ -178,9 +179,8 @@ def _seeded_mip(energy, c, A, lo, hi, ny, time_limit, mip_rel_gap):
         return x, 0, "optimal", 0.0
     gap = float(h.getInfo().mip_gap)
     if status == highspy.HighsModelStatus.kTimeLimit:
-        if len(x) != len(c) or not np.all(np.isfinite(x)) or c @ x > c @ np.concatenate(
-                [Y0.ravel(), Z0.ravel()]):
-            x = np.concatenate([Y0.ravel(), Z0.ravel()])
+        if len(x) != len(c) or not np.all(np.isfinite(x)) or c @ x > c @ x0:
+            x = x0
         return x, 1, "time limit reached", gap
     raise RuntimeError(f"HiGHS failed on the labelling program: {status}")
 

@@ -287,8 +287,6 @@ def sum_to_one_reparametrization(energy):
     positive.  QPBO then rarely switches on several classes of one node, and
     labels many more segments than on the raw energy.
     """
-    from .energy import Energy
-
     e = energy.canonical()
     U = e.unary.copy()
     P = e.pairwise
@@ -566,11 +564,6 @@ def icm(energy, labels, max_sweeps=20):
     return lab
 
 
-def _labelling_score(U, e, P, lab):
-    s = U[np.arange(len(lab)), lab].sum()
-    return s + P[np.arange(len(e)), lab[e[:, 0]], lab[e[:, 1]]].sum() if len(e) else s
-
-
 def expansion(energy, labels, max_sweeps=5):
     """Alpha-expansion with QPBO moves (fusion moves) on the single-label problem.
 
@@ -605,7 +598,7 @@ def expansion(energy, labels, max_sweeps=5):
         return np.argmax(U, axis=1) if n else lab
     i, j = e[:, 0], e[:, 1]
     ar = np.arange(len(e))
-    best = _labelling_score(U, e, P, lab)
+    best = canon.score(lab)
     for _ in range(int(max_sweeps)):
         improved = False
         for a in range(K):
@@ -622,7 +615,7 @@ def expansion(energy, labels, max_sweeps=5):
             if not x.any():
                 continue
             new = np.where(x, a, lab)
-            val = _labelling_score(U, e, P, new)
+            val = canon.score(new)
             if val > best + 1e-12 * max(1.0, abs(best)):
                 lab, best, improved = new, val, True
         if not improved:
