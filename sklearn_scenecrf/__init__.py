@@ -8,14 +8,19 @@ from ._version import __version__
 from .classifier import ParsimoniousMRFClassifier
 from .datasets import load_cornell, make_scene_graphs
 from .energy import Energy, InferenceResult
+from .features import EdgeGraphBuilder, NodeFeaturizer
 from .graph import SceneGraph
 from .inference import INFERENCE_METHODS, get_inference
 from .metrics import SCORERS, attribute_scores, fold_average, labelling_scores
 from .mip import InferenceTimeLimitWarning
+from .scene import Scene
 
 __all__ = [
     "__version__",
+    "Scene",
     "SceneGraph",
+    "NodeFeaturizer",
+    "EdgeGraphBuilder",
     "ParsimoniousMRFClassifier",
     "Energy",
     "InferenceResult",

@@ -4,7 +4,7 @@ import numpy as np
 from sklearn.base import BaseEstimator, TransformerMixin
 from sklearn.utils.validation import check_array, check_is_fitted
 
-__all__ = ["QuantileStumpBinner"]
+__all__ = ["QuantileStumpBinner", "SceneGraphBinner"]
 
 
 class QuantileStumpBinner(TransformerMixin, BaseEstimator):
@@ -28,7 +28,7 @@ class QuantileStumpBinner(TransformerMixin, BaseEstimator):
     >>> import numpy as np
     >>> from sklearn_scenecrf.binning import QuantileStumpBinner
     >>> QuantileStumpBinner(n_bins=2).fit_transform(np.arange(6.0)[:, None]).sum(axis=0)
-    array([2, 4], dtype=int8)
+    array([2, 4])
     """
 
     def __init__(self, n_bins=10):
@@ -50,3 +50,68 @@ class QuantileStumpBinner(TransformerMixin, BaseEstimator):
             raise ValueError(f"X has {X.shape[1]} features, the binner was fitted with "
                              f"{self.n_features_in_}")
         return (X[:, :, None] <= self.stumps_[None]).reshape(len(X), -1).astype(np.int8)
+
+
+class SceneGraphBinner(TransformerMixin, BaseEstimator):
+    """The authors' binning applied to scene graphs: node and edge features.
+
+    One :class:`QuantileStumpBinner` for the node features and one per
+    edge-feature type, fitted on the training graphs only (so that inside a
+    pipeline the stumps never see a test fold).  Graphs keep their edges,
+    labels and metadata.
+
+    Parameters
+    ----------
+    n_bins : int, default=10
+        Stumps per raw feature.
+
+    Attributes
+    ----------
+    node_binner_ : QuantileStumpBinner
+    edge_binners_ : dict of str to QuantileStumpBinner
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from sklearn_scenecrf import SceneGraph
+    >>> from sklearn_scenecrf.binning import SceneGraphBinner
+    >>> g = SceneGraph(np.arange(8.0)[:, None], edges=[[0, 1]],
+    ...                edge_features={"associative": [[0.5]]})
+    >>> SceneGraphBinner(n_bins=3).fit_transform([g])[0].node_features.shape
+    (8, 3)
+    """
+
+    def __init__(self, n_bins=10):
+        self.n_bins = n_bins
+
+    def fit(self, X, y=None):
+        from .graph import check_graphs
+
+        graphs = check_graphs(X)
+        self.node_binner_ = QuantileStumpBinner(self.n_bins).fit(
+            np.vstack([g.node_features for g in graphs]))
+        types = sorted({t for g in graphs for t in g.edge_features})
+        self.edge_binners_ = {}
+        for t in types:
+            rows = [g.edge_features[t] for g in graphs if t in g.edge_features and g.n_edges]
+            if rows:
+                self.edge_binners_[t] = QuantileStumpBinner(self.n_bins).fit(np.vstack(rows))
+        return self
+
+    def transform(self, X):
+        from .graph import SceneGraph, check_graphs
+
+        check_is_fitted(self, "node_binner_")
+        out = []
+        for g in check_graphs(X):
+            ef = {}
+            for t, F in g.edge_features.items():
+                if t not in self.edge_binners_:
+                    raise ValueError(f"edge-feature type {t!r} was not seen in fit")
+                ef[t] = (self.edge_binners_[t].transform(F) if len(F) else
+                         np.zeros((0, self.edge_binners_[t].n_features_in_ * self.n_bins)))
+            out.append(SceneGraph(self.node_binner_.transform(g.node_features), edges=g.edges,
+                                  edge_features=ef, labels=g.labels, attributes=g.attributes,
+                                  scene_id=g.scene_id, segment_ids=g.segment_ids,
+                                  metadata=g.metadata))
+        return out
