@@ -12,6 +12,7 @@ from .features import EdgeGraphBuilder, NodeFeaturizer
 from .graph import SceneGraph
 from .inference import INFERENCE_METHODS, get_inference
 from .metrics import SCORERS, attribute_scores, fold_average, labelling_scores
+from .io import read_scene, write_labelled_scene, write_scene
 from .mip import InferenceTimeLimitWarning
 from .scene import Scene
 
@@ -31,6 +32,9 @@ __all__ = [
     "attribute_scores",
     "fold_average",
     "SCORERS",
+    "read_scene",
+    "write_scene",
+    "write_labelled_scene",
     "make_scene_graphs",
     "load_cornell",
 ]
