@@ -15,6 +15,7 @@ from .metrics import SCORERS, attribute_scores, fold_average, labelling_scores
 from .io import read_scene, write_labelled_scene, write_scene
 from .mip import InferenceTimeLimitWarning
 from .scene import Scene
+from .simulate import make_indoor_scenes
 
 __all__ = [
     "__version__",
@@ -35,6 +36,7 @@ __all__ = [
     "read_scene",
     "write_scene",
     "write_labelled_scene",
+    "make_indoor_scenes",
     "make_scene_graphs",
     "load_cornell",
 ]
