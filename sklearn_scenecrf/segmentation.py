@@ -1,0 +1,602 @@
+"""Over-segmentation of point-cloud scenes into smooth, continuous surfaces.
+
+The paper (Koppula et al. 2011, Sec. III) over-segments each stitched point
+cloud "based on smoothness (i.e., difference in the local surface normals)
+and continuity of surfaces (i.e., distance between the points)"; the
+segments are the atomic units that the MRF labels.  :class:`SceneSegmenter`
+implements that criterion as connected components of a radius graph whose
+edges join points with similar normals that lie near each other's tangent
+plane.  :func:`segment_labels` and :func:`segment_purity` measure how well
+segments agree with ground-truth point labels.
+"""
+
+from numbers import Integral, Real
+
+import numpy as np
+from joblib import effective_n_jobs
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components, dijkstra
+from scipy.spatial import cKDTree
+from sklearn.base import BaseEstimator, TransformerMixin
+from sklearn.utils._param_validation import Interval
+
+from .scene import Scene
+
+__all__ = ["SceneSegmenter", "segment_labels", "segment_purity"]
+
+#: A point is a *core* point of a surface when at least this share of the
+#: pairs it forms within ``radius`` pass the smoothness and continuity tests.
+#: Only links between core points merge segments; the other points (creases,
+#: corners, clutter, whose PCA normals are blurred) are attached to a core
+#: segment afterwards, so a chain of slowly turning normals across a blurred
+#: corner cannot join two faces.  0.8 keeps 5 mm-noise planes whole and
+#: still cuts the creases where the normal turns by 45 degrees or more.
+CORE_FRACTION = 0.8
+
+#: Fewest points a scene must have (a plane needs three).
+MIN_POINTS = 3
+
+_CHUNK = 50_000  # points per normal-estimation chunk (bounds memory)
+_PAIR_CHUNK = 250_000  # pairs per test chunk
+
+
+# ----------------------------------------------------------------------------
+# geometry helpers
+# ----------------------------------------------------------------------------
+def _smallest_eigenvector(a00, a01, a02, a11, a12, a22):
+    """Unit eigenvector of the smallest eigenvalue of symmetric 3x3 matrices.
+
+    Closed form (trigonometric eigenvalues, then the largest cross product
+    of two rows of ``A - lambda I``), about twice as fast as batched
+    :func:`numpy.linalg.eigh`.  Arguments are the six distinct entries, each
+    of shape ``(n,)``; a matrix without a unique smallest direction gets
+    some unit vector orthogonal to its larger eigenvectors (or ``+z``).
+    """
+    q = (a00 + a11 + a22) / 3
+    b00, b11, b22 = a00 - q, a11 - q, a22 - q
+    p2 = (b00 * b00 + b11 * b11 + b22 * b22 + 2 * (a01 * a01 + a02 * a02 + a12 * a12)) / 6
+    p = np.sqrt(p2)
+    det = (b00 * (b11 * b22 - a12 * a12) - a01 * (a01 * b22 - a12 * a02)
+           + a02 * (a01 * a12 - b11 * a02))
+    r = det / (2 * np.where(p > 0, p * p2, 1.0))
+    lam = q + 2 * p * np.cos(np.arccos(np.clip(r, -1, 1)) / 3 + 2 * np.pi / 3)
+    m00, m11, m22 = a00 - lam, a11 - lam, a22 - lam
+    cross = np.stack([  # (candidate, coordinate, matrix)
+        np.stack([a01 * a12 - a02 * m11, a02 * a01 - m00 * a12, m00 * m11 - a01 * a01]),
+        np.stack([a01 * m22 - a02 * a12, a02 * a02 - m00 * m22, m00 * a12 - a01 * a02]),
+        np.stack([m11 * m22 - a12 * a12, a12 * a02 - a01 * m22, a01 * a12 - m11 * a02]),
+    ])
+    sq = np.einsum("cin,cin->cn", cross, cross)
+    best = np.argmax(sq, axis=0)
+    cols = np.arange(len(best))
+    v = cross[best, :, cols]
+    length = np.sqrt(sq[best, cols])
+    good = length > 0
+    v[good] /= length[good, None]
+    v[~good] = (0.0, 0.0, 1.0)
+    return v
+
+
+def _pca_normals(points, tree, k, radius, workers):
+    """Normals by PCA over the ``k`` nearest neighbours within ``radius``.
+
+    Returns the unit normals (unoriented) and the centroids of the
+    neighbourhoods (the points the tangent planes pass through), both of
+    shape ``(n, 3)``.
+    """
+    n = len(points)
+    k = int(min(k, n))
+    p32 = points.astype(np.float32)
+    normals = np.empty((n, 3))
+    centroids = np.empty((n, 3))
+    for start in range(0, n, _CHUNK):
+        stop = min(start + _CHUNK, n)
+        dist, idx = tree.query(points[start:stop], k=k, distance_upper_bound=radius,
+                               workers=workers)
+        # a missing neighbour (index n) is replaced by the point itself and
+        # given weight 0; offsets from the query point keep float32 precise
+        found = np.isfinite(dist)
+        idx = np.where(found, idx, np.arange(start, stop)[:, None])
+        h = np.empty((stop - start, k, 4), np.float32)
+        h[..., :3] = np.take(p32, idx, axis=0) - p32[start:stop, None, :]
+        h[..., 3] = found
+        m = np.matmul(h.transpose(0, 2, 1), h).astype(np.float64)  # sums in one go
+        cnt = m[:, 3, 3]
+        mean = m[:, :3, 3] / cnt[:, None]
+        cov = m[:, :3, :3] / cnt[:, None, None] - mean[:, :, None] * mean[:, None, :]
+        normals[start:stop] = _smallest_eigenvector(
+            cov[:, 0, 0], cov[:, 0, 1], cov[:, 0, 2], cov[:, 1, 1], cov[:, 1, 2], cov[:, 2, 2])
+        centroids[start:stop] = points[start:stop] + mean
+    return normals, centroids
+
+
+def _view_vectors(scene):
+    """Unit vectors from each point towards the viewpoint that saw it.
+
+    A point's viewpoint is the origin of its camera
+    (``cameras[camera_index]``); points without one look towards a point
+    1 m above the top of the scene, over its centroid.
+    """
+    p = scene.points
+    centroid = p.mean(axis=0)
+    fallback = np.array([centroid[0], centroid[1], p[:, 2].max() + 1.0])
+    view = np.broadcast_to(fallback, p.shape).copy()
+    if scene.camera_index is not None and scene.cameras is not None:
+        has = scene.camera_index >= 0
+        view[has] = scene.cameras[scene.camera_index[has], :3, 3]
+    v = view - p
+    norm = np.linalg.norm(v, axis=1, keepdims=True)
+    return v / np.where(norm > 0, norm, 1.0)
+
+
+def _orient(normals, view):
+    """Flip the normals that point away from their view vectors."""
+    flip = np.einsum("ij,ij->i", normals, view) < 0
+    normals[flip] *= -1
+    return normals
+
+
+def _unit(v):
+    norm = np.linalg.norm(v, axis=1, keepdims=True)
+    return v / np.where(norm > 0, norm, 1.0)
+
+
+def _voxelize(points, voxel_size):
+    """Voxel of every point; the voxels' centroids, point counts, first points."""
+    keys = np.floor((points - points.min(axis=0)) / voxel_size).astype(np.int64)
+    dims = keys.max(axis=0) + 1
+    if np.prod(dims.astype(float)) < 2.0 ** 62:  # one int64 code per voxel
+        keys = keys[:, 0] + dims[0] * (keys[:, 1] + dims[1] * keys[:, 2])
+        axis = None
+    else:  # pragma: no cover - kilometres of scene in millimetre voxels
+        axis = 0
+    _, first, inverse, counts = np.unique(keys, axis=axis, return_index=True,
+                                          return_inverse=True, return_counts=True)
+    inverse = inverse.reshape(-1)
+    centroids = np.stack([np.bincount(inverse, weights=points[:, d]) for d in range(3)],
+                         axis=1) / counts[:, None]
+    return inverse, centroids, counts, first
+
+
+def _per_voxel_sum(inverse, values, n_voxels):
+    return np.stack([np.bincount(inverse, weights=values[:, d], minlength=n_voxels)
+                     for d in range(values.shape[1])], axis=1)
+
+
+# ----------------------------------------------------------------------------
+# the graph criterion
+# ----------------------------------------------------------------------------
+def _components(points, normals, anchors, tree, radius, cos_threshold,
+                distance_threshold):
+    """Segment id (arbitrary order) of every point.
+
+    Pairs closer than ``radius`` are *linked* when their normals differ by
+    less than the angle (``|n_i . n_j| >= cos_threshold``) and each point
+    lies within ``distance_threshold`` of the other's tangent plane (the
+    plane through its ``anchor`` with its normal).  Core points (see
+    :data:`CORE_FRACTION`) joined by links form the segments.  A non-core
+    point within ``radius`` of core points joins the segment of the one
+    whose tangent plane it lies closest to (if within the threshold); the
+    remaining points join the nearest of those along links (multi-source
+    Dijkstra), and points that reach none form components of their own.
+    """
+    n = len(points)
+    pairs = tree.query_pairs(radius, output_type="ndarray")
+    if len(pairs) == 0:
+        return np.arange(n)
+    # float32 rows (normal, anchor) gathered in chunks: the tests are memory
+    # bound, and the points are in k-d tree order, so gathers are local
+    origin = anchors[0]
+    feat = np.hstack([normals, anchors - origin]).astype(np.float32)
+    ok = np.empty(len(pairs), bool)
+    for start in range(0, len(pairs), _PAIR_CHUNK):
+        chunk = pairs[start:start + _PAIR_CHUNK]
+        a = np.take(feat, chunk[:, 0], axis=0)
+        b = np.take(feat, chunk[:, 1], axis=0)
+        d = b[:, 3:] - a[:, 3:]
+        ok[start:start + _PAIR_CHUNK] = (
+            (np.abs(np.einsum("ij,ij->i", a[:, :3], b[:, :3])) >= cos_threshold)
+            & (np.abs(np.einsum("ij,ij->i", a[:, :3], d)) <= distance_threshold)
+            & (np.abs(np.einsum("ij,ij->i", b[:, :3], d)) <= distance_threshold))
+    n_all = np.bincount(pairs.ravel(), minlength=n)
+    n_ok = np.bincount(pairs[ok].ravel(), minlength=n)
+    core = (n_all > 0) & (n_ok >= CORE_FRACTION * n_all)
+
+    links = pairs[ok & core[pairs[:, 0]] & core[pairs[:, 1]]]
+    graph = coo_matrix((np.ones(len(links), np.int8), (links[:, 0], links[:, 1])),
+                       shape=(n, n)).tocsr()
+    _, comp = connected_components(graph, directed=False)
+    seg = np.where(core, comp, -1)
+    if core.all():
+        return seg
+
+    # 1. a non-core point next to core points takes the segment of the core
+    #    point on whose tangent plane it lies best (creases: the face it is on)
+    mixed = pairs[core[pairs[:, 0]] != core[pairs[:, 1]]]
+    first_is_core = core[mixed[:, 0]]
+    q = np.where(first_is_core, mixed[:, 0], mixed[:, 1])
+    p = np.where(first_is_core, mixed[:, 1], mixed[:, 0])
+    off = np.abs(np.einsum("ij,ij->i", normals[q], points[p] - anchors[q]))
+    near = off <= distance_threshold
+    p, q, off = p[near], q[near], off[near]
+    if len(p):
+        order = np.lexsort((q, off, p))
+        best = order[np.r_[True, p[order][1:] != p[order][:-1]]]
+        seg[p[best]] = comp[q[best]]
+
+    # 2. the rest: the nearest assigned point along links
+    done = seg >= 0
+    rest = pairs[ok & ~(done[pairs[:, 0]] & done[pairs[:, 1]])]
+    del pairs, ok
+    if done.any() and not done.all() and len(rest):
+        ii, jj = rest[:, 0], rest[:, 1]
+        length = np.maximum(np.linalg.norm(points[ii] - points[jj], axis=1), 1e-12)
+        graph = coo_matrix((length, (ii, jj)), shape=(n, n)).tocsr()
+        _, _, src = dijkstra(graph, directed=False, indices=np.flatnonzero(done),
+                             min_only=True, return_predecessors=True)
+        reached = (src >= 0) & ~done
+        seg[reached] = seg[src[reached]]
+
+    # 3. points that reach no core point: components of their own
+    left = seg < 0
+    if left.any():
+        keep = left[rest[:, 0]] & left[rest[:, 1]]
+        graph = coo_matrix((np.ones(int(keep.sum()), np.int8),
+                            (rest[keep, 0], rest[keep, 1])), shape=(n, n)).tocsr()
+        _, other = connected_components(graph, directed=False)
+        seg[left] = n + other[left]  # ids above every core component
+    return seg
+
+
+def _relabel(seg, weights, min_size):
+    """Ids 0..S-1 by decreasing size (ties: first point); small ones -> -1."""
+    uniq, first, inverse = np.unique(seg, return_index=True, return_inverse=True)
+    inverse = inverse.reshape(-1)
+    sizes = np.bincount(inverse, weights=weights, minlength=len(uniq))
+    order = np.lexsort((first, -sizes))
+    big = sizes[order] >= min_size
+    new = np.full(len(uniq), -1, np.int64)
+    new[order[big]] = np.arange(int(big.sum()))
+    return new[inverse]
+
+
+# ----------------------------------------------------------------------------
+# the estimator
+# ----------------------------------------------------------------------------
+def _check_scenes(X):
+    if isinstance(X, Scene):
+        raise TypeError("X must be a list of Scene, got a single Scene; wrap it: [scene]")
+    if not isinstance(X, (list, tuple)):
+        raise TypeError(f"X must be a list of Scene, got {type(X).__name__}")
+    for k, s in enumerate(X):
+        if not isinstance(s, Scene):
+            raise TypeError(f"X[{k}] is a {type(s).__name__}, not a Scene")
+        if s.n_points < MIN_POINTS:
+            raise ValueError(f"X[{k}] has {s.n_points} points; segmenting needs at "
+                             f"least {MIN_POINTS}")
+    return list(X)
+
+
+class SceneSegmenter(TransformerMixin, BaseEstimator):
+    """Over-segment scenes into smooth, continuous surface patches.
+
+    The paper's criterion (Koppula et al. 2011, Sec. III): segments are
+    split where the surface normals change (smoothness) or the surface is
+    interrupted (continuity).  Two points within ``radius`` of each other
+    are *linked* when their normals differ by less than ``angle_threshold``
+    and each lies within ``distance_threshold`` of the other's tangent
+    plane.  A point with at least 80% (:data:`CORE_FRACTION`) of its
+    neighbours linked to it is a *core* point, and the segments are the
+    connected components of the links between core points.  Every other
+    point (on creases, corners and clutter, where PCA normals are blurred)
+    then joins the segment of the nearby core point on whose tangent plane
+    it lies best, or else the segment nearest to it along links.  Without
+    the core rule a chain of slowly turning blurred normals would join two
+    faces across a corner.  Segments are numbered ``0..S-1`` by decreasing
+    size (ties: by first point).
+
+    The estimator is stateless: :meth:`fit` only validates the parameters.
+
+    Parameters
+    ----------
+    radius : float, default=0.03
+        Neighbour radius in metres of the link graph, and the largest
+        neighbourhood of normal estimation.  It must exceed the point
+        spacing (and ``voxel_size``); gaps wider than it split segments.
+        The time grows with the number of neighbours within it.
+    angle_threshold : float, default=15
+        Largest angle in degrees between the normals of linked points
+        (smoothness).  Normals are compared unoriented (``|n_i . n_j|``).
+    distance_threshold : float, default=0.01
+        Largest distance in metres of a point from its neighbour's tangent
+        plane (continuity), the plane fitted to the neighbour's
+        neighbourhood (or through the neighbour, for normals given with the
+        scene).  It separates parallel surfaces such as a book on a table;
+        keep it at two or more times the depth noise.
+    min_size : int, default=50
+        Segments with fewer points (points of the input scene, also with
+        ``voxel_size``) are dropped: their points get segment ``-1``.  They
+        are not merged into a neighbour, which would break the criterion.
+    voxel_size : float, default=None
+        If set, the scene is first reduced to the centroids of its occupied
+        cubic voxels of this edge length in metres, these are segmented, and
+        every point takes the segment of its voxel.  This is what makes scans
+        of a million points fast; about ``radius / 2`` (0.015 m for the
+        default radius) suits 10,000-20,000 points per square metre.  It
+        must be smaller than ``radius``.
+    normal_neighbors : int, default=30
+        Most neighbours (the nearest ones within ``radius``) of the PCA that
+        estimates the normals when a scene has none.  Fewer make normals
+        noisier: 20 is too few for 5 mm noise at 20,000 points per square
+        metre.
+    n_jobs : int, default=None
+        Threads of the k-d tree neighbour queries (``None``: 1, ``-1``: all
+        cores); the result does not depend on it.
+
+    Attributes
+    ----------
+    is_fitted_ : bool
+        True after :meth:`fit` (there is nothing to learn).
+
+    See Also
+    --------
+    segment_labels : Majority ground-truth label of every segment.
+    segment_purity : How well segments agree with ground-truth labels.
+
+    Notes
+    -----
+    Everything is vectorised over points and pairs (k-d tree queries,
+    sparse connected components, one multi-source Dijkstra); the time grows
+    with the number of pairs within ``radius``.  With the defaults, creases
+    where the normal turns by 60 degrees or more (walls, box faces, table
+    tops) are cut reliably and by 45 degrees nearly always; gentler creases
+    (30 degrees) are bridged by the normals PCA blurs along them, and
+    smoothly curved surfaces (a cylinder of radius 0.3 m) stay whole.
+
+    Missing normals are estimated by PCA over the neighbourhood and oriented
+    towards the origin of the camera that saw each point (``cameras`` and
+    ``camera_index``), or towards a point 1 m above the top of the scene
+    over its centroid for points without a camera; the scenes returned get
+    these normals.  With ``voxel_size`` every point gets the normal of its
+    voxel, oriented towards the mean view direction of the voxel's points.  Normals already in a scene are used as they are
+    (and averaged within voxels).  The defaults suit indoor scans with
+    1-5 mm depth noise and 5,000-20,000 points per square metre; for noisier
+    scans raise ``distance_threshold``, ``angle_threshold`` and
+    ``normal_neighbors`` together.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from sklearn_scenecrf import Scene
+    >>> from sklearn_scenecrf.segmentation import SceneSegmenter
+    >>> rng = np.random.default_rng(0)
+    >>> floor = np.c_[rng.uniform(0, 1, (4000, 2)), np.zeros(4000)]
+    >>> wall = np.c_[rng.uniform(0, 1, 4000), np.zeros(4000), rng.uniform(0, 1, 4000)]
+    >>> scene = Scene(np.r_[floor, wall] + rng.normal(0, 0.002, (8000, 3)))
+    >>> out = SceneSegmenter().fit_transform([scene])
+    >>> int(out[0].segments.max()) + 1
+    2
+    """
+
+    _parameter_constraints = {
+        "radius": [Interval(Real, 0, None, closed="neither")],
+        "angle_threshold": [Interval(Real, 0, 90, closed="right")],
+        "distance_threshold": [Interval(Real, 0, None, closed="neither")],
+        "min_size": [Interval(Integral, 1, None, closed="left")],
+        "voxel_size": [Interval(Real, 0, None, closed="neither"), None],
+        "normal_neighbors": [Interval(Integral, MIN_POINTS, None, closed="left")],
+        "n_jobs": [Integral, None],
+    }
+
+    def __init__(self, *, radius=0.03, angle_threshold=15, distance_threshold=0.01,
+                 min_size=50, voxel_size=None, normal_neighbors=30, n_jobs=None):
+        self.radius = radius
+        self.angle_threshold = angle_threshold
+        self.distance_threshold = distance_threshold
+        self.min_size = min_size
+        self.voxel_size = voxel_size
+        self.normal_neighbors = normal_neighbors
+        self.n_jobs = n_jobs
+
+    def __sklearn_tags__(self):
+        tags = super().__sklearn_tags__()
+        tags.input_tags.two_d_array = False
+        tags.input_tags.sparse = False
+        tags.target_tags.required = False
+        tags.requires_fit = False
+        return tags
+
+    def _check_params(self):
+        self._validate_params()
+        if self.voxel_size is not None and self.voxel_size >= self.radius:
+            raise ValueError(f"voxel_size={self.voxel_size} must be smaller than "
+                             f"radius={self.radius}, or voxels have no neighbours")
+
+    def fit(self, X, y=None):
+        """Validate the parameters (the segmenter learns nothing).
+
+        Parameters
+        ----------
+        X : list of Scene
+        y : None
+            Ignored.
+
+        Returns
+        -------
+        self : SceneSegmenter
+        """
+        self._check_params()
+        _check_scenes(X)
+        self.is_fitted_ = True
+        return self
+
+    def transform(self, X):
+        """Segment every scene.
+
+        Parameters
+        ----------
+        X : list of Scene
+
+        Returns
+        -------
+        scenes : list of Scene
+            Copies of the scenes with ``segments`` set (``-1`` for points in
+            segments smaller than ``min_size``) and, where they were missing,
+            ``normals``.
+        """
+        self._check_params()
+        return [self._segment(s) for s in _check_scenes(X)]
+
+    def _segment(self, scene):
+        workers = effective_n_jobs(self.n_jobs)
+        points = scene.points
+        view = _view_vectors(scene)
+        given = None if scene.normals is None else _unit(scene.normals)
+        if self.voxel_size is None:
+            inverse, pts, weights, vview = None, points, None, view
+        else:  # segment the voxel centroids
+            inverse, pts, weights, first = _voxelize(points, float(self.voxel_size))
+            vview = _per_voxel_sum(inverse, view, len(pts))
+            if given is not None:  # align signs within a voxel, then average
+                ref = given[first][inverse]
+                sign = np.where(np.einsum("ij,ij->i", given, ref) < 0, -1.0, 1.0)
+                given = _unit(_per_voxel_sum(inverse, given * sign[:, None], len(pts)))
+
+        # work in the k-d tree's leaf order: neighbours are then close in
+        # memory, which makes the gathers over neighbours several times faster
+        order = cKDTree(pts).indices
+        pts_s = pts[order]
+        tree = cKDTree(pts_s)
+        if given is not None:
+            nrm_s, anchors = given[order], pts_s
+        else:
+            nrm_s, anchors = _pca_normals(pts_s, tree, self.normal_neighbors,
+                                          float(self.radius), workers)
+            nrm_s = _orient(nrm_s, vview[order])
+        cos_t = float(np.cos(np.deg2rad(self.angle_threshold)))
+        seg_s = _components(pts_s, nrm_s, anchors, tree, float(self.radius), cos_t,
+                            float(self.distance_threshold))
+        seg = np.empty_like(seg_s)
+        seg[order] = seg_s
+        seg = _relabel(seg, weights, self.min_size)
+
+        changes = {"segments": seg if inverse is None else seg[inverse]}
+        if given is None:
+            nrm = np.empty_like(nrm_s)
+            nrm[order] = nrm_s
+            changes["normals"] = nrm if inverse is None else nrm[inverse]
+        return scene.replace(**changes)
+
+
+# ----------------------------------------------------------------------------
+# agreement with ground truth
+# ----------------------------------------------------------------------------
+def _segment_label_counts(scene):
+    """Per segment: majority label code, its count and the labelled count."""
+    if scene.segments is None:
+        raise ValueError("the scene has no segments; run SceneSegmenter first")
+    if scene.labels is None:
+        raise ValueError("the scene has no labels")
+    seg = scene.segments
+    n_seg = int(seg.max()) + 1 if len(seg) else 0
+    mask = scene.labelled & (seg >= 0)
+    classes, code = np.unique(scene.labels[mask], return_inverse=True)
+    code = code.reshape(-1)
+    pair = seg[mask] * max(len(classes), 1) + code
+    upair, count = np.unique(pair, return_counts=True)
+    pseg, pcode = np.divmod(upair, max(len(classes), 1))
+    # majority per segment: largest count, ties to the first class in sort order
+    order = np.lexsort((pcode, -count, pseg))
+    first = np.ones(len(order), bool)
+    first[1:] = pseg[order][1:] != pseg[order][:-1]
+    best = order[first]
+    major = np.full(n_seg, -1, np.int64)
+    major[pseg[best]] = pcode[best]
+    top = np.zeros(n_seg)
+    top[pseg[best]] = count[best]
+    total = np.bincount(seg[mask], minlength=n_seg).astype(float)
+    return classes, major, top, total
+
+
+def segment_labels(scene, return_purity=False):
+    """Majority ground-truth label of every segment.
+
+    Unlabelled points (``""`` for string labels, ``-1`` for integer ones)
+    and points in no segment are ignored.  Ties go to the label that sorts
+    first.
+
+    Parameters
+    ----------
+    scene : Scene
+        With ``segments`` and ``labels``.
+    return_purity : bool, default=False
+        Also return the purity of every segment: the share of its labelled
+        points that carry the majority label (NaN for a segment with no
+        labelled point).
+
+    Returns
+    -------
+    labels : ndarray of shape (n_segments,)
+        Indexed by segment id ``0..S-1`` (``S = segments.max() + 1``); ``""``
+        or ``-1`` for segments without a labelled point.
+    purity : ndarray of shape (n_segments,)
+        Only with ``return_purity=True``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from sklearn_scenecrf import Scene
+    >>> from sklearn_scenecrf.segmentation import segment_labels
+    >>> s = Scene(np.zeros((5, 3)), segments=[0, 0, 0, 1, -1],
+    ...           labels=["wall", "wall", "floor", "", "floor"])
+    >>> labels, purity = segment_labels(s, return_purity=True)
+    >>> labels.tolist(), purity.round(2).tolist()
+    (['wall', ''], [0.67, nan])
+    """
+    if not isinstance(scene, Scene):
+        raise TypeError(f"scene must be a Scene, got {type(scene).__name__}")
+    classes, major, top, total = _segment_label_counts(scene)
+    if scene.labels.dtype.kind in "US":
+        out = np.full(len(major), "", dtype=scene.labels.dtype)
+    else:
+        out = np.full(len(major), -1, dtype=scene.labels.dtype)
+    has = major >= 0
+    out[has] = classes[major[has]]
+    if not return_purity:
+        return out
+    with np.errstate(invalid="ignore", divide="ignore"):
+        purity = np.where(total > 0, top / np.where(total > 0, total, 1), np.nan)
+    return out, purity
+
+
+def segment_purity(scene):
+    """Point-weighted mean purity of the labelled segments.
+
+    The share of the labelled, segmented points whose label is the majority
+    label of their segment (points in no segment and unlabelled points are
+    left out).
+
+    Parameters
+    ----------
+    scene : Scene
+        With ``segments`` and ``labels``.
+
+    Returns
+    -------
+    purity : float
+        In ``[0, 1]``; NaN when no segmented point is labelled.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from sklearn_scenecrf import Scene
+    >>> from sklearn_scenecrf.segmentation import segment_purity
+    >>> s = Scene(np.zeros((4, 3)), segments=[0, 0, 0, 1], labels=[1, 1, 2, 2])
+    >>> round(segment_purity(s), 2)
+    0.75
+    """
+    if not isinstance(scene, Scene):
+        raise TypeError(f"scene must be a Scene, got {type(scene).__name__}")
+    _, _, top, total = _segment_label_counts(scene)
+    n = total.sum()
+    return float(top.sum() / n) if n > 0 else float("nan")
