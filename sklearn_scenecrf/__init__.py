@@ -5,6 +5,7 @@ A scikit-learn implementation of Koppula, Anand, Joachims and Saxena,
 """
 
 from ._version import __version__
+from .binning import QuantileStumpBinner, SceneGraphBinner
 from .classifier import ParsimoniousMRFClassifier
 from .datasets import load_cornell, make_scene_graphs
 from .energy import Energy, InferenceResult
@@ -14,14 +15,21 @@ from .inference import INFERENCE_METHODS, get_inference
 from .metrics import SCORERS, attribute_scores, fold_average, labelling_scores
 from .io import read_scene, write_labelled_scene, write_scene
 from .mip import InferenceTimeLimitWarning
+from .plotting import plot_labelled_scene, point_labels
 from .scene import Scene
+from .segmentation import SceneSegmenter, segment_labels, segment_purity
 from .simulate import make_indoor_scenes
 
 __all__ = [
     "__version__",
     "Scene",
     "SceneGraph",
+    "SceneSegmenter",
     "NodeFeaturizer",
+    "SceneGraphBinner",
+    "QuantileStumpBinner",
+    "segment_labels",
+    "segment_purity",
     "EdgeGraphBuilder",
     "ParsimoniousMRFClassifier",
     "Energy",
@@ -37,6 +45,8 @@ __all__ = [
     "write_scene",
     "write_labelled_scene",
     "make_indoor_scenes",
+    "plot_labelled_scene",
+    "point_labels",
     "make_scene_graphs",
     "load_cornell",
 ]

@@ -88,7 +88,8 @@ class ParsimoniousMRFClassifier(ClassifierMixin, BaseEstimator):
     object_parts : list of list of labels, default=None
         The classes that are parts of one object, e.g.
         ``[["tableTop", "tableLeg", "tableDrawer"], ...]``.  Without it the
-        object-associative set is just ``{(k, k)}``.
+        object-associative set is just ``{(k, k)}``.  Classes missing from
+        the training labels are left out with a warning.
     inference : str or callable, default="mip"
         Backend used by :meth:`predict`: ``"mip"`` (exact), ``"lp"``
         (relaxation, rounded), ``"qpbo"`` (graph cut; may leave segments
@@ -266,16 +267,19 @@ class ParsimoniousMRFClassifier(ClassifierMixin, BaseEstimator):
     def _object_parts_idx(self):
         if self.object_parts is None or self.multilabel:
             return None
-        out = []
+        out, absent = [], set()
         for obj in self.object_parts:
             obj = np.asarray(list(obj))
             idx = np.searchsorted(self.classes_, obj)
             idx = np.clip(idx, 0, len(self.classes_) - 1)
-            if np.any(self.classes_[idx] != obj):
-                raise ValueError(
-                    f"object_parts names classes that are not in the training labels: "
-                    f"{sorted(set(obj[self.classes_[idx] != obj].tolist()))}")
-            out.append(idx)
+            known = self.classes_[idx] == obj
+            absent.update(obj[~known].tolist())
+            if known.any():
+                out.append(idx[known])
+        if absent:
+            # a small training fold may lack a part; a misspelt name looks the same
+            warnings.warn(f"object_parts names classes that are not in the training labels "
+                          f"and are left out: {sorted(absent)}", UserWarning, stacklevel=3)
         return out
 
     # -- fit ----------------------------------------------------------------------

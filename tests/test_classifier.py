@@ -169,8 +169,9 @@ def test_error_cases(context_graphs):
         clf.fit(graphs[:2], [g.labels[:-1] for g in graphs[:2]])
     with pytest.raises(ValueError, match="carry no labels"):
         clf.fit([SceneGraph(np.ones((3, 6)))])
-    with pytest.raises(ValueError, match="not in the training labels"):
-        ParsimoniousMRFClassifier(object_parts=[["nope", "obj0_top"]]).fit(graphs[:3])
+    with pytest.warns(UserWarning, match="not in the training labels.*'nope'"):
+        ParsimoniousMRFClassifier(object_parts=[["nope", "obj0_top"]],
+                                  max_iter=2).fit(graphs[:3])
     with pytest.raises(ValueError, match="reserved"):
         clf.fit([graphs[0].with_labels(np.array(["unlabelled"] * graphs[0].n_nodes))])
     with pytest.raises(ValueError):
