@@ -323,7 +323,20 @@ def _closest_distances(points, offsets, pairs, radius):
     return dist
 
 
-def scene_edges(graph, context_range):
+def _thin(points, offsets, resolution):
+    """One point per occupied voxel of every segment (the points stay real points)."""
+    S = len(offsets) - 1
+    seg = np.repeat(np.arange(S), np.diff(offsets))
+    cell = np.floor((points - points.min(axis=0)) / resolution).astype(np.int64)
+    dims = cell.max(axis=0) + 1
+    key = (seg * dims[0] + cell[:, 0]) * dims[1] + cell[:, 1]
+    key = key * dims[2] + cell[:, 2]
+    _, first = np.unique(key, return_index=True)  # sorted by segment first
+    kept = points[first]
+    return kept, np.searchsorted(seg[first], np.arange(S + 1))
+
+
+def scene_edges(graph, context_range, resolution=None):
     """Directed edges and their E1-E8 features for one featurised graph."""
     geo = graph.metadata
     missing = {"centroids", "normals", "hsv_mean", "points", "offsets"} - set(geo)
@@ -331,6 +344,8 @@ def scene_edges(graph, context_range):
         raise ValueError(f"graph {graph.scene_id!r} lacks the segment geometry "
                          f"{sorted(missing)}; build it with NodeFeaturizer")
     P, off = geo["points"], geo["offsets"]
+    if resolution:
+        P, off = _thin(P, off, resolution)
     S = len(off) - 1
     lo = np.minimum.reduceat(P, off[:-1], axis=0)
     hi = np.maximum.reduceat(P, off[:-1], axis=0)
@@ -390,6 +405,11 @@ class EdgeGraphBuilder(TransformerMixin, BaseEstimator):
     context_range : float, default=0.6
         Metres between the closest points of two segments (the paper found
         about 0.3 m best for offices and 0.6 m for homes).
+    resolution : float or None, default=0.01
+        Closest points are searched among one point per ``resolution``-sized
+        voxel of each segment, which makes million-point scans fast; the
+        distance found exceeds the exact one by less than the voxel diagonal
+        (``sqrt(3) * resolution``).  None: all points, exact.
     n_jobs : int, default=None
 
     Examples
@@ -407,11 +427,13 @@ class EdgeGraphBuilder(TransformerMixin, BaseEstimator):
 
     _parameter_constraints = {
         "context_range": [Interval(Real, 0, None, closed="neither")],
+        "resolution": [Interval(Real, 0, None, closed="neither"), None],
         "n_jobs": [Integral, None],
     }
 
-    def __init__(self, *, context_range=0.6, n_jobs=None):
+    def __init__(self, *, context_range=0.6, resolution=0.01, n_jobs=None):
         self.context_range = context_range
+        self.resolution = resolution
         self.n_jobs = n_jobs
 
     def fit(self, X, y=None):
@@ -425,7 +447,8 @@ class EdgeGraphBuilder(TransformerMixin, BaseEstimator):
         check_is_fitted(self, "edge_feature_names_")
         graphs = check_graphs(X)
         res = Parallel(n_jobs=self.n_jobs)(
-            delayed(scene_edges)(g, float(self.context_range)) for g in graphs)
+            delayed(scene_edges)(g, float(self.context_range), self.resolution)
+            for g in graphs)
         return [SceneGraph(g.node_features, edges=e, edge_features=f, labels=g.labels,
                            attributes=g.attributes, scene_id=g.scene_id,
                            segment_ids=g.segment_ids, metadata=g.metadata)

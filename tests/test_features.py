@@ -85,7 +85,7 @@ def test_edges_match_brute_force_closest_points(rng):
     seg = np.repeat(np.arange(12), 60)
     g = NodeFeaturizer().fit_transform([Scene(pts, segments=seg)])[0]
     for r in (0.1, 0.3, 0.8):
-        e = EdgeGraphBuilder(context_range=r).fit_transform([g])[0]
+        e = EdgeGraphBuilder(context_range=r, resolution=None).fit_transform([g])[0]
         want = set()
         dists = {}
         for i in range(12):
@@ -101,6 +101,21 @@ def test_edges_match_brute_force_closest_points(rng):
             k = EDGE_FEATURE_NAMES["non_associative"].index("closest_distance")
             for (i, j), f in zip(map(tuple, e.edges), e.edge_features["non_associative"]):
                 assert f[k] == pytest.approx(dists[(i, j)])
+
+
+def test_thinned_closest_points_stay_within_the_voxel_diagonal(rng):
+    # dense flat patches: their closest points lie in shared voxels with others
+    blobs = [np.c_[rng.random((3000, 2)) * 0.3 + c[:2], np.full(3000, c[2])]
+             for c in rng.uniform(0, 1, size=(8, 3))]
+    g = NodeFeaturizer().fit_transform([Scene(np.vstack(blobs),
+                                              segments=np.repeat(np.arange(8), 3000))])[0]
+    k = EDGE_FEATURE_NAMES["non_associative"].index("closest_distance")
+    exact = EdgeGraphBuilder(context_range=5, resolution=None).fit_transform([g])[0]
+    thin = EdgeGraphBuilder(context_range=5, resolution=0.03).fit_transform([g])[0]
+    assert exact.edges.tolist() == thin.edges.tolist()
+    gap = thin.edge_features["non_associative"][:, k] - exact.edge_features["non_associative"][:, k]
+    assert np.all(gap >= -1e-12) and np.all(gap < np.sqrt(3) * 0.03)
+    assert gap.max() > 0  # thinning did drop points
 
 
 def test_edge_features_on_known_geometry(table_scene):
