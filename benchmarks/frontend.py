@@ -41,6 +41,8 @@ def main(argv=None):
     p.add_argument("--voxel-size", type=float, default=0.01,
                    help="segmenter voxel size in metres (0: none)")
     p.add_argument("--context-range", type=float, default=0.6)
+    p.add_argument("--edge-resolution", type=float, default=0.02,
+                   help="EdgeGraphBuilder resolution in metres (0: exact)")
     p.add_argument("--random-state", type=int, default=0)
     p.add_argument("--json", default=None)
     args = p.parse_args(argv)
@@ -52,7 +54,8 @@ def main(argv=None):
     rng = np.random.default_rng(args.random_state)
     seg = SceneSegmenter(voxel_size=args.voxel_size or None, n_jobs=args.n_jobs)
     nodes = NodeFeaturizer(n_jobs=1)
-    edges = EdgeGraphBuilder(context_range=args.context_range, n_jobs=1)
+    edges = EdgeGraphBuilder(context_range=args.context_range,
+                             resolution=args.edge_resolution or None, n_jobs=1)
     rows = []
     for n in sizes:
         if n > big.n_points:

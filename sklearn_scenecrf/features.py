@@ -18,7 +18,8 @@ from sklearn.utils.validation import check_is_fitted
 
 from .graph import SceneGraph, check_graphs
 from .hog import N_HOG, felzenszwalb_hog
-from .scene import Scene
+from .scene import check_scenes
+from .segmentation import segment_labels
 
 __all__ = ["NodeFeaturizer", "EdgeGraphBuilder", "NODE_FEATURE_NAMES", "EDGE_FEATURE_NAMES"]
 
@@ -38,21 +39,6 @@ EDGE_FEATURE_NAMES = {
 _DEFAULT_VIEW_HEIGHT = 1.5
 _PARALLEL_COS = np.cos(np.deg2rad(10.0))
 _COPLANAR_SCALE = 0.05  # m: plane offset at which coplanarity falls to 1/e
-
-
-def _check_scenes(X, what="X"):
-    if isinstance(X, Scene):
-        raise TypeError(f"{what} must be a list of Scene, not a single Scene; wrap it in a list")
-    try:
-        scenes = list(X)
-    except TypeError:
-        raise TypeError(f"{what} must be a list of Scene, got {type(X).__name__}") from None
-    for i, s in enumerate(scenes):
-        if not isinstance(s, Scene):
-            raise TypeError(f"{what}[{i}] is a {type(s).__name__}, expected a Scene")
-    if not scenes:
-        raise ValueError(f"{what} is empty")
-    return scenes
 
 
 def _hsv(colors):
@@ -106,24 +92,6 @@ def _boundary_distance(points_xy, centroids_xy):
                 / np.maximum(np.einsum("ed,ed->e", ab, ab), 1e-12), 0, 1)
     closest = a[None] + t[..., None] * ab[None]
     return np.min(np.linalg.norm(centroids_xy[:, None] - closest, axis=2), axis=1)
-
-
-def _segment_labels(labels, inv, n_seg):
-    """Majority label of every segment among its labelled points ('' / -1 if none)."""
-    is_str = labels.dtype.kind in "US"
-    missing = "" if is_str else -1
-    ok = labels != missing
-    classes, lab = np.unique(labels[ok], return_inverse=True)
-    out = np.full(n_seg, missing, dtype=labels.dtype if not is_str else object)
-    purity = np.zeros(n_seg)
-    if len(classes):
-        counts = np.bincount(inv[ok] * len(classes) + lab,
-                             minlength=n_seg * len(classes)).reshape(n_seg, len(classes))
-        tot = counts.sum(axis=1)
-        has = tot > 0
-        out[has] = classes[np.argmax(counts[has], axis=1)]
-        purity[has] = counts[has].max(axis=1) / tot[has]
-    return (out.astype(str) if is_str else out), purity
 
 
 def scene_node_features(scene, hog_cell_size="auto"):
@@ -193,7 +161,8 @@ def scene_node_features(scene, hog_cell_size="auto"):
 
     labels = purity = None
     if scene.labels is not None:
-        labels, purity = _segment_labels(scene.labels[valid], inv, S)
+        labels, purity = segment_labels(scene, return_purity=True)
+        labels, purity = labels[ids], purity[ids]
     geometry = {
         "centroids": centroid, "normals": normal, "hsv_mean": hsv_mean, "view_origins": view,
         "points": Ps, "offsets": np.append(starts, len(Ps)),
@@ -267,14 +236,14 @@ class NodeFeaturizer(TransformerMixin, BaseEstimator):
     def fit(self, X, y=None):
         """Check the parameters (the featurizer learns nothing); returns self."""
         self._validate_params()
-        _check_scenes(X)
+        check_scenes(X)
         self.n_features_out_ = len(NODE_FEATURE_NAMES)
         return self
 
     def transform(self, X):
         """One SceneGraph (no edges yet) per scene."""
         check_is_fitted(self, "n_features_out_")
-        scenes = _check_scenes(X)
+        scenes = check_scenes(X)
         parts = Parallel(n_jobs=self.n_jobs)(
             delayed(scene_node_features)(s, self.hog_cell_size) for s in scenes)
         out = []
@@ -405,7 +374,7 @@ class EdgeGraphBuilder(TransformerMixin, BaseEstimator):
     context_range : float, default=0.6
         Metres between the closest points of two segments (the paper found
         about 0.3 m best for offices and 0.6 m for homes).
-    resolution : float or None, default=0.01
+    resolution : float or None, default=0.02
         Closest points are searched among one point per ``resolution``-sized
         voxel of each segment, which makes million-point scans fast; the
         distance found exceeds the exact one by less than the voxel diagonal
@@ -431,7 +400,7 @@ class EdgeGraphBuilder(TransformerMixin, BaseEstimator):
         "n_jobs": [Integral, None],
     }
 
-    def __init__(self, *, context_range=0.6, resolution=0.01, n_jobs=None):
+    def __init__(self, *, context_range=0.6, resolution=0.02, n_jobs=None):
         self.context_range = context_range
         self.resolution = resolution
         self.n_jobs = n_jobs

@@ -9,7 +9,7 @@ from dataclasses import dataclass, field, fields, replace
 
 import numpy as np
 
-__all__ = ["Scene", "NO_COLOR"]
+__all__ = ["Scene", "NO_COLOR", "check_scenes"]
 
 #: Colour given to every point of a scan without colour (mid grey), so the
 #: colour features of such a scan are constants (documented in NodeFeaturizer).
@@ -233,3 +233,17 @@ def _int_array(name, value, n, tail=()):
     if arr.shape != (n, *tail):
         raise ValueError(f"{name} must have shape {(n, *tail)}, got {arr.shape}")
     return arr
+
+
+def check_scenes(X, name="X"):
+    """Validate a list of Scene and return it as a list."""
+    if isinstance(X, Scene):
+        raise TypeError(f"{name} must be a list of Scene, got a single Scene; wrap it: [scene]")
+    if not isinstance(X, (list, tuple)):
+        raise TypeError(f"{name} must be a list of Scene, got {type(X).__name__}")
+    for k, s in enumerate(X):
+        if not isinstance(s, Scene):
+            raise TypeError(f"{name}[{k}] is a {type(s).__name__}, not a Scene")
+    if not X:
+        raise ValueError(f"{name} is empty: need at least one Scene")
+    return list(X)

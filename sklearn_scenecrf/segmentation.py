@@ -20,7 +20,7 @@ from scipy.spatial import cKDTree
 from sklearn.base import BaseEstimator, TransformerMixin
 from sklearn.utils._param_validation import Interval
 
-from .scene import Scene
+from .scene import Scene, check_scenes
 
 __all__ = ["SceneSegmenter", "segment_labels", "segment_purity"]
 
@@ -264,17 +264,12 @@ def _relabel(seg, weights, min_size):
 # the estimator
 # ----------------------------------------------------------------------------
 def _check_scenes(X):
-    if isinstance(X, Scene):
-        raise TypeError("X must be a list of Scene, got a single Scene; wrap it: [scene]")
-    if not isinstance(X, (list, tuple)):
-        raise TypeError(f"X must be a list of Scene, got {type(X).__name__}")
+    X = check_scenes(X)
     for k, s in enumerate(X):
-        if not isinstance(s, Scene):
-            raise TypeError(f"X[{k}] is a {type(s).__name__}, not a Scene")
         if s.n_points < MIN_POINTS:
             raise ValueError(f"X[{k}] has {s.n_points} points; segmenting needs at "
                              f"least {MIN_POINTS}")
-    return list(X)
+    return X
 
 
 class SceneSegmenter(TransformerMixin, BaseEstimator):

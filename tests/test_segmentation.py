@@ -286,7 +286,8 @@ def test_bad_input(corner):
         seg.transform([corner, corner.points])
     with pytest.raises(ValueError, match="at least 3"):
         seg.transform([Scene(np.zeros((2, 3)))])
-    assert seg.transform([]) == []
+    with pytest.raises(ValueError, match="empty"):
+        seg.transform([])
 
 
 # -- agreement with labels ---------------------------------------------------------
