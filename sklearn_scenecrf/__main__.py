@@ -25,7 +25,8 @@ from .metrics import fold_average, labelling_scores
 MODELS = ("node_only", "associative", "non_associative", "parsimonious")
 
 
-def _cross_validate(graphs, folds, make, log, name, keep_first=False):
+def _cross_validate(graphs, folds, make, log, name):
+    """Fold-averaged scores and the model fitted on the first fold."""
     per = []
     first = None
     t0 = time.perf_counter()
@@ -39,7 +40,7 @@ def _cross_validate(graphs, folds, make, log, name, keep_first=False):
         per.append(labelling_scores([g.labels for g in test], clf.predict(test)))
         log(f"  {name}: fold {f + 1}/{len(folds)} micro {100 * per[-1]['micro_recall']:.1f} "
             f"({time.perf_counter() - t0:.1f}s{', stopped at max_iter' if capped else ''})")
-    return (fold_average(per), first) if keep_first else fold_average(per)
+    return fold_average(per), first
 
 
 def _table(title, rows):
@@ -104,16 +105,17 @@ def demo(args):
         log(f"{kind}: segmented and featurised: {sum(g.n_nodes for g in graphs)} segments, "
             f"{sum(g.n_edges for g in graphs)} directed edges ({time.perf_counter() - t:.1f}s)")
         folds = list(GroupKFold(4).split(graphs, groups=np.arange(len(graphs))))
-        rows = []
+        rows, first_fold = [], {}
         for pot in MODELS:
             make = lambda pot=pot: _model(pot, parts_of[kind], args)  # noqa: E731
-            scores, model = _cross_validate(graphs, folds, make, log, f"{kind} {pot}",
-                                            keep_first=True)
+            scores, first_fold[pot] = _cross_validate(graphs, folds, make, log,
+                                                      f"{kind} {pot}")
             rows.append((pot, scores))
         _table(f"Simulated {kind} scenes, 4-fold CV ({len(graphs)} scenes):", rows)
         # a picture and a labelled cloud of a scene held out of the first
         # fold, labelled by that fold's parsimonious model
         i = int(folds[0][1][0])
+        model = first_fold["parsimonious"]
         pred = point_labels(scenes[i], graphs[i], model.predict([graphs[i]])[0])
         ply = out_dir / f"{kind}_prediction.ply"
         png = out_dir / f"{kind}_prediction.png"
@@ -131,7 +133,7 @@ def demo(args):
             make = lambda pot=pot: ParsimoniousMRFClassifier(  # noqa: E731
                 C=args.cornell_C, potentials=pot, object_parts=parts, n_jobs=args.n_jobs,
                 time_limit=30.0)
-            rows.append((pot, _cross_validate(b.graphs, b.folds, make, log, pot)))
+            rows.append((pot, _cross_validate(b.graphs, b.folds, make, log, pot)[0]))
         _table("Cornell home scenes (authors' 4 folds):", rows)
     return 0
 

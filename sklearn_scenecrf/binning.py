@@ -4,6 +4,8 @@ import numpy as np
 from sklearn.base import BaseEstimator, TransformerMixin
 from sklearn.utils.validation import check_array, check_is_fitted
 
+from .graph import SceneGraph, check_graphs
+
 __all__ = ["QuantileStumpBinner", "SceneGraphBinner"]
 
 
@@ -85,8 +87,6 @@ class SceneGraphBinner(TransformerMixin, BaseEstimator):
         self.n_bins = n_bins
 
     def fit(self, X, y=None):
-        from .graph import check_graphs
-
         graphs = check_graphs(X)
         self.node_binner_ = QuantileStumpBinner(self.n_bins).fit(
             np.vstack([g.node_features for g in graphs]))
@@ -99,8 +99,6 @@ class SceneGraphBinner(TransformerMixin, BaseEstimator):
         return self
 
     def transform(self, X):
-        from .graph import SceneGraph, check_graphs
-
         check_is_fitted(self, "node_binner_")
         out = []
         for g in check_graphs(X):

@@ -256,16 +256,14 @@ class NodeFeaturizer(TransformerMixin, BaseEstimator):
         return np.asarray(NODE_FEATURE_NAMES, dtype=object)
 
 
-def _closest_distances(points, offsets, pairs, radius):
+def _closest_distances(points, offsets, lo, hi, pairs, radius):
     """Closest-point distance of every candidate segment pair (inf if > radius).
 
     One KD-tree per segment; the partner's points are first cut to the
-    segment's bounding box grown by ``radius``, which is where any point
-    closer than ``radius`` must lie.
+    segment's bounding box (``lo``, ``hi``) grown by ``radius``, which is
+    where any point closer than ``radius`` must lie.
     """
     S = len(offsets) - 1
-    lo = np.minimum.reduceat(points, offsets[:-1], axis=0)
-    hi = np.maximum.reduceat(points, offsets[:-1], axis=0)
     dist = np.full(len(pairs), np.inf)
     if not len(pairs):
         return dist
@@ -322,7 +320,7 @@ def scene_edges(graph, context_range, resolution=None):
     gap = np.maximum(0.0, np.maximum(lo[i] - hi[j], lo[j] - hi[i]))
     cand = np.linalg.norm(gap, axis=1) < context_range
     pairs = np.stack([i[cand], j[cand]], axis=1)
-    d = _closest_distances(P, off, pairs, context_range)
+    d = _closest_distances(P, off, lo, hi, pairs, context_range)
     keep = d < context_range
     pairs, d = pairs[keep], d[keep]
     edges = np.concatenate([pairs, pairs[:, ::-1]])

@@ -5,7 +5,7 @@ converts to and from Open3D with :meth:`Scene.from_open3d` and
 :meth:`Scene.to_open3d`.
 """
 
-from dataclasses import dataclass, field, fields, replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -14,6 +14,7 @@ __all__ = ["Scene", "NO_COLOR", "check_scenes"]
 #: Colour given to every point of a scan without colour (mid grey), so the
 #: colour features of such a scan are constants (documented in NodeFeaturizer).
 NO_COLOR = 0.5
+_PER_POINT = ("points", "colors", "normals", "camera_index", "pixels", "segments", "labels")
 
 
 def _array(name, value, dtype, shape_tail, n=None, finite=True):
@@ -166,9 +167,7 @@ class Scene:
     def subset(self, mask):
         """The scene restricted to the points where ``mask`` is True."""
         mask = np.asarray(mask)
-        per_point = {f.name for f in fields(self)} & {
-            "points", "colors", "normals", "camera_index", "pixels", "segments", "labels"}
-        return replace(self, **{k: getattr(self, k)[mask] for k in per_point
+        return replace(self, **{k: getattr(self, k)[mask] for k in _PER_POINT
                                 if getattr(self, k) is not None})
 
     @property
