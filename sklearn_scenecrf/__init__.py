@@ -15,8 +15,9 @@ from .inference import INFERENCE_METHODS, get_inference
 from .metrics import SCORERS, attribute_scores, fold_average, labelling_scores
 from .io import read_scene, write_labelled_scene, write_scene
 from .mip import InferenceTimeLimitWarning
-from .plotting import plot_labelled_scene, point_labels
+from .plotting import plot_confusion_matrix, plot_labelled_scene, plot_objects, point_labels
 from .scene import Scene
+from .search import LocatedObject, SegmentPrediction, find_objects, predict_segments
 from .segmentation import SceneSegmenter, segment_labels, segment_purity
 from .simulate import make_indoor_scenes
 
@@ -46,7 +47,13 @@ __all__ = [
     "write_labelled_scene",
     "make_indoor_scenes",
     "plot_labelled_scene",
+    "plot_objects",
+    "plot_confusion_matrix",
     "point_labels",
+    "find_objects",
+    "predict_segments",
+    "LocatedObject",
+    "SegmentPrediction",
     "make_scene_graphs",
     "load_cornell",
 ]

@@ -1,0 +1,156 @@
+"""
+Find objects in a scan
+======================
+
+A robot asked to fetch a chair needs to know *where* the chair is, not only
+which segments are chair parts.  :func:`~sklearn_scenecrf.search.find_objects`
+labels a scan's segments with a fitted pipeline, joins the segments whose
+classes are parts of one object (the paper's object-part map: a chair's
+seat, back rest and back posts) and that touch, and returns every object
+with its centroid, bounding box and a confidence score.
+
+This example simulates a few office scans, trains a small pipeline with fast
+settings, and looks for objects in a scan it has not seen.
+"""
+
+# %%
+# Simulated office scans
+# ----------------------
+# Eight rooms, each ray-cast from six Kinect-like views; seven to train on,
+# the first one (two chairs, two monitors) held out.
+import time
+
+import numpy as np
+from sklearn.pipeline import Pipeline
+
+from sklearn_scenecrf import (EdgeGraphBuilder, NodeFeaturizer, ParsimoniousMRFClassifier,
+                              SceneGraphBinner, SceneSegmenter, make_indoor_scenes)
+from sklearn_scenecrf.plotting import plot_objects
+from sklearn_scenecrf.search import find_objects, predict_segments
+from sklearn_scenecrf.simulate import OFFICE_OBJECT_PARTS
+
+t_start = time.perf_counter()
+scenes = make_indoor_scenes(8, kind="office", n_views=6, random_state=2)
+held_out, train = scenes[0], scenes[1:]
+print(f"{len(scenes)} scans, {held_out.n_points} points in the held-out one")
+
+# %%
+# A small pipeline, trained quickly
+# ---------------------------------
+# The demo's segmentation, the paper's features and context edges (0.3 m for
+# offices), and the parsimonious MRF.  Graph-cut inference (``qpbo_complete``)
+# for learning and prediction and a loose tolerance keep the fit short.  The
+# training scans are separable, so every ``C`` above some value gives the
+# same model; a small one converges in fewer rounds.
+import warnings
+
+pipe = Pipeline([
+    ("segment", SceneSegmenter(radius=0.06, distance_threshold=0.02, angle_threshold=20,
+                               voxel_size=0.015, min_size=200, n_jobs=2)),
+    ("nodes", NodeFeaturizer(n_jobs=2)),
+    ("edges", EdgeGraphBuilder(context_range=0.3, n_jobs=2)),
+    ("bins", SceneGraphBinner()),
+    ("mrf", ParsimoniousMRFClassifier(C=0.1, object_parts=OFFICE_OBJECT_PARTS,
+                                      train_inference="qpbo_complete",
+                                      inference="qpbo_complete", tol=0.05, max_iter=50,
+                                      n_jobs=2)),
+])
+with warnings.catch_warnings():
+    # object parts absent from the training labels are left out, with a warning
+    warnings.simplefilter("ignore", UserWarning)
+    pipe.fit(train)
+mrf = pipe[-1]
+print(f"trained in {time.perf_counter() - t_start:.0f} s ({mrf.n_iter_} rounds, "
+      f"converged: {mrf.converged_}); classes: {', '.join(mrf.classes_)}")
+
+# %%
+# Label the held-out scan once, search it for several classes
+# ------------------------------------------------------------
+# :func:`~sklearn_scenecrf.search.predict_segments` runs the pipeline and keeps
+# the segmented scan; every segment gets a confidence, the MRF's score margin
+# over the segment's next-best class with its neighbours' labels fixed.
+pred = predict_segments(pipe, held_out)
+print(f"{len(pred.labels)} segments; mean confidence {np.mean(pred.scores):.3f}")
+
+
+def show(objects):
+    for rank, o in enumerate(objects, 1):
+        x, y, z = o.centroid
+        dx, dy, dz = o.extent
+        score = "-" if np.isnan(o.score) else f"{o.score:.3f}"
+        print(f"{rank}. score {score}, {o.n_points:5d} points at ({x:.2f}, {y:.2f}, "
+              f"{z:.2f}) m, {dx:.2f} x {dy:.2f} x {dz:.2f} m, parts: {', '.join(o.parts)}")
+
+
+# %%
+# Chairs are made of parts: a seat (``chairBase``), a back rest and back posts.
+# Asking for the seat returns each whole chair, its parts joined because
+# they touch (closest points less than ``max_gap`` = 10 cm apart), the most
+# confident first.
+chairs = find_objects(None, pred, "chairBase")
+show(chairs)
+
+# %%
+# The chairs found, boxed and numbered by rank in the scan (the rest of the
+# cloud in grey):
+plot_objects(pred.scene, chairs, title="chairs found in the held-out scan")
+
+# %%
+# How right is that?  The same search on the segments' true labels (the
+# majority label of each segment's points) gives the chairs really there.
+from sklearn_scenecrf.search import SegmentPrediction
+
+truth = SegmentPrediction(pred.scene, pred.graph, pred.graph.labels,
+                          np.full(len(pred.labels), np.nan), pred.classes, pred.object_parts)
+true_chairs = find_objects(None, truth, "chairBase")
+show(true_chairs)
+
+# %%
+# Each object found, against the true chairs: the share of its points that
+# belong to one.  Segments wrongly taken for chair parts (thin table legs
+# look like chair legs) form objects of their own, usually with low scores:
+# the score is what to threshold on, or to take the best of.
+in_a_chair = np.zeros(held_out.n_points, bool)
+for o in true_chairs:
+    in_a_chair[o.point_indices] = True
+for rank, o in enumerate(chairs, 1):
+    print(f"{rank}. score {o.score:.3f}: {100 * in_a_chair[o.point_indices].mean():3.0f} % "
+          "of its points in a true chair")
+
+# %%
+# Monitors have a single part: each group of touching monitor segments is one
+# monitor.
+monitors = find_objects(None, pred, "monitor")
+show(monitors)
+plot_objects(pred.scene, monitors, title="monitors")
+
+# %%
+# What about the keyboard?
+# ------------------------
+# Only classes the model has learned can be searched.  A simulated keyboard
+# is a box 1.5-3.5 cm high lying on the desk; the segmenter joins surfaces
+# that stay within ``distance_threshold`` (2 cm) of each other's planes, so
+# its top merges with the table top and no training segment is mostly
+# keyboard.  The model never saw the class, and ``find_objects`` says so:
+keyboard = held_out.labels == "keyboard"
+print(f"keyboard points in the held-out scan: {keyboard.sum()}")
+try:
+    find_objects(None, pred, "keyboard")
+except ValueError as exc:
+    print(f"ValueError: {str(exc)[:60]}...")
+
+# %%
+# Where did the keyboard's points go?  Into the segment of the desk it lies
+# on (true majority label, then the predicted one):
+seg = pred.scene.segments[keyboard]
+for i in np.unique(seg[seg >= 0]):
+    k = np.flatnonzero(pred.segment_ids == i)[0]
+    print(f"segment {i}: {np.sum(seg == i)} keyboard points of {pred.n_points[k]}, "
+          f"mostly {pred.graph.labels[k]}, predicted {pred.labels[k]}")
+
+# %%
+# A finer segmentation (``distance_threshold=0.004``, ``radius=0.03``)
+# separates most keyboards, at the price of more, smaller segments and a
+# model that needs many more training scans to learn so rare a class than
+# this example's minute allows.
+print(f"example ran in {time.perf_counter() - t_start:.0f} s")
