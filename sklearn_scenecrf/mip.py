@@ -33,38 +33,52 @@ class InferenceTimeLimitWarning(UserWarning):
     """Inference stopped at its time limit and returned its best solution."""
 
 
-def build_program(energy, multilabel=False):
+def build_program(energy, multilabel=False, node_mask=None, pair_mask=None):
     """Sparse linear program of a canonical energy (maximisation as min of -c).
 
-    Returns ``(c, A, lo, hi, n_y, z_index)``: cost vector over ``[y, z]``,
-    constraint matrix with row bounds, the number of ``y`` variables and, for
-    multi-label mode, the (edge, l, k) entries that got a ``z`` variable.
+    Parameters
+    ----------
+    energy : Energy
+        Canonical energy.
+    multilabel : bool, default=False
+    node_mask, pair_mask : ndarray of bool, optional
+        Single-label mode only: the (node, class) indicators and (edge, l, k)
+        pairs that get a variable (default all); the others are fixed at 0.
+        ``pair_mask`` must be a subset of ``node_mask`` on both ends.
+
+    Returns
+    -------
+    c, A, lo, hi, ny, index
+        Cost vector over ``[y, z]``, constraint matrix with row bounds, the
+        number of ``y`` variables, and ``index`` = ``(y_index, z_index)``: the
+        ``(node, class)`` and ``(edge, l, k)`` of every variable.
     """
     n, K = energy.unary.shape
     E = len(energy.edges)
-    ny = n * K
-    yid = np.arange(ny).reshape(n, K)
     if not multilabel:
-        nz = E * K * K
-        zid = ny + np.arange(nz).reshape(E, K, K)
+        node = np.ones((n, K), bool) if node_mask is None else np.asarray(node_mask, bool)
+        pair = np.ones((E, K, K), bool) if pair_mask is None else np.asarray(pair_mask, bool)
         i, j = energy.edges[:, 0], energy.edges[:, 1]
-        rows, cols, vals = [], [], []
-        # sum-to-one rows
-        rows.append(np.repeat(np.arange(n), K)); cols.append(yid.ravel())
-        vals.append(np.ones(ny))
-        r0 = n
-        # sum_k z[e,l,k] - y[i,l] = 0
-        r = r0 + np.arange(E * K).reshape(E, K)
-        rows += [np.repeat(r.ravel(), K), r.ravel()]
-        cols += [zid.ravel(), yid[i].ravel()]
-        vals += [np.ones(nz), -np.ones(E * K)]
-        r0 += E * K
-        # sum_l z[e,l,k] - y[j,k] = 0
-        r = r0 + np.arange(E * K).reshape(E, K)
-        rows += [np.broadcast_to(r[:, None, :], (E, K, K)).ravel(), r.ravel()]
-        cols += [zid.ravel(), yid[j].ravel()]
-        vals += [np.ones(nz), -np.ones(E * K)]
-        n_rows = r0 + E * K
+        yi, yk = np.nonzero(node)
+        ny = len(yi)
+        yid = np.full((n, K), -1)
+        yid[yi, yk] = np.arange(ny)
+        ze, zl, zk = np.nonzero(pair)
+        nz = len(ze)
+        zid = ny + np.arange(nz)
+        # rows: sum-to-one per node, then sum_k z[e,l,k] = y[i,l] for every
+        # kept (e, l), then sum_l z[e,l,k] = y[j,k] for every kept (e, k)
+        el = np.nonzero(node[i])
+        ek = np.nonzero(node[j])
+        r_el = np.full((E, K), -1)
+        r_el[el] = n + np.arange(len(el[0]))
+        r_ek = np.full((E, K), -1)
+        r_ek[ek] = n + len(el[0]) + np.arange(len(ek[0]))
+        n_rows = n + len(el[0]) + len(ek[0])
+        rows = [yi, r_el[ze, zl], r_el[el], r_ek[ze, zk], r_ek[ek]]
+        cols = [yid[yi, yk], zid, yid[i[el[0]], el[1]], zid, yid[j[ek[0]], ek[1]]]
+        vals = [np.ones(ny), np.ones(nz), -np.ones(len(el[0])), np.ones(nz),
+                -np.ones(len(ek[0]))]
         A = sp.csr_array(
             (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
             shape=(n_rows, ny + nz),
@@ -72,8 +86,10 @@ def build_program(energy, multilabel=False):
         lo = np.zeros(n_rows)
         lo[:n] = 1.0
         hi = lo.copy()
-        c = -np.concatenate([energy.unary.ravel(), energy.pairwise.ravel()])
-        return c, A, lo, hi, ny, None
+        c = -np.concatenate([energy.unary[yi, yk], energy.pairwise[ze, zl, zk]])
+        return c, A, lo, hi, ny, ((yi, yk), (ze, zl, zk))
+    yid = np.arange(n * K).reshape(n, K)
+    ny = n * K
     # multi-label: only the non-zero products get a variable
     e, l, k = np.nonzero(energy.pairwise)
     p = energy.pairwise[e, l, k]
@@ -103,18 +119,16 @@ def build_program(energy, multilabel=False):
     hi = np.concatenate([np.zeros(2 * len(pos)), np.ones(len(neg))])
     lo = np.full(n_rows, -np.inf)
     c = -np.concatenate([energy.unary.ravel(), p])
-    return c, A, lo, hi, ny, (e, l, k)
+    return c, A, lo, hi, ny, (np.nonzero(np.ones((n, K), bool)), (e, l, k))
 
 
-def _unpack(energy, x, ny, z_index, multilabel):
+def _unpack(energy, x, ny, index):
+    """``Y`` and ``Z`` from a solution vector; variables left out are 0."""
     n, K = energy.unary.shape
-    Y = np.clip(x[:ny].reshape(n, K), 0.0, 1.0)
-    E = len(energy.edges)
-    if multilabel:
-        Z = np.zeros((E, K, K))
-        Z[z_index] = np.clip(x[ny:], 0.0, 1.0)
-    else:
-        Z = np.clip(x[ny:].reshape(E, K, K), 0.0, 1.0)
+    Y = np.zeros((n, K))
+    Y[index[0]] = np.clip(x[:ny], 0.0, 1.0)
+    Z = np.zeros((len(energy.edges), K, K))
+    Z[index[1]] = np.clip(x[ny:], 0.0, 1.0)
     return Y, Z
 
 
@@ -149,44 +163,80 @@ def _highs_model(c, A, lo, hi, integrality=None):
     return h
 
 
-def _seeded_mip(energy, c, A, lo, hi, ny, time_limit, mip_rel_gap):
-    """Single-label MIP in HiGHS, started from the graph-cut labelling.
+# Sweeps of MPLP before pruning; on hard home scenes the bound is still
+# falling at 100 and pruning too little, while 300 sweeps cost ~0.4 s there.
+_MPLP_ITER = 300
 
+
+def _seeded_mip(energy, time_limit, mip_rel_gap, prune):
+    """Single-label MIP in HiGHS, started from the best labelling at hand.
+
+    The seed is the better of the graph-cut labelling and the MPLP argmax
+    polished by ICM.  With ``prune``, MPLP's dual bound first removes every
+    class (and class pair) that cannot beat the seed, so HiGHS works on what
+    is left; when the bound meets the seed's score, no MIP is solved at all.
     The incumbent prunes the search from the start, and a search stopped by
     the time limit can only return something at least as good.
-    """
-    from .qpbo import solve_qpbo_complete, sum_to_one_reparametrization
 
-    seed = solve_qpbo_complete(sum_to_one_reparametrization(energy)).labels
+    Returns ``(labels, optimal, message, gap, info)``.
+    """
+    from .message_passing import mplp, prune_labels
+    from .qpbo import icm, solve_qpbo_complete, sum_to_one_reparametrization
+
+    t0 = time.perf_counter()
     n, K = energy.unary.shape
-    Y0 = np.zeros((n, K))
-    Y0[np.arange(n), seed] = 1.0
-    Z0 = Y0[energy.edges[:, 0], :, None] * Y0[energy.edges[:, 1], None, :]
-    x0 = np.concatenate([Y0.ravel(), Z0.ravel()])
+    seed = solve_qpbo_complete(sum_to_one_reparametrization(energy)).labels
+    value = energy.score(seed)
+    info = {"n_variables": n * K + len(energy.edges) * K * K}
+    node_mask = pair_mask = None
+    if prune and len(energy.edges):
+        dual = mplp(energy, target=value, max_iter=_MPLP_ITER)
+        guess = icm(energy, dual.labels)
+        if energy.score(guess) > value:
+            seed, value = guess, energy.score(guess)
+        node_mask, pair_mask = prune_labels(dual, value)
+        info.update(bound=dual.bound, mplp_iter=dual.n_iter,
+                    n_kept=int(node_mask.sum() + pair_mask.sum()))
+        if node_mask.sum(axis=1).max() <= 1:
+            # only the seed's classes survive: it is optimal
+            return seed, True, "optimal (dual bound)", 0.0, info
+    c, A, lo, hi, ny, index = build_program(energy, False, node_mask, pair_mask)
+    yi, yk = index[0]
+    ze, zl, zk = index[1]
+    x0 = np.concatenate([(seed[yi] == yk), (seed[energy.edges[ze, 0]] == zl)
+                         & (seed[energy.edges[ze, 1]] == zk)]).astype(float)
     integrality = np.zeros(len(c), dtype=bool)
     integrality[:ny] = True
     h = _highs_model(c, A, lo, hi, integrality)
+    if node_mask is not None:
+        # HiGHS' probing on a pruned program can take a minute on its own
+        # (measured on a Cornell home scene); MPLP has done that job already
+        h.setOptionValue("presolve", "off")
     h.setOptionValue("mip_rel_gap", float(mip_rel_gap))
     if time_limit is not None:
-        h.setOptionValue("time_limit", float(time_limit))
+        h.setOptionValue("time_limit", max(float(time_limit) - (time.perf_counter() - t0),
+                                           1e-3))
     sol = highspy.HighsSolution()
     sol.col_value = x0.tolist()
     h.setSolution(sol)
     h.run()
     status = h.getModelStatus()
     x = np.asarray(h.getSolution().col_value, dtype=float)
+    Y, _ = _unpack(energy, x, ny, index) if len(x) == len(c) else (None, None)
     if status == highspy.HighsModelStatus.kOptimal:
-        return x, 0, "optimal", 0.0
+        return _round(Y, False)[0], True, "optimal", 0.0, info
     gap = float(h.getInfo().mip_gap)
     if status == highspy.HighsModelStatus.kTimeLimit:
-        if len(x) != len(c) or not np.all(np.isfinite(x)) or c @ x > c @ x0:
-            x = x0
-        return x, 1, "time limit reached", gap
+        labels = seed
+        if Y is not None and np.all(np.isfinite(Y)):
+            found = _round(Y, False)[0]
+            labels = found if energy.score(found) > value else seed
+        return labels, False, "time limit reached", gap, info
     raise RuntimeError(f"HiGHS failed on the labelling program: {status}")
 
 
 def solve_mip(energy, *, multilabel=False, time_limit=None, relax=False,
-              mip_rel_gap=1e-6):
+              mip_rel_gap=1e-6, prune=True):
     """Exact MAP labelling by mixed-integer programming (HiGHS).
 
     Parameters
@@ -200,6 +250,14 @@ def solve_mip(energy, *, multilabel=False, time_limit=None, relax=False,
         had no incumbent yet).
     relax : bool, default=False
         Solve the LP relaxation instead (see :func:`solve_lp`).
+    mip_rel_gap : float, default=1e-6
+        Relative optimality gap at which HiGHS stops.
+    prune : bool, default=True
+        Single-label mode: first bound the score by MPLP message passing
+        (:mod:`sklearn_scenecrf.message_passing`) and leave out of the
+        program every class and class pair that cannot beat the starting
+        labelling.  The answer is the same; the program is often a few per
+        cent of the full one.
 
     Returns
     -------
@@ -212,25 +270,26 @@ def solve_mip(energy, *, multilabel=False, time_limit=None, relax=False,
     In single-label mode HiGHS starts from the labelling of
     ``"qpbo_complete"`` (graph cut, expansion moves), so the search prunes
     from its first node and a search stopped by the time limit returns a
-    labelling at least as good as that one.
+    labelling at least as good as that one.  ``info`` reports the dual
+    ``bound``, ``n_variables`` of the full program and ``n_kept`` after
+    pruning.
     """
     t0 = time.perf_counter()
     energy = energy.canonical()
-    c, A, lo, hi, ny, z_index = build_program(energy, multilabel)
     if not multilabel and not relax and energy.n_classes:
-        x, status, message, gap = _seeded_mip(energy, c, A, lo, hi, ny, time_limit,
-                                               mip_rel_gap)
-        info = {"status": status, "message": message, "edges": energy.edges,
-                "mip_gap": gap}
-        if status == 1:
+        labels, optimal, message, gap, info = _seeded_mip(
+            energy, time_limit, mip_rel_gap, prune)
+        info.update(status=0 if optimal else 1, message=message, edges=energy.edges,
+                    mip_gap=gap)
+        if not optimal:
             warnings.warn(
                 f"MIP inference hit its time limit of {time_limit} s; returning the "
                 f"best solution found (gap {gap:.3g})",
                 InferenceTimeLimitWarning, stacklevel=2)
-        Y, _ = _unpack(energy, x, ny, z_index, False)
-        labels, R = _round(Y, False)
+        R = energy.as_indicator(labels)
         info["seconds"] = time.perf_counter() - t0
-        return InferenceResult(R, labels, energy.score(R), optimal=status == 0, info=info)
+        return InferenceResult(R, labels, energy.score(R), optimal=optimal, info=info)
+    c, A, lo, hi, ny, index = build_program(energy, multilabel)
     integrality = np.zeros(len(c), dtype=np.uint8)
     if not relax:
         integrality[:ny] = 1
@@ -261,7 +320,7 @@ def solve_mip(energy, *, multilabel=False, time_limit=None, relax=False,
             f"MIP inference hit its time limit of {time_limit} s; returning the "
             f"best solution found (gap {getattr(res, 'mip_gap', float('nan')):.3g})",
             InferenceTimeLimitWarning, stacklevel=2)
-    Y, Z = _unpack(energy, res.x, ny, z_index, multilabel)
+    Y, Z = _unpack(energy, res.x, ny, index)
     info["seconds"] = time.perf_counter() - t0
     if relax:
         labels, R = _round(Y, multilabel)
@@ -296,7 +355,7 @@ def solve_pulp(energy, *, multilabel=False, time_limit=None, solver=None, relax=
 
     t0 = time.perf_counter()
     energy = energy.canonical()
-    c, A, lo, hi, ny, z_index = build_program(energy, multilabel)
+    c, A, lo, hi, ny, index = build_program(energy, multilabel)
     prob = pulp.LpProblem("scene_labelling", pulp.LpMinimize)
     cat = pulp.LpContinuous if relax else pulp.LpBinary
     if hasattr(prob, "add_variable"):  # PuLP >= 3.3
@@ -339,7 +398,7 @@ def solve_pulp(energy, *, multilabel=False, time_limit=None, solver=None, relax=
         warnings.warn(f"PuLP solver stopped with status {status!r}",
                       InferenceTimeLimitWarning, stacklevel=2)
     xv = np.array([v.value() or 0.0 for v in x])
-    Y, Z = _unpack(energy, xv, ny, z_index, multilabel)
+    Y, Z = _unpack(energy, xv, ny, index)
     labels, R = _round(Y, multilabel)
     info = {"status": status, "edges": energy.edges, "seconds": time.perf_counter() - t0}
     if relax:
@@ -369,7 +428,7 @@ class WarmStartLP:
         uniq = canonical_edges(edges)[0]
         K = n_classes
         template = Energy(np.zeros((n_nodes, K)), uniq, np.zeros((len(uniq), K, K)))
-        c, A, lo, hi, ny, _ = build_program(template)
+        c, A, lo, hi, ny, self._index = build_program(template)
         self._h = _highs_model(c, A, lo, hi)
         self._n = len(c)
         self._idx = np.arange(self._n, dtype=np.int32)
@@ -419,7 +478,7 @@ class WarmStartLP:
             warnings.warn(f"LP inference hit its time limit of {time_limit} s",
                           InferenceTimeLimitWarning, stacklevel=2)
         x = np.asarray(h.getSolution().col_value)
-        Y, Z = _unpack(energy, x, self._ny, None, False)
+        Y, Z = _unpack(energy, x, self._ny, self._index)
         labels, R = _round(Y, False)
         info = {"status": str(status), "edges": energy.edges,
                 "seconds": time.perf_counter() - t0, "rounded_objective": energy.score(R)}

@@ -1,0 +1,78 @@
+import itertools
+
+import numpy as np
+import pytest
+
+from sklearn_scenecrf import Energy
+from sklearn_scenecrf.message_passing import edge_matchings, mplp, prune_labels
+from sklearn_scenecrf.mip import solve_mip
+
+
+def random_energy(rng, n=5, K=3, density=0.8, scale=2.0):
+    i, j = np.nonzero(np.triu(np.ones((n, n)), 1))
+    keep = rng.random(len(i)) < density
+    edges = np.column_stack([i[keep], j[keep]])
+    return Energy(rng.normal(size=(n, K)), edges, scale * rng.normal(size=(len(edges), K, K)))
+
+
+def all_scores(e):
+    n, K = e.unary.shape
+    labs = np.array(list(itertools.product(range(K), repeat=n)))
+    return labs, np.array([e.score(y) for y in labs])
+
+
+def test_matchings_cover_every_edge_once_and_share_no_node(rng):
+    e = random_energy(rng, n=12, density=0.6).canonical()
+    groups = edge_matchings(e.edges, e.n_nodes)
+    allidx = np.concatenate(groups)
+    assert np.array_equal(np.sort(allidx), np.arange(len(e.edges)))
+    for g in groups:
+        nodes = e.edges[g].ravel()
+        assert len(np.unique(nodes)) == len(nodes)
+
+
+@pytest.mark.parametrize("seed", range(10))
+def test_bound_is_above_the_optimum_and_pruning_keeps_every_better_labelling(seed):
+    rng = np.random.default_rng(seed)
+    e = random_energy(rng).canonical()
+    labs, scores = all_scores(e)
+    opt = scores.max()
+    for n_iter in (1, 5, 50):
+        res = mplp(e, max_iter=n_iter, tol=0)
+        assert res.bound >= opt - 1e-9
+    # prune against a mediocre labelling: every labelling at least as good
+    # must survive, on its nodes and on its edges
+    value = np.quantile(scores, 0.9)
+    node, pair = prune_labels(res, value)
+    good = labs[scores >= value]
+    assert node[np.arange(e.n_nodes), good].all()
+    i, j = e.edges[:, 0], e.edges[:, 1]
+    assert pair[np.arange(len(i)), good[:, i], good[:, j]].all()
+
+
+def test_pruning_removes_most_of_a_weakly_coupled_problem(rng):
+    e = random_energy(rng, n=6, K=4, scale=0.3).canonical()
+    opt = all_scores(e)[1].max()
+    node, pair = prune_labels(mplp(e), opt)
+    assert node.mean() < 0.5 and pair.mean() < 0.25
+
+
+def test_bound_is_tight_on_a_tree(rng):
+    # the local polytope is exact on trees, and MPLP reaches it there
+    n, K = 6, 3
+    edges = np.array([[0, 1], [1, 2], [1, 3], [3, 4], [4, 5]])
+    e = Energy(rng.normal(size=(n, K)), edges, rng.normal(size=(len(edges), K, K)))
+    opt = all_scores(e)[1].max()
+    assert np.isclose(mplp(e, max_iter=200, tol=0).bound, opt, atol=1e-6)
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_pruned_mip_is_the_full_mip(seed):
+    rng = np.random.default_rng(100 + seed)
+    e = random_energy(rng, n=6, K=4, scale=3.0)
+    full = solve_mip(e, prune=False)
+    pruned = solve_mip(e)
+    assert np.isclose(pruned.objective, full.objective, atol=1e-9)
+    assert np.isclose(pruned.objective, all_scores(e.canonical())[1].max(), atol=1e-9)
+    assert pruned.optimal
+    assert pruned.info["bound"] >= pruned.objective - 1e-9
