@@ -19,11 +19,14 @@ class QuantileStumpBinner(TransformerMixin, BaseEstimator):
     Parameters
     ----------
     n_bins : int, default=10
+        Stumps per feature.
 
     Attributes
     ----------
     stumps_ : ndarray of shape (n_features, n_bins)
+        The stumps of every feature, increasing.
     n_features_in_ : int
+        Number of raw features.
 
     Examples
     --------
@@ -37,6 +40,18 @@ class QuantileStumpBinner(TransformerMixin, BaseEstimator):
         self.n_bins = n_bins
 
     def fit(self, X, y=None):
+        """Place the stumps at the training quantiles.
+
+        Parameters
+        ----------
+        X : array-like of shape (n_samples, n_features)
+        y : None
+            Ignored.
+
+        Returns
+        -------
+        self : QuantileStumpBinner
+        """
         X = check_array(X)
         if not isinstance(self.n_bins, (int, np.integer)) or self.n_bins < 1:
             raise ValueError(f"n_bins must be a positive int, got {self.n_bins!r}")
@@ -46,6 +61,16 @@ class QuantileStumpBinner(TransformerMixin, BaseEstimator):
         return self
 
     def transform(self, X):
+        """The bits ``x <= stump``, ``n_bins`` per feature, feature by feature.
+
+        Parameters
+        ----------
+        X : array-like of shape (n_samples, n_features)
+
+        Returns
+        -------
+        bits : ndarray of shape (n_samples, n_features * n_bins), int8
+        """
         check_is_fitted(self)
         X = check_array(X)
         if X.shape[1] != self.n_features_in_:
@@ -70,7 +95,9 @@ class SceneGraphBinner(TransformerMixin, BaseEstimator):
     Attributes
     ----------
     node_binner_ : QuantileStumpBinner
+        Fitted on the node features of all training graphs.
     edge_binners_ : dict of str to QuantileStumpBinner
+        One per edge-feature type, fitted on its edges.
 
     Examples
     --------
@@ -87,6 +114,18 @@ class SceneGraphBinner(TransformerMixin, BaseEstimator):
         self.n_bins = n_bins
 
     def fit(self, X, y=None):
+        """Fit the stumps on the training graphs' node and edge features.
+
+        Parameters
+        ----------
+        X : list of SceneGraph
+        y : None
+            Ignored.
+
+        Returns
+        -------
+        self : SceneGraphBinner
+        """
         graphs = check_graphs(X)
         self.node_binner_ = QuantileStumpBinner(self.n_bins).fit(
             np.vstack([g.node_features for g in graphs]))
@@ -99,6 +138,16 @@ class SceneGraphBinner(TransformerMixin, BaseEstimator):
         return self
 
     def transform(self, X):
+        """Graphs with binary node and edge features (edges, labels, metadata kept).
+
+        Parameters
+        ----------
+        X : list of SceneGraph
+
+        Returns
+        -------
+        graphs : list of SceneGraph
+        """
         check_is_fitted(self, "node_binner_")
         out = []
         for g in check_graphs(X):

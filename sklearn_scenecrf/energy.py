@@ -25,6 +25,13 @@ def canonical_edges(edges):
         Whether the kept edge runs ``j -> i`` (its pairwise table transposes).
     keep : ndarray of shape (n_edges,), bool
         False for self loops.
+
+    Examples
+    --------
+    >>> from sklearn_scenecrf.energy import canonical_edges
+    >>> uniq, inv, swap, keep = canonical_edges([[0, 1], [1, 0], [2, 2], [2, 1]])
+    >>> uniq.tolist(), inv.tolist(), swap.tolist(), keep.tolist()
+    ([[0, 1], [1, 2]], [0, 0, 1], [False, True, True], [True, True, False, True])
     """
     edges = np.asarray(edges, dtype=np.intp).reshape(-1, 2)
     keep = edges[:, 0] != edges[:, 1]
@@ -48,6 +55,33 @@ class Energy:
     pairwise : ndarray of shape (n_edges, n_classes, n_classes)
         ``pairwise[e, l, k]`` is the score of ``Y[i, l] * Y[j, k]`` for
         ``(i, j) = edges[e]``.
+
+    See Also
+    --------
+    InferenceResult : What a backend returns for an energy.
+    sklearn_scenecrf.get_inference : The backends by name.
+
+    Examples
+    --------
+    Two segments and two classes; the edge rewards segment 0 taking class 0
+    while segment 1 takes class 1:
+
+    >>> import numpy as np
+    >>> from sklearn_scenecrf import Energy
+    >>> e = Energy(unary=[[1.0, 0.0], [0.0, 0.5]], edges=[[0, 1]],
+    ...            pairwise=[[[0.0, 2.0], [0.0, 0.0]]])
+    >>> e.n_nodes, e.n_classes
+    (2, 2)
+    >>> e.score([0, 1])  # 1 + 0.5 + 2
+    3.5
+    >>> e.score([0, 0])
+    1.0
+
+    Any backend maximises it:
+
+    >>> from sklearn_scenecrf import get_inference
+    >>> get_inference("mip")(e).labels.tolist()
+    [0, 1]
     """
 
     unary: np.ndarray
@@ -95,9 +129,17 @@ class Energy:
         return Energy(unary, uniq, merged)
 
     def score(self, Y):
-        """Value of the energy at an indicator matrix ``Y`` (n_nodes, n_classes).
+        """Value of the energy at a labelling.
 
-        ``Y`` may also be a 1-D array of class indices (-1 for unlabelled).
+        Parameters
+        ----------
+        Y : array-like of shape (n_nodes, n_classes) or (n_nodes,)
+            Indicator matrix (fractional values allowed), or one class index
+            per node (-1 for unlabelled).
+
+        Returns
+        -------
+        score : float
         """
         Y = self.as_indicator(Y)
         s = float(np.sum(Y * self.unary))
@@ -108,6 +150,7 @@ class Energy:
         return s
 
     def as_indicator(self, Y):
+        """``Y`` as an ``(n_nodes, n_classes)`` float matrix (class indices one-hot)."""
         Y = np.asarray(Y)
         if Y.ndim == 1:
             out = np.zeros((self.n_nodes, self.n_classes))
@@ -137,6 +180,15 @@ class InferenceResult:
         Whether the backend proved the solution optimal for its problem.
     info : dict
         Backend-specific extras (status, timings, time-limit hits).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from sklearn_scenecrf import Energy, get_inference
+    >>> e = Energy([[1.0, 0.0], [0.0, 0.5]], [[0, 1]], np.zeros((1, 2, 2)))
+    >>> res = get_inference("mip")(e)
+    >>> res.labels.tolist(), res.objective, res.optimal
+    ([0, 1], 1.5, True)
     """
 
     Y: np.ndarray

@@ -24,12 +24,14 @@ from .segmentation import segment_labels
 __all__ = ["NodeFeaturizer", "EdgeGraphBuilder", "NODE_FEATURE_NAMES", "EDGE_FEATURE_NAMES"]
 
 _H_BINS, _S_BINS, _V_BINS = 6, 4, 4
+#: Names of the 56 node features, in column order (``get_feature_names_out``).
 NODE_FEATURE_NAMES = tuple(
     [f"h_hist{i}" for i in range(_H_BINS)] + [f"s_hist{i}" for i in range(_S_BINS)]
     + [f"v_hist{i}" for i in range(_V_BINS)] + ["h_mean", "s_mean", "v_mean"]
     + [f"hog{i}" for i in range(N_HOG)]
     + ["linearness", "planarness", "scatter", "normal_z", "centroid_z",
        "vertical_extent", "horizontal_extent", "boundary_distance"])
+#: Names of the edge features of each type, in column order.
 EDGE_FEATURE_NAMES = {
     "associative": ("h_diff", "s_diff", "v_diff", "coplanarity", "convexity"),
     "non_associative": ("horizontal_distance", "vertical_displacement", "normal_dot",
@@ -234,14 +236,39 @@ class NodeFeaturizer(TransformerMixin, BaseEstimator):
         self.n_jobs = n_jobs
 
     def fit(self, X, y=None):
-        """Check the parameters (the featurizer learns nothing); returns self."""
+        """Check the parameters (the featurizer learns nothing).
+
+        Parameters
+        ----------
+        X : list of Scene
+            Segmented scenes (``segments`` set).
+        y : None
+            Ignored.
+
+        Returns
+        -------
+        self : NodeFeaturizer
+        """
         self._validate_params()
         check_scenes(X)
         self.n_features_out_ = len(NODE_FEATURE_NAMES)
         return self
 
     def transform(self, X):
-        """One SceneGraph (no edges yet) per scene."""
+        """One SceneGraph (no edges yet) per scene.
+
+        Parameters
+        ----------
+        X : list of Scene
+            Segmented scenes.
+
+        Returns
+        -------
+        graphs : list of SceneGraph
+            One node per segment (points with ``segments >= 0``), in the
+            order of ``segment_ids``; majority ``labels`` when the scene is
+            labelled; the segments' geometry in ``metadata``.
+        """
         check_is_fitted(self, "n_features_out_")
         scenes = check_scenes(X)
         parts = Parallel(n_jobs=self.n_jobs)(
@@ -253,6 +280,18 @@ class NodeFeaturizer(TransformerMixin, BaseEstimator):
         return out
 
     def get_feature_names_out(self, input_features=None):
+        """Names of the node features, in column order.
+
+        Parameters
+        ----------
+        input_features : None
+            Ignored.
+
+        Returns
+        -------
+        names : ndarray of str
+            :data:`NODE_FEATURE_NAMES`.
+        """
         return np.asarray(NODE_FEATURE_NAMES, dtype=object)
 
 
@@ -404,13 +443,40 @@ class EdgeGraphBuilder(TransformerMixin, BaseEstimator):
         self.n_jobs = n_jobs
 
     def fit(self, X, y=None):
-        """Check the parameters (nothing is learned); returns self."""
+        """Check the parameters (nothing is learned).
+
+        Parameters
+        ----------
+        X : list of SceneGraph
+            Graphs from :class:`NodeFeaturizer`.
+        y : None
+            Ignored.
+
+        Returns
+        -------
+        self : EdgeGraphBuilder
+        """
         self._validate_params()
         check_graphs(X)
         self.edge_feature_names_ = {k: list(v) for k, v in EDGE_FEATURE_NAMES.items()}
         return self
 
     def transform(self, X):
+        """Join the segments within ``context_range`` and compute E1-E8.
+
+        Parameters
+        ----------
+        X : list of SceneGraph
+            Graphs from :class:`NodeFeaturizer` (their ``metadata`` holds the
+            segments' geometry).
+
+        Returns
+        -------
+        graphs : list of SceneGraph
+            The same nodes with directed ``edges`` (both directions of every
+            pair) and ``edge_features`` of types ``"associative"`` and
+            ``"non_associative"``.
+        """
         check_is_fitted(self, "edge_feature_names_")
         graphs = check_graphs(X)
         res = Parallel(n_jobs=self.n_jobs)(

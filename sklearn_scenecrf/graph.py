@@ -153,7 +153,26 @@ class SceneGraph:
 
 
 def check_graphs(X, name="X"):
-    """Validate a list of SceneGraph and return it as a list."""
+    """Validate a list of SceneGraph and return it as a list.
+
+    Parameters
+    ----------
+    X : iterable of SceneGraph
+        All with the same number of node features.
+    name : str, default="X"
+        Name of the argument in error messages.
+
+    Returns
+    -------
+    graphs : list of SceneGraph
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from sklearn_scenecrf.graph import SceneGraph, check_graphs
+    >>> len(check_graphs([SceneGraph(np.ones((2, 3)))]))
+    1
+    """
     if isinstance(X, SceneGraph):
         raise TypeError(f"{name} must be a list of SceneGraph, got a single SceneGraph")
     try:

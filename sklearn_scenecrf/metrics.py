@@ -22,7 +22,23 @@ UNLABELLED = {"int": -1, "str": "unlabelled"}
 
 
 def is_unlabelled(y):
-    """Boolean mask of unlabelled entries (``-1`` or ``"unlabelled"``)."""
+    """Boolean mask of unlabelled entries (``-1`` or ``"unlabelled"``).
+
+    Parameters
+    ----------
+    y : array-like
+        Predicted labels, ints or strings.
+
+    Returns
+    -------
+    mask : ndarray of bool
+
+    Examples
+    --------
+    >>> from sklearn_scenecrf.metrics import is_unlabelled
+    >>> is_unlabelled(["wall", "unlabelled"]).tolist(), is_unlabelled([3, -1]).tolist()
+    ([False, True], [False, True])
+    """
     y = np.asarray(y)
     if y.dtype.kind in "iu":
         return y == UNLABELLED["int"]
@@ -61,15 +77,37 @@ def labelling_scores(y_true, y_pred, labels=None):
     Parameters
     ----------
     y_true, y_pred : list of array-like, or 1-D arrays
-        Per-scene label arrays (or flat arrays of segments).
+        Per-scene label arrays (or flat arrays of segments).  Unlabelled
+        predictions are ``-1`` or ``"unlabelled"``
+        (:data:`UNLABELLED`).
     labels : array-like, default=None
         Classes to average over for the macro figures; default the classes
         present in ``y_true``.
 
     Returns
     -------
-    dict with ``micro_precision``, ``micro_recall``, ``macro_precision``,
-    ``macro_recall``, ``coverage`` (share of segments labelled).
+    scores : dict of str to float
+        ``micro_precision`` (share of the labelled segments that are right),
+        ``micro_recall`` (share of all segments that are right),
+        ``macro_precision``, ``macro_recall`` (per-class values averaged over
+        the classes) and ``coverage`` (share of segments labelled).
+
+    See Also
+    --------
+    fold_average : Average the scores of several folds.
+
+    Examples
+    --------
+    Two scenes; one segment of the second is left unlabelled:
+
+    >>> from sklearn_scenecrf import labelling_scores
+    >>> y_true = [["wall", "floor", "wall"], ["wall", "tableTop"]]
+    >>> y_pred = [["wall", "floor", "floor"], ["wall", "unlabelled"]]
+    >>> s = labelling_scores(y_true, y_pred)
+    >>> s["micro_precision"], s["micro_recall"], s["coverage"]
+    (0.75, 0.6, 0.8)
+    >>> round(s["macro_precision"], 3), round(s["macro_recall"], 3)
+    (0.5, 0.556)
     """
     yt, yp = _flatten(y_true, y_pred)
     labelled = ~is_unlabelled(yp)
@@ -96,22 +134,58 @@ def labelling_scores(y_true, y_pred, labels=None):
 
 
 def micro_precision(y_true, y_pred):
-    """Share of labelled segments whose label is right."""
+    """Share of labelled segments whose label is right.
+
+    See :func:`labelling_scores` for the parameters.
+
+    Examples
+    --------
+    >>> from sklearn_scenecrf.metrics import micro_precision
+    >>> micro_precision([[1, 2, 2]], [[1, 2, -1]])
+    1.0
+    """
     return labelling_scores(y_true, y_pred)["micro_precision"]
 
 
 def micro_recall(y_true, y_pred):
-    """Share of all segments whose label is right."""
+    """Share of all segments whose label is right.
+
+    See :func:`labelling_scores` for the parameters.
+
+    Examples
+    --------
+    >>> from sklearn_scenecrf.metrics import micro_recall
+    >>> round(micro_recall([[1, 2, 2]], [[1, 2, -1]]), 3)
+    0.667
+    """
     return labelling_scores(y_true, y_pred)["micro_recall"]
 
 
 def macro_precision(y_true, y_pred, labels=None):
-    """Precision averaged over the classes present in ``y_true``."""
+    """Precision averaged over the classes present in ``y_true``.
+
+    See :func:`labelling_scores` for the parameters.
+
+    Examples
+    --------
+    >>> from sklearn_scenecrf.metrics import macro_precision
+    >>> macro_precision([[1, 2, 2]], [[1, 1, 2]])
+    0.75
+    """
     return labelling_scores(y_true, y_pred, labels)["macro_precision"]
 
 
 def macro_recall(y_true, y_pred, labels=None):
-    """Recall averaged over the classes present in ``y_true``."""
+    """Recall averaged over the classes present in ``y_true``.
+
+    See :func:`labelling_scores` for the parameters.
+
+    Examples
+    --------
+    >>> from sklearn_scenecrf.metrics import macro_recall
+    >>> macro_recall([[1, 2, 2]], [[1, 1, 2]])
+    0.75
+    """
     return labelling_scores(y_true, y_pred, labels)["macro_recall"]
 
 
@@ -120,7 +194,31 @@ def attribute_scores(Y_true, Y_pred):
 
     Counts attributes, as the paper does: precision is the share of predicted
     attributes that are right, recall the share of true ones predicted.
-    Also per-attribute values (``per_attribute_precision``/``_recall``).
+
+    Parameters
+    ----------
+    Y_true, Y_pred : list of array-like of shape (n_segments, n_attributes)
+        0/1 attribute matrices, one per scene (or one stacked matrix).
+
+    Returns
+    -------
+    scores : dict
+        ``precision`` and ``recall`` over all attributes (floats), and
+        ``per_attribute_precision`` and ``per_attribute_recall`` (arrays of
+        shape ``(n_attributes,)``; 0 for an attribute never predicted or
+        never true).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from sklearn_scenecrf import attribute_scores
+    >>> Y_true = [np.array([[1, 1], [0, 1]])]
+    >>> Y_pred = [np.array([[1, 0], [1, 1]])]
+    >>> s = attribute_scores(Y_true, Y_pred)
+    >>> round(s["precision"], 3), round(s["recall"], 3)
+    (0.667, 0.667)
+    >>> s["per_attribute_recall"].tolist()
+    [1.0, 0.5]
     """
     Yt = np.vstack([np.asarray(a) for a in Y_true]).astype(bool)
     Yp = np.vstack([np.asarray(a) for a in Y_pred]).astype(bool)
@@ -139,7 +237,26 @@ def attribute_scores(Y_true, Y_pred):
 
 
 def fold_average(per_fold):
-    """Average a list of score dicts (one per fold) key by key."""
+    """Average a list of score dicts (one per fold) key by key.
+
+    The paper reports every figure as the mean over its four folds.  Keys
+    whose values are not scalars (per-attribute arrays) are left out.
+
+    Parameters
+    ----------
+    per_fold : list of dict
+        For instance the outputs of :func:`labelling_scores`.
+
+    Returns
+    -------
+    mean : dict of str to float
+
+    Examples
+    --------
+    >>> from sklearn_scenecrf import fold_average
+    >>> fold_average([{"micro_recall": 0.5}, {"micro_recall": 0.7}])
+    {'micro_recall': 0.6}
+    """
     keys = per_fold[0].keys()
     return {k: float(np.mean([f[k] for f in per_fold])) for k in keys
             if np.ndim(per_fold[0][k]) == 0}
@@ -166,7 +283,26 @@ SCORERS = {k: _make_scorer(k) for k in
 
 
 def get_scorer(name):
-    """A scorer from :data:`SCORERS` by name."""
+    """A scorer from :data:`SCORERS` by name.
+
+    Parameters
+    ----------
+    name : {"micro_precision", "micro_recall", "macro_precision", "macro_recall"}
+
+    Returns
+    -------
+    scorer : callable
+        ``scorer(estimator, X, y=None)``, for ``GridSearchCV(scoring=...)``.
+
+    Examples
+    --------
+    >>> from sklearn_scenecrf import ParsimoniousMRFClassifier, make_scene_graphs
+    >>> from sklearn_scenecrf.metrics import get_scorer
+    >>> graphs = make_scene_graphs(n_scenes=4, random_state=0)
+    >>> clf = ParsimoniousMRFClassifier(potentials="node_only").fit(graphs)
+    >>> 0.0 <= get_scorer("macro_recall")(clf, graphs) <= 1.0
+    True
+    """
     try:
         return SCORERS[name]
     except KeyError:

@@ -28,8 +28,25 @@ def class_pair_mask(kind, n_classes, object_parts=None):
         ``{(k, k)}``, all ``K**2`` ordered pairs, or the pairs of parts of one
         object (which include ``(k, k)`` for every class).
     n_classes : int
+        ``K``.
     object_parts : list of list of int, default=None
         Class indices of the parts of each object (object-associative only).
+
+    Returns
+    -------
+    mask : ndarray of shape (n_classes, n_classes), bool
+        ``mask[l, k]``: the pair (segment ``i`` is ``l``, segment ``j`` is
+        ``k``) has its own weights.
+
+    Examples
+    --------
+    >>> from sklearn_scenecrf.potentials import class_pair_mask
+    >>> class_pair_mask("object_associative", 3, object_parts=[[0, 1]]).astype(int)
+    array([[1, 1, 0],
+           [1, 1, 0],
+           [0, 0, 1]])
+    >>> int(class_pair_mask("non_associative", 3).sum())
+    9
     """
     if kind == "associative":
         return np.eye(n_classes, dtype=bool)
@@ -46,7 +63,25 @@ def class_pair_mask(kind, n_classes, object_parts=None):
 
 @dataclass
 class PotentialBlock:
-    """One edge potential: the feature types it reads and its class pairs."""
+    """One edge potential: the feature types it reads and its class pairs.
+
+    Parameters
+    ----------
+    name : str
+    feature_types : tuple of str
+        Edge-feature types concatenated into this potential's features.
+    mask : ndarray of shape (n_classes, n_classes), bool
+        Its class pairs ``T_t`` (:func:`class_pair_mask`).
+    n_features : int
+        Feature width, including the appended constant.
+
+    Examples
+    --------
+    >>> from sklearn_scenecrf.potentials import PotentialBlock, class_pair_mask
+    >>> b = PotentialBlock("associative", ("associative",), class_pair_mask("associative", 4), 6)
+    >>> b.n_pairs, b.size
+    (4, 24)
+    """
 
     name: str
     feature_types: tuple
@@ -90,6 +125,43 @@ class JointFeatureMap:
         Factor on every edge feature (not on the appended constant).  Under one
         ``1/2 ||w||^2`` it divides the penalty on the pairwise weights by
         ``edge_scale**2`` relative to the node weights.
+
+    Attributes
+    ----------
+    blocks : list of PotentialBlock
+        The edge potentials, in weight order.
+    node_size : int
+        Number of node weights, ``n_classes * (n_node_features + 1)``.
+    size : int
+        Number of weights in all.
+
+    Examples
+    --------
+    The parsimonious layout for three classes of which two are parts of one
+    object:
+
+    >>> import numpy as np
+    >>> from sklearn_scenecrf import make_scene_graphs
+    >>> from sklearn_scenecrf.potentials import JointFeatureMap
+    >>> jfm = JointFeatureMap(3, 6, {"associative": 1, "non_associative": 2},
+    ...                       "parsimonious", object_parts=[[0, 1]])
+    >>> [(b.name, b.n_pairs, b.n_features) for b in jfm.blocks]
+    [('associative', 5, 2), ('non_associative', 9, 3)]
+    >>> jfm.node_size, jfm.size
+    (21, 58)
+
+    ``psi`` is the joint feature vector of a labelling, ``energy`` the
+    scores that inference maximises; the score of a labelling is their
+    product with the weights:
+
+    >>> g = make_scene_graphs(1, n_object_types=1, objects_per_scene=(1, 1),
+    ...                       random_state=0)[0]
+    >>> jfm = JointFeatureMap(2, 6, {"associative": 1, "non_associative": 2})
+    >>> prep = jfm.prepare(g)
+    >>> Y = np.eye(2)  # node 0 is class 0, node 1 class 1
+    >>> w = np.random.default_rng(0).normal(size=jfm.size)
+    >>> bool(np.isclose(w @ jfm.psi(prep, Y), jfm.energy(prep, w).score(Y)))
+    True
     """
 
     def __init__(self, n_classes, n_node_features, edge_feature_sizes,

@@ -68,7 +68,11 @@ class Scene:
     labels : array-like of shape (n_points,), default=None
         Class of each point (ints or strings); ``""`` or -1 for unlabelled.
     name : str, default=None
+        Name of the scan (e.g. its file name), used in messages and as the
+        graph's ``scene_id``.
     metadata : dict, default={}
+        Free-form extras; :func:`~sklearn_scenecrf.read_scene` puts the
+        file's path, format and class names here.
 
     Examples
     --------
@@ -235,7 +239,32 @@ def _int_array(name, value, n, tail=()):
 
 
 def check_scenes(X, name="X"):
-    """Validate a list of Scene and return it as a list."""
+    """Validate a list of Scene and return it as a list.
+
+    Parameters
+    ----------
+    X : list or tuple of Scene
+    name : str, default="X"
+        Name of the argument in error messages.
+
+    Returns
+    -------
+    scenes : list of Scene
+
+    Raises
+    ------
+    TypeError
+        If ``X`` is a single Scene or holds something else.
+    ValueError
+        If ``X`` is empty.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from sklearn_scenecrf.scene import Scene, check_scenes
+    >>> len(check_scenes((Scene(np.zeros((1, 3))),)))
+    1
+    """
     if isinstance(X, Scene):
         raise TypeError(f"{name} must be a list of Scene, got a single Scene; wrap it: [scene]")
     if not isinstance(X, (list, tuple)):

@@ -28,22 +28,27 @@ __all__ = [
     "HOME_OBJECT_PARTS",
 ]
 
+#: The paper's 17 office classes, the labels of ``kind="office"`` scenes.
 OFFICE_CLASSES = (
     "wall", "floor", "tableTop", "tableDrawer", "tableLeg", "chairBackRest", "chairBase",
     "chairBack", "monitor", "printerFront", "printerSide", "keyboard", "cpuTop", "cpuFront",
     "cpuSide", "book", "paper",
 )
+#: The paper's 17 home classes (``laptopScreen`` as the Cornell data names
+#: ``laptop``), the labels of ``kind="home"`` scenes.
 HOME_CLASSES = (
     "wall", "floor", "tableTop", "tableDrawer", "tableLeg", "chairBackRest", "chairBase",
     "sofaBase", "sofaArm", "sofaBackRest", "bed", "bedSide", "quilt", "pillow", "shelfRack",
     "laptopScreen", "book",
 )
+#: Office classes that are parts of one object, for ``object_parts=``.
 OFFICE_OBJECT_PARTS = [
     ["tableTop", "tableLeg", "tableDrawer"],
     ["chairBackRest", "chairBase", "chairBack"],
     ["printerFront", "printerSide"],
     ["cpuTop", "cpuFront", "cpuSide"],
 ]
+#: Home classes that are parts of one object, for ``object_parts=``.
 HOME_OBJECT_PARTS = [
     ["tableTop", "tableLeg", "tableDrawer"],
     ["chairBackRest", "chairBase"],

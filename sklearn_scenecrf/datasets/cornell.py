@@ -28,7 +28,24 @@ __all__ = [
 
 
 def default_data_dir():
-    """``$SCENECRF_CORNELL_DIR`` or ``../shared/data/cornell`` from the cwd, if it exists."""
+    """Where the Cornell features are, if they are anywhere.
+
+    Looks at ``$SCENECRF_CORNELL_DIR``, then ``../shared/data/cornell``
+    from the working directory, then ``shared/data/cornell`` beside the
+    directory that holds this checkout.
+
+    Returns
+    -------
+    path : pathlib.Path or None
+        The first of those that is a directory, or None.
+
+    Examples
+    --------
+    >>> from sklearn_scenecrf.datasets import default_data_dir
+    >>> path = default_data_dir()  # None where the data is absent
+    >>> path is None or path.is_dir()
+    True
+    """
     env = os.environ.get("SCENECRF_CORNELL_DIR")
     cands = [env] if env else []
     cands += [Path.cwd() / ".." / "shared" / "data" / "cornell",
@@ -68,13 +85,33 @@ def read_svmstruct_scene(path, class_names=None):
     Parameters
     ----------
     path : str or Path
+        A ``datas_<scene>.txt`` file; the scene id is ``<scene>``.
     class_names : sequence of str, default=None
         Names of classes 1..K; labels are then names, else the 1-based ints.
 
     Returns
     -------
-    SceneGraph
-        ``metadata`` holds ``n_classes`` and ``edge_labels``.
+    graph : SceneGraph
+        ``metadata`` holds ``n_classes``, ``edge_labels`` and ``path``.
+
+    Examples
+    --------
+    A scene of two segments, two classes and one associative edge feature:
+
+    >>> import os, tempfile
+    >>> from sklearn_scenecrf.datasets import read_svmstruct_scene
+    >>> text = ("2 2 2 1\\n"
+    ...         "1 7 1:1 2:0\\n2 8 1:0 2:1\\n"
+    ...         "1 2 7 8 1:1 2:0\\n2 1 8 7 1:1 2:1\\n")
+    >>> with tempfile.TemporaryDirectory() as d:
+    ...     path = os.path.join(d, "datas_1.txt")
+    ...     with open(path, "w") as fh:
+    ...         _ = fh.write(text)
+    ...     g = read_svmstruct_scene(path, class_names=["wall", "floor"])
+    >>> g.scene_id, g.labels.tolist(), g.edges.tolist()
+    ('1', ['wall', 'floor'], [[0, 1], [1, 0]])
+    >>> {t: f.shape for t, f in g.edge_features.items()}
+    {'associative': (2, 1), 'non_associative': (2, 1)}
     """
     path = Path(path)
     with open(path) as fh:
@@ -155,13 +192,32 @@ def read_svmstruct_scene(path, class_names=None):
 
 
 def read_fold_file(path):
-    """File names listed in a ``fold*_train.txt`` / ``fold*_test.txt`` file."""
+    """File names listed in a ``fold*_train.txt`` / ``fold*_test.txt`` file.
+
+    Parameters
+    ----------
+    path : str or Path
+
+    Returns
+    -------
+    names : list of str
+        One per non-empty line.
+    """
     with open(path) as fh:
         return [ln.strip() for ln in fh if ln.strip()]
 
 
 def read_label_names(path):
-    """Raw label names, one a line (``labels.txt``); raw label r is line r."""
+    """Raw label names, one a line (``labels.txt``); raw label r is line r.
+
+    Parameters
+    ----------
+    path : str or Path
+
+    Returns
+    -------
+    names : list of str
+    """
     with open(path) as fh:
         return [ln.strip() for ln in fh if ln.strip()]
 
@@ -180,7 +236,17 @@ def _int_table(path, what):
 
 
 def read_label_map(path):
-    """``raw label -> class`` from a ``*_labelmap.txt`` (two ints a line)."""
+    """``raw label -> class`` from a ``*_labelmap.txt`` (two ints a line).
+
+    Parameters
+    ----------
+    path : str or Path
+
+    Returns
+    -------
+    label_map : dict of int to int
+        Raw label (1-based line of ``labels.txt``) to class (1..K).
+    """
     rows = _int_table(path, "a label map")
     if any(len(r) != 2 for r in rows):
         raise ValueError(f"{path}: every label-map line needs 'raw_label class'")
@@ -188,16 +254,32 @@ def read_label_map(path):
 
 
 def read_object_map(path):
-    """One object per line, the classes that are its parts (``*_objectmap.txt``)."""
+    """One object per line, the classes that are its parts (``*_objectmap.txt``).
+
+    Parameters
+    ----------
+    path : str or Path
+
+    Returns
+    -------
+    objects : list of list of int
+        The 1-based classes of each object's parts.
+    """
     return _int_table(path, "an object map")
 
 
 def read_raw_node_features(path):
     """Raw (unbinned) node features with their named columns.
 
+    Parameters
+    ----------
+    path : str or Path
+        A ``<kind>_data_nodefeats.txt`` file: ``#`` lines naming the
+        columns, ``@DATA``, then one row per segment.
+
     Returns
     -------
-    Bunch
+    raw : Bunch
         ``scene`` (int), ``segment`` (int), ``raw_label`` (int),
         ``data`` (n, n_features) and ``feature_names``.
     """
@@ -240,13 +322,40 @@ def load_cornell(data_dir, kind="home"):
 
     Returns
     -------
-    Bunch
+    data : Bunch
         ``graphs`` (list of SceneGraph, labels as class names; empty when the
         directory has no svm_struct scenes for the kind), ``folds`` (list of
         ``(train_idx, test_idx)``, empty without fold files), ``class_names``,
         ``object_parts`` (lists of class indices, 0-based), ``raw`` (the raw
         node features Bunch with a ``labels`` column of class names, ``None``
         for unmapped segments; or None) and ``kind``.
+
+    See Also
+    --------
+    default_data_dir : Where the data is looked for.
+
+    Examples
+    --------
+    The data is not shipped; a directory with one tiny scene and its
+    metadata shows the layout:
+
+    >>> import pathlib, tempfile
+    >>> from sklearn_scenecrf import load_cornell
+    >>> root = pathlib.Path(tempfile.mkdtemp())
+    >>> (root / "home").mkdir()
+    >>> (root / "meta").mkdir()
+    >>> _ = (root / "home" / "datas_1.txt").write_text(
+    ...     "2 2 2 1\\n1 7 1:1 2:0\\n2 8 1:0 2:1\\n1 2 7 8 1:1 2:0\\n2 1 8 7 1:1 2:1\\n")
+    >>> _ = (root / "meta" / "labels.txt").write_text("tableTop\\ntableLeg\\n")
+    >>> _ = (root / "meta" / "home_labelmap.txt").write_text("1 1\\n2 2\\n")
+    >>> _ = (root / "meta" / "home_objectmap.txt").write_text("1 2\\n")
+    >>> data = load_cornell(root, "home")
+    >>> data.class_names, data.object_parts, data.graphs[0].labels.tolist()
+    (['tableTop', 'tableLeg'], [[0, 1]], ['tableTop', 'tableLeg'])
+    >>> data.folds  # no fold files in this directory
+    []
+    >>> import shutil
+    >>> shutil.rmtree(root)
     """
     root = Path(data_dir)
     if not root.is_dir():
