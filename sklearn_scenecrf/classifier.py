@@ -522,7 +522,17 @@ class ParsimoniousMRFClassifier(ClassifierMixin, BaseEstimator):
         return out
 
     def energies(self, X):
-        """The :class:`~sklearn_scenecrf.energy.Energy` of every scene under the learned weights."""
+        """The :class:`~sklearn_scenecrf.energy.Energy` of every scene under the learned weights.
+
+        Parameters
+        ----------
+        X : list of SceneGraph
+
+        Returns
+        -------
+        energies : list of Energy
+            What :meth:`predict` hands to the inference backend, scene by scene.
+        """
         graphs = self._check_X(X)
         return [self.feature_map_.energy(self._prepare(g), self.coef_) for g in graphs]
 
@@ -530,6 +540,16 @@ class ParsimoniousMRFClassifier(ClassifierMixin, BaseEstimator):
         """Micro accuracy: the share of all segments labelled correctly.
 
         In multi-label mode, the share of correct attribute indicators.
+
+        Parameters
+        ----------
+        X : list of SceneGraph
+        y : list of array-like, default=None
+            As in :meth:`fit`; default the graphs' own labels.
+
+        Returns
+        -------
+        score : float
         """
         graphs = check_graphs(X)
         y_list = self._targets(graphs, y)

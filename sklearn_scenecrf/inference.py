@@ -4,7 +4,9 @@ A backend is ``f(energy, *, multilabel=False, time_limit=None) ->
 InferenceResult``.  Names:
 
 ``"mip"``
-    Exact: the integer program on the local polytope, HiGHS through SciPy.
+    Exact: the integer program on the local polytope, in HiGHS, started from
+    the graph-cut labelling and cut down first by the MPLP dual bound
+    (:mod:`~sklearn_scenecrf.message_passing`).
 ``"lp"``
     Its LP relaxation; fractional ``Y``/``Z`` (for learning), rounded labels.
 ``"qpbo"``
@@ -13,7 +15,9 @@ InferenceResult``.  Names:
     In single-label mode the energy is first re-parametrised (same scores on
     every single-label labelling, see
     :func:`~sklearn_scenecrf.qpbo.sum_to_one_reparametrization`), which lets
-    QPBO label far more segments than on the raw energy.
+    QPBO label far more segments than on the raw energy.  Its ``objective``
+    is the roof-dual bound on that re-parametrised energy (an upper bound of
+    the single-label optimum, which both energies share).
 ``"qpbo_complete"``
     QPBO's unique labels kept, small remainders enumerated exactly, then
     alpha-expansion with QPBO moves and ICM: every segment labelled, at
@@ -31,6 +35,7 @@ from . import mip as _mip
 
 __all__ = ["get_inference", "INFERENCE_METHODS", "InferenceFallbackWarning"]
 
+#: Names of the inference backends (``inference=``, ``train_inference=``; also ``"pulp:<SOLVER>"``).
 INFERENCE_METHODS = ("mip", "lp", "qpbo", "qpbo_complete", "pulp")
 
 
@@ -53,7 +58,10 @@ def _qpbo_complete(energy, *, multilabel=False, time_limit=None, exact=False):
     if multilabel:
         raise ValueError("qpbo_complete is for single-label mode; use 'qpbo' or 'mip'")
     solver = functools.partial(_mip.solve_mip, time_limit=time_limit) if exact else None
-    return solve_qpbo_complete(sum_to_one_reparametrization(energy), exact_solver=solver)
+    res = solve_qpbo_complete(sum_to_one_reparametrization(energy), exact_solver=solver)
+    # the score of the labels on the energy asked about, as the other backends report it
+    res.objective = energy.score(res.Y)
+    return res
 
 
 def _pulp(energy, *, multilabel=False, time_limit=None, solver=None):
@@ -91,7 +99,41 @@ def _with_fallback(name, fn):
 
 
 def get_inference(method):
-    """The backend callable for a name (or the callable itself)."""
+    """The backend callable for a name (or the callable itself).
+
+    Parameters
+    ----------
+    method : str or callable
+        One of :data:`INFERENCE_METHODS`, ``"pulp:<SOLVER>"``, or a callable
+        ``f(energy, *, multilabel=False, time_limit=None) -> InferenceResult``,
+        returned as it is.
+
+    Returns
+    -------
+    backend : callable
+        ``backend(energy, *, multilabel=False, time_limit=None)`` returning an
+        :class:`~sklearn_scenecrf.energy.InferenceResult`.  A named backend
+        other than ``"mip"`` that fails (not by a bad argument) warns with
+        :class:`InferenceFallbackWarning` and solves the scene by ``"mip"``.
+
+    Raises
+    ------
+    ValueError
+        For an unknown name.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from sklearn_scenecrf import Energy, get_inference
+    >>> energy = Energy([[1.0, 0.0], [0.0, 0.5]], [[0, 1]],
+    ...                 [[[0.0, 2.0], [0.0, 0.0]]])
+    >>> get_inference("qpbo_complete")(energy).labels.tolist()
+    [0, 1]
+    >>> get_inference("mip")(energy).objective
+    3.5
+    >>> get_inference("qpbo_complete")(energy).objective
+    3.5
+    """
     if callable(method):
         return method
     if not isinstance(method, str):

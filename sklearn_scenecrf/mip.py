@@ -30,7 +30,23 @@ __all__ = [
 
 
 class InferenceTimeLimitWarning(UserWarning):
-    """Inference stopped at its time limit and returned its best solution."""
+    """Inference stopped at its time limit and returned its best solution.
+
+    Issued by :meth:`ParsimoniousMRFClassifier.predict` (and MIP
+    loss-augmented inference) when ``time_limit`` cut a search short.
+
+    Examples
+    --------
+    >>> import warnings
+    >>> from sklearn_scenecrf import Energy, InferenceTimeLimitWarning, get_inference
+    >>> energy = Energy([[1.0, 0.0], [0.0, 0.5]], [[0, 1]], [[[0.0, 2.0], [0.0, 0.0]]])
+    >>> with warnings.catch_warnings():
+    ...     # a search stopped by time_limit becomes an error here
+    ...     warnings.simplefilter("error", InferenceTimeLimitWarning)
+    ...     labels = get_inference("mip")(energy, time_limit=60.0).labels
+    >>> labels.tolist()
+    [0, 1]
+    """
 
 
 def build_program(energy, multilabel=False, node_mask=None, pair_mask=None):
