@@ -20,8 +20,10 @@ InferenceResult``.  Names:
     the single-label optimum, which both energies share).
 ``"qpbo_complete"``
     QPBO's unique labels kept, small remainders enumerated exactly, then
-    alpha-expansion with QPBO moves and ICM: every segment labelled, at
-    graph-cut speed (tens of milliseconds on a home scene).
+    alpha-expansion with QPBO moves and ICM; a second run of expansion moves
+    starts from 30 sweeps of MPLP message passing, and the better labelling
+    wins.  Every segment labelled, in about a tenth of a second on a home
+    scene.
 ``"pulp"`` or ``"pulp:<SOLVER>"``
     The MIP through PuLP (CBC by default, or GLPK, Gurobi, CPLEX, ...).
 
@@ -51,6 +53,10 @@ def _qpbo(energy, *, multilabel=False, time_limit=None):
     return solve_qpbo(energy, multilabel=multilabel)
 
 
+# a second start for the expansion moves, from MPLP's beliefs (see solve_qpbo_complete)
+_MPLP_ITER = 30
+
+
 def _qpbo_complete(energy, *, multilabel=False, time_limit=None, exact=False):
     """With ``exact=True`` remainders too large to enumerate go to the MIP."""
     from .qpbo import solve_qpbo_complete, sum_to_one_reparametrization
@@ -58,7 +64,8 @@ def _qpbo_complete(energy, *, multilabel=False, time_limit=None, exact=False):
     if multilabel:
         raise ValueError("qpbo_complete is for single-label mode; use 'qpbo' or 'mip'")
     solver = functools.partial(_mip.solve_mip, time_limit=time_limit) if exact else None
-    res = solve_qpbo_complete(sum_to_one_reparametrization(energy), exact_solver=solver)
+    res = solve_qpbo_complete(sum_to_one_reparametrization(energy), exact_solver=solver,
+                              mplp_iter=_MPLP_ITER)
     # the score of the labels on the energy asked about, as the other backends report it
     res.objective = energy.score(res.Y)
     return res

@@ -188,7 +188,7 @@ def _seeded_mip(energy, time_limit, mip_rel_gap, prune):
     """Single-label MIP in HiGHS, started from the best labelling at hand.
 
     The seed is the better of the graph-cut labelling and the MPLP argmax
-    polished by ICM.  With ``prune``, MPLP's dual bound first removes every
+    polished by ICM and expansion moves.  With ``prune``, MPLP's dual bound first removes every
     class (and class pair) that cannot beat the seed, so HiGHS works on what
     is left; when the bound meets the seed's score, no MIP is solved at all.
     The incumbent prunes the search from the start, and a search stopped by
@@ -197,7 +197,7 @@ def _seeded_mip(energy, time_limit, mip_rel_gap, prune):
     Returns ``(labels, optimal, message, gap, info)``.
     """
     from .message_passing import mplp, prune_labels
-    from .qpbo import icm, solve_qpbo_complete, sum_to_one_reparametrization
+    from .qpbo import expansion, icm, solve_qpbo_complete, sum_to_one_reparametrization
 
     t0 = time.perf_counter()
     n, K = energy.unary.shape
@@ -207,7 +207,7 @@ def _seeded_mip(energy, time_limit, mip_rel_gap, prune):
     node_mask = pair_mask = None
     if prune and len(energy.edges):
         dual = mplp(energy, target=value, max_iter=_MPLP_ITER)
-        guess = icm(energy, dual.labels)
+        guess = expansion(energy, icm(energy, dual.labels))
         if energy.score(guess) > value:
             seed, value = guess, energy.score(guess)
         node_mask, pair_mask = prune_labels(dual, value)

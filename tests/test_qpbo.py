@@ -656,3 +656,19 @@ def test_expansion_never_lowers_the_score_and_escapes_icm(kind):
         assert n_better > 0
     with pytest.raises(ValueError, match="labels"):
         qpbo.expansion(energy, np.full(6, 3))
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_mplp_start_never_makes_qpbo_complete_worse(seed):
+    from sklearn_scenecrf.qpbo import solve_qpbo_complete
+
+    rng = np.random.default_rng(300 + seed)
+    n, K = 9, 4
+    i, j = np.nonzero(np.triu(np.ones((n, n)), 1))
+    keep = rng.random(len(i)) < 0.5
+    e = Energy(rng.normal(size=(n, K)), np.column_stack([i[keep], j[keep]]),
+               2.0 * rng.normal(size=(keep.sum(), K, K)))
+    base = solve_qpbo_complete(e, max_enumeration=1)
+    both = solve_qpbo_complete(e, max_enumeration=1, mplp_iter=30)
+    assert both.objective >= base.objective - 1e-12
+    assert np.all(both.labels >= 0)
