@@ -116,6 +116,14 @@ class SegmentPrediction:
         The classifier's classes.
     object_parts : list of list
         The classifier's object-part map (empty if it has none).
+
+    Examples
+    --------
+    :func:`predict_segments` makes one; every label array is in graph order:
+
+    >>> from sklearn_scenecrf.search import SegmentPrediction
+    >>> sorted(f for f in SegmentPrediction.__dataclass_fields__)
+    ['classes', 'graph', 'labels', 'object_parts', 'scene', 'scores']
     """
 
     scene: Scene
@@ -275,6 +283,18 @@ class LocatedObject:
         (:func:`local_margins`; NaN if the model gives none).
     point_indices : ndarray of int
         Its points, as indices into the scan.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from sklearn_scenecrf.search import LocatedObject
+    >>> chair = LocatedObject("chairBase", ("chairBack", "chairBase"), np.array([3, 7]),
+    ...                       np.array([1.0, 2.0, 0.4]), np.array([0.7, 1.7, 0.0]),
+    ...                       np.array([1.3, 2.3, 0.9]), 5400, 0.8, np.arange(5400))
+    >>> chair.extent.round(2).tolist()
+    [0.6, 0.6, 0.9]
+    >>> chair.to_dict()["n_points"]
+    5400
     """
 
     label: object

@@ -29,6 +29,9 @@ MODULES = [
     "sklearn_scenecrf.binning", "sklearn_scenecrf.graph", "sklearn_scenecrf.metrics",
     "sklearn_scenecrf.attributes", "sklearn_scenecrf.energy", "sklearn_scenecrf.potentials",
     "sklearn_scenecrf.datasets.cornell", "sklearn_scenecrf.datasets.synthetic",
+    "sklearn_scenecrf.classifier", "sklearn_scenecrf.inference", "sklearn_scenecrf.mip",
+    "sklearn_scenecrf.message_passing", "sklearn_scenecrf.qpbo",
+    "sklearn_scenecrf.plotting", "sklearn_scenecrf.search",
 ]
 
 
