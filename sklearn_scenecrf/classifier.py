@@ -1,5 +1,6 @@
 """`ParsimoniousMRFClassifier`: the paper's MRF learned by a structural SVM."""
 
+import functools
 import time
 import warnings
 from numbers import Integral, Real
@@ -393,10 +394,14 @@ class ParsimoniousMRFClassifier(ClassifierMixin, BaseEstimator):
         else:
             oracle = chunked(method, self.multilabel, self.time_limit)
         oracles = [oracle]
-        if method in ("lp", "mip") and not self.multilabel and jfm.blocks:
-            # cheap graph-cut rounds first; the named oracle certifies the end
-            # (graph cut and expansion moves: milliseconds, not always the best)
-            oracles.insert(0, chunked(_qpbo_complete, False, None))
+        if method in ("lp", "mip", "qpbo_complete") and not self.multilabel and jfm.blocks:
+            # cheaper rounds first, the named oracle certifies the end: graph
+            # cut and expansion alone (half the cost of qpbo_complete's MPLP
+            # start, good enough while w is far off), then qpbo_complete
+            cheap = [functools.partial(_qpbo_complete, mplp_iter=0)]
+            if method != "qpbo_complete":
+                cheap.append(_qpbo_complete)
+            oracles[:0] = [chunked(c, False, None) for c in cheap]
         t0 = time.perf_counter()
         result = one_slack_cutting_plane(
             psi_true, oracles, self.C, tol=self.tol, max_iter=self.max_iter,

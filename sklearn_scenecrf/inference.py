@@ -57,15 +57,19 @@ def _qpbo(energy, *, multilabel=False, time_limit=None):
 _MPLP_ITER = 30
 
 
-def _qpbo_complete(energy, *, multilabel=False, time_limit=None, exact=False):
-    """With ``exact=True`` remainders too large to enumerate go to the MIP."""
+def _qpbo_complete(energy, *, multilabel=False, time_limit=None, exact=False, mplp_iter=None):
+    """With ``exact=True`` remainders too large to enumerate go to the MIP.
+
+    ``mplp_iter=0`` leaves out the MPLP start (half the time, weaker on
+    loss-augmented energies): the learner's first, cheapest oracle.
+    """
     from .qpbo import solve_qpbo_complete, sum_to_one_reparametrization
 
     if multilabel:
         raise ValueError("qpbo_complete is for single-label mode; use 'qpbo' or 'mip'")
     solver = functools.partial(_mip.solve_mip, time_limit=time_limit) if exact else None
     res = solve_qpbo_complete(sum_to_one_reparametrization(energy), exact_solver=solver,
-                              mplp_iter=_MPLP_ITER)
+                              mplp_iter=_MPLP_ITER if mplp_iter is None else mplp_iter)
     # the score of the labels on the energy asked about, as the other backends report it
     res.objective = energy.score(res.Y)
     return res
