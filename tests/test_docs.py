@@ -56,6 +56,14 @@ def _public_callables():
             yield name, obj
 
 
+def test_every_public_callable_is_checked():
+    # a public object from a module missing in MODULES would escape the checks
+    missed = [name for name in sklearn_scenecrf.__all__
+              if (inspect.isclass(obj := getattr(sklearn_scenecrf, name))
+                  or inspect.isfunction(obj)) and obj.__module__ not in MODULES]
+    assert not missed, f"add their modules to MODULES: {missed}"
+
+
 @pytest.mark.parametrize("name,obj", list(_public_callables()))
 def test_public_docstrings_have_examples(name, obj):
     docscrape = pytest.importorskip("numpydoc.docscrape", reason="numpydoc is not installed")
