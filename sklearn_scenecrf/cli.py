@@ -614,14 +614,24 @@ def cmd_train(args, parser):
     return 0
 
 
+def _output_dir(path):
+    """The directory, created if missing (as the demo's ``--out`` is)."""
+    out_dir = Path(path)
+    if out_dir.exists() and not out_dir.is_dir():
+        raise CLIError(f"output directory {out_dir} is a file")
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise CLIError(f"cannot create the output directory {out_dir}: {exc.strerror}")
+    return out_dir
+
+
 # -- label ----------------------------------------------------------------------------
 def cmd_label(args, parser):
     from .io import write_labelled_scene
 
     scan_path = Path(args.scan)
-    out_dir = Path(args.out_dir)
-    if not out_dir.is_dir():
-        raise CLIError(f"output directory {out_dir} does not exist")
+    out_dir = _output_dir(args.out_dir)
     ply = _check_writable(args.ply or out_dir / f"{scan_path.stem}_labelled.ply", "labelled cloud")
     table = _check_writable(args.csv or out_dir / f"{scan_path.stem}_segments.csv",
                             "segment table")
@@ -732,9 +742,7 @@ def cmd_simulate(args, parser):
     from .io import write_scene
     from .simulate import make_indoor_scenes
 
-    out_dir = Path(args.out_dir)
-    if not out_dir.is_dir():
-        raise CLIError(f"output directory {out_dir} does not exist")
+    out_dir = _output_dir(args.out_dir)
     progress = Progress(n_stages=2, quiet=args.quiet)
     with progress.stage(f"simulating {args.n_scans} {args.kind} scans"):
         scenes = make_indoor_scenes(args.n_scans, kind=args.kind, n_views=args.n_views,

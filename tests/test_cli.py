@@ -215,7 +215,7 @@ def test_bad_arguments(work, capsys, monkeypatch):
     assert_clean_error(call(capsys, "train", "--simulate", 1, "--out", "nodir/m.joblib"), 1,
                        "directory nodir does not exist")
     assert_clean_error(call(capsys, "label", "office.joblib", "test_office_000.ply",
-                            "--out-dir", "nodir"), 1, "nodir")
+                            "--out-dir", "office.joblib"), 1, "is a file")
     assert_clean_error(call(capsys, "find", "office.joblib", "test_office_000.ply", "wall",
                             "--max-gap", "0"), 2, "--max-gap")
     assert_clean_error(call(capsys, "find", "office.joblib", "test_office_000.ply", "wall",
