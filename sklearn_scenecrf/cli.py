@@ -635,6 +635,7 @@ def cmd_label(args, parser):
     ply = _check_writable(args.ply or out_dir / f"{scan_path.stem}_labelled.ply", "labelled cloud")
     table = _check_writable(args.csv or out_dir / f"{scan_path.stem}_segments.csv",
                             "segment table")
+    png = _check_writable(args.png or out_dir / f"{scan_path.stem}_labelled.png", "picture")
     if scan_path.exists() and ply.resolve() == scan_path.resolve():
         raise CLIError(f"the labelled cloud would overwrite the scan {scan_path}; give --ply")
     progress = Progress(n_stages=4, quiet=args.quiet)
@@ -655,7 +656,12 @@ def cmd_label(args, parser):
                                          pred.centroids, pred.scores):
                 w.writerow([int(sid), _py(lab), int(n), f"{c[0]:.4f}", f"{c[1]:.4f}",
                             f"{c[2]:.4f}", "" if not np.isfinite(s) else f"{s:.6g}"])
-        st.note = f"{ply}, {table}"
+        from .plotting import plot_labelled_scene
+        import matplotlib.pyplot as plt
+
+        # ground truth beside the prediction when the scan has labels
+        plt.close(plot_labelled_scene(pred.scene, per_point, path=png))
+        st.note = f"{ply}, {table}, {png}"
 
     n_free = int(np.sum(pred.scene.segments < 0))
     print(_describe(record))
@@ -673,7 +679,7 @@ def cmd_label(args, parser):
     print(f"{'class':{width}s} {'segments':>8s} {'points':>9s}")
     for v, c in sorted(zip(seg_vals.tolist(), seg_counts.tolist()), key=lambda t: -t[1]):
         print(f"{v:{width}s} {c:8d} {points.get(v, 0):9d}")
-    print(f"wrote {ply} (coloured by class) and {table}")
+    print(f"wrote {ply} (coloured by class), {table} and {png}")
     return 0
 
 
@@ -890,7 +896,7 @@ def build_parser():
         help="label the segments of a scan with a saved model",
         description="Segment a scan, label every segment with a model from `scenecrf "
                     "train`, and write the scan coloured by class (.ply, with 'labels' and "
-                    "'segments' fields) and a CSV with one row per segment: segment_id, "
+                    "'segments' fields, and a PNG picture) and a CSV with one row per segment: segment_id, "
                     "label, n_points, centroid_x, centroid_y, centroid_z, score (the "
                     "model's confidence: how much its score drops if the segment alone "
                     "took its next-best class).  A summary goes to stdout.  Unpickling a "
@@ -903,6 +909,9 @@ def build_parser():
                      help="labelled cloud to write (default OUT_DIR/<scan>_labelled.ply)")
     lab.add_argument("--csv", default=None,
                      help="segment table to write (default OUT_DIR/<scan>_segments.csv)")
+    lab.add_argument("--png", default=None,
+                     help="picture to write: the scan coloured by predicted class, beside "
+                          "its own labels if it has them (default OUT_DIR/<scan>_labelled.png)")
     lab.add_argument("--inference", type=_inference_name, default=None,
                      help="override the model's inference backend (e.g. mip)")
     lab.add_argument("-q", "--quiet", action="store_true", help="no progress on stderr")

@@ -178,6 +178,9 @@ def plot_labelled_scene(scene, predicted=None, *, path=None, classes=None, max_p
         ax.set_axis_off()
         _equal_axes(ax, P)
     handles = [Patch(color=colors[c], label=c) for c in classes if c in seen]
+    if any(np.isin(lab.astype(str), ["", "-1"]).any() for _, lab in panels):
+        # points in no segment (or unlabelled) are grey: say so
+        handles.append(Patch(color=_GREY, label="no segment / unlabelled"))
     fig.legend(handles=handles, loc="center right", fontsize=8, frameon=False)
     fig.subplots_adjust(left=0, right=0.85, wspace=0)
     if path is not None:

@@ -99,6 +99,8 @@ def test_label_writes_a_coloured_cloud_and_a_consistent_segment_table(work):
     assert list(rows[0]) == ["segment_id", "label", "n_points", "centroid_x", "centroid_y",
                              "centroid_z", "score"]
     assert f"{len(rows)} segments" in res.stdout
+    with open(work / "test_office_000_labelled.png", "rb") as fh:
+        assert fh.read(8) == b"\x89PNG\r\n\x1a\n"
     out = read_scene(work / "test_office_000_labelled.ply")
     scan = read_scene(work / "test_office_000.ply")
     np.testing.assert_array_equal(out.points, scan.points)
