@@ -345,24 +345,22 @@ def load_model(path):
 
 
 # -- argument types -----------------------------------------------------------------
-def _positive_float(text):
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not v > 0 or not np.isfinite(v):
-        raise argparse.ArgumentTypeError(f"must be a positive number, got {text}")
-    return v
+def _float_above(low, strict, wording):
+    """argparse type: a finite float above ``low`` (or at least ``low``)."""
+    def parse(text):
+        try:
+            v = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+        if not np.isfinite(v) or not (v > low if strict else v >= low):
+            raise argparse.ArgumentTypeError(f"must be {wording}, got {text}")
+        return v
+
+    return parse
 
 
-def _nonnegative_float(text):
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not v >= 0 or not np.isfinite(v):
-        raise argparse.ArgumentTypeError(f"must be a number >= 0, got {text}")
-    return v
+_positive_float = _float_above(0.0, True, "a positive number")
+_nonnegative_float = _float_above(0.0, False, "a number >= 0")
 
 
 def _positive_int(text):
