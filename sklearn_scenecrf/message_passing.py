@@ -125,7 +125,7 @@ def mplp(energy, *, max_iter=100, tol=1e-7, target=None, check_every=5):
     def bound():
         tables = P - li[:, :, None] - lj[:, None, :]
         return (float(belief.max(axis=1, initial=-np.inf).sum()
-                      + tables.reshape(len(E), -1).max(axis=1, initial=-np.inf).sum())
+                      + tables.reshape(len(E), K * K).max(axis=1, initial=-np.inf).sum())
                 if K else 0.0), tables
 
     last, tables = bound()
@@ -144,16 +144,11 @@ def mplp(energy, *, max_iter=100, tol=1e-7, target=None, check_every=5):
             li[g], lj[g] = ni, nj
         if it % check_every == 0 or it == max_iter:
             b, tables = bound()
-            scale = max(1.0, abs(b))
-            if target is not None and b <= target + tol * max(1.0, abs(target)):
-                last = b
-                break
-            if last - b < tol * scale:
-                last = b
-                break
+            reached = target is not None and b <= target + tol * max(1.0, abs(target))
+            stalled = last - b < tol * max(1.0, abs(b))
             last = b
-    if it and it % check_every and it != max_iter:
-        last, tables = bound()
+            if reached or stalled:
+                break
     return MPLPResult(bound=last, node_beliefs=belief, edge_tables=tables, edges=E,
                       labels=np.argmax(belief, axis=1) if K else np.zeros(n, dtype=np.intp),
                       n_iter=it)

@@ -76,3 +76,11 @@ def test_pruned_mip_is_the_full_mip(seed):
     assert np.isclose(pruned.objective, all_scores(e.canonical())[1].max(), atol=1e-9)
     assert pruned.optimal
     assert pruned.info["bound"] >= pruned.objective - 1e-9
+
+
+def test_an_energy_without_edges_is_solved_by_its_unary_terms():
+    e = Energy(np.array([[1.0, 0.0], [0.0, 0.5]]), np.zeros((0, 2), int), np.zeros((0, 2, 2)))
+    res = mplp(e)
+    assert res.bound == 1.5 and res.labels.tolist() == [0, 1]
+    node, pair = prune_labels(res, 1.5)
+    assert node.tolist() == [[True, False], [False, True]] and pair.shape == (0, 2, 2)
