@@ -50,6 +50,13 @@ MODELS = ("node_only", "associative", "non_associative", "parsimonious")
 MODEL_FORMAT = "sklearn-scenecrf model"
 _MODEL_FORMAT_VERSION = 1
 _CONTEXT_RANGE = {"office": 0.3, "home": 0.6}  # the paper's best context ranges
+
+
+def _kind_parts(kind):
+    """The simulator's object-part map of a kind of room."""
+    from .simulate import HOME_OBJECT_PARTS, OFFICE_OBJECT_PARTS
+
+    return {"office": OFFICE_OBJECT_PARTS, "home": HOME_OBJECT_PARTS}[kind]
 _SCAN_EXTENSIONS = (".pcd", ".ply")
 
 
@@ -207,7 +214,7 @@ def demo(args):
     """Run the ``demo`` subcommand (see the module docstring)."""
     from .io import write_labelled_scene
     from .plotting import plot_labelled_scene, point_labels
-    from .simulate import HOME_OBJECT_PARTS, OFFICE_OBJECT_PARTS, make_indoor_scenes
+    from .simulate import make_indoor_scenes
 
     def log(msg):
         if not args.quiet:
@@ -216,8 +223,6 @@ def demo(args):
     out_dir = Path(args.out)
     out_dir.mkdir(parents=True, exist_ok=True)
     t_start = time.perf_counter()
-    parts_of = {"office": OFFICE_OBJECT_PARTS, "home": HOME_OBJECT_PARTS}
-    ranges = _CONTEXT_RANGE
     for k, kind in enumerate(args.kinds.split(",")):
         t = time.perf_counter()
         scenes = make_indoor_scenes(args.n_scenes, kind=kind,
@@ -226,13 +231,13 @@ def demo(args):
             f"{sum(s.n_points for s in scenes)} points ({time.perf_counter() - t:.1f}s)")
         t = time.perf_counter()
         scenes = _segmenter(args.n_jobs).fit_transform(scenes)
-        graphs = _features(ranges[kind], args.n_jobs).fit_transform(scenes)
+        graphs = _features(_CONTEXT_RANGE[kind], args.n_jobs).fit_transform(scenes)
         log(f"{kind}: segmented and featurised: {sum(g.n_nodes for g in graphs)} segments, "
             f"{sum(g.n_edges for g in graphs)} directed edges ({time.perf_counter() - t:.1f}s)")
         folds = list(GroupKFold(4).split(graphs, groups=np.arange(len(graphs))))
         rows, first_fold = [], {}
         for pot in MODELS:
-            make = lambda pot=pot: _model(pot, parts_of[kind], args)  # noqa: E731
+            make = lambda pot=pot: _model(pot, _kind_parts(kind), args)  # noqa: E731
             scores, first_fold[pot] = _cross_validate(graphs, folds, make, log,
                                                       f"{kind} {pot}")
             rows.append((pot, scores))
@@ -512,7 +517,7 @@ def _predict(record, scan, progress, inference=None):
 def cmd_train(args, parser):
     from .binning import SceneGraphBinner
     from .features import EdgeGraphBuilder, NodeFeaturizer
-    from .simulate import HOME_OBJECT_PARTS, OFFICE_OBJECT_PARTS, make_indoor_scenes
+    from .simulate import make_indoor_scenes
 
     if bool(args.scans) == (args.simulate is not None):
         raise CLIError("give labelled scans (files or directories) or --simulate N, "
@@ -524,7 +529,7 @@ def cmd_train(args, parser):
     kind = args.kind or ("office" if args.simulate is not None else None)
     kind_parts = parts is None and kind is not None
     if kind_parts:
-        parts = {"office": OFFICE_OBJECT_PARTS, "home": HOME_OBJECT_PARTS}[kind]
+        parts = _kind_parts(kind)
     context_range = args.context_range or _CONTEXT_RANGE.get(kind, 0.6)
     progress = Progress(n_stages=5, quiet=args.quiet)
     t_start = time.perf_counter()

@@ -208,8 +208,9 @@ def _seeded_mip(energy, time_limit, mip_rel_gap, prune):
     if prune and len(energy.edges):
         dual = mplp(energy, target=value, max_iter=_MPLP_ITER)
         guess = expansion(energy, icm(energy, dual.labels))
-        if energy.score(guess) > value:
-            seed, value = guess, energy.score(guess)
+        guess_value = energy.score(guess)
+        if guess_value > value:
+            seed, value = guess, guess_value
         node_mask, pair_mask = prune_labels(dual, value)
         info.update(bound=dual.bound, mplp_iter=dual.n_iter,
                     n_kept=int(node_mask.sum() + pair_mask.sum()))
