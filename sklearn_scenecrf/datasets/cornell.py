@@ -191,6 +191,12 @@ def read_svmstruct_scene(path, class_names=None):
     )
 
 
+def _lines(path):
+    """The non-empty lines of a text file, stripped."""
+    with open(path) as fh:
+        return [ln.strip() for ln in fh if ln.strip()]
+
+
 def read_fold_file(path):
     """File names listed in a ``fold*_train.txt`` / ``fold*_test.txt`` file.
 
@@ -203,8 +209,7 @@ def read_fold_file(path):
     names : list of str
         One per non-empty line.
     """
-    with open(path) as fh:
-        return [ln.strip() for ln in fh if ln.strip()]
+    return _lines(path)
 
 
 def read_label_names(path):
@@ -218,8 +223,7 @@ def read_label_names(path):
     -------
     names : list of str
     """
-    with open(path) as fh:
-        return [ln.strip() for ln in fh if ln.strip()]
+    return _lines(path)
 
 
 def _int_table(path, what):
