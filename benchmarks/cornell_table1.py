@@ -21,7 +21,7 @@ import argparse
 import sys
 import warnings
 
-from sklearn_scenecrf.reproduce import ALL_ROWS, add_arguments, run_from_args
+from sklearn_scenecrf.reproduce import add_arguments, run_from_args
 
 
 def main(argv=None):
@@ -29,9 +29,6 @@ def main(argv=None):
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     add_arguments(p, data_required=True)
     args = p.parse_args(argv)
-    unknown = {r for r in args.rows.split(",") if r} - set(ALL_ROWS)
-    if unknown:
-        p.error(f"unknown rows {sorted(unknown)}; choose from {ALL_ROWS}")
 
     def log(msg):
         print(msg, file=sys.stderr, flush=True)

@@ -769,12 +769,8 @@ def cmd_simulate(args, parser):
 # -- reproduce ------------------------------------------------------------------------
 def cmd_reproduce(args, parser):
     from .datasets import default_data_dir
-    from .reproduce import ALL_ROWS, run_from_args
+    from .reproduce import run_from_args
 
-    unknown = {r for r in args.rows.split(",") if r} - set(ALL_ROWS)
-    if unknown:
-        raise CLIError(f"unknown rows {sorted(unknown)}; choose from {', '.join(ALL_ROWS)}",
-                       code=2)
     if args.data is None:
         found = default_data_dir()
         if found is None:

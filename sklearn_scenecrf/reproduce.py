@@ -13,6 +13,7 @@ a directory laid out as described in :mod:`sklearn_scenecrf.datasets.cornell`.
 Used by ``scenecrf reproduce`` and ``benchmarks/cornell_table1.py``.
 """
 
+import argparse
 import json
 import time
 from pathlib import Path
@@ -312,7 +313,7 @@ def add_arguments(parser, data_required=True):
                             help="the Cornell data directory (default: $SCENECRF_CORNELL_DIR, "
                                  "else ../shared/data/cornell from the current directory)")
     parser.add_argument("--kind", default="home", choices=["home", "office"])
-    parser.add_argument("--rows", default=",".join(ALL_ROWS),
+    parser.add_argument("--rows", type=_parse_rows, default=list(ALL_ROWS),
                         help=f"comma-separated rows (default all: {','.join(ALL_ROWS)})")
     parser.add_argument("--C", type=float, default=None, help="skip the inner search")
     parser.add_argument("--C-grid", default="0.01,1,100",
@@ -329,6 +330,16 @@ def add_arguments(parser, data_required=True):
     parser.add_argument("--n-jobs", type=int, default=None)
     parser.add_argument("--json", default=None, help="also write the results there")
     return parser
+
+
+def _parse_rows(value):
+    """argparse type of ``--rows``: the names, each one of :data:`ALL_ROWS`."""
+    rows = [r for r in value.split(",") if r]
+    unknown = set(rows) - set(ALL_ROWS)
+    if unknown:
+        raise argparse.ArgumentTypeError(
+            f"unknown rows {sorted(unknown)}; choose from {', '.join(ALL_ROWS)}")
+    return rows
 
 
 def _parse_edge_scale(value):
@@ -353,7 +364,7 @@ def _parse_grid(value):
 def run_from_args(args, log):
     """Run the table for parsed :func:`add_arguments` options; print it; write the JSON."""
     table = run_table1(
-        args.data, args.kind, args.rows.split(","), C=args.C, C_grid=_parse_grid(args.C_grid),
+        args.data, args.kind, args.rows, C=args.C, C_grid=_parse_grid(args.C_grid),
         edge_scale=_parse_edge_scale(args.edge_scale), train_inference=args.train_inference,
         max_iter=args.max_iter, tol=args.tol, time_limit=args.time_limit, n_jobs=args.n_jobs,
         log=log)
