@@ -37,10 +37,10 @@ from sklearn_scenecrf import (
     load_cornell,
 )
 from sklearn_scenecrf.datasets import default_data_dir
+from sklearn_scenecrf.reproduce import PAPER
 
 # micro P/R, macro P, macro R on the home scenes, from the paper's Table 1
-PAPER = {"chance": (29.38, 5.88, 5.88), "svm_node_only": (56.50, 37.18, 34.73),
-         "svm_mrf_parsimon": (73.38, 56.81, 54.80)}
+PAPER = PAPER["home"]
 
 data_dir = default_data_dir()
 have_data = data_dir is not None and (data_dir / "home").is_dir()
