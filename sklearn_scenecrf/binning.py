@@ -1,7 +1,10 @@
 """The authors' binning of raw features: 10 quantile stumps per feature, bit = value <= stump."""
 
+from numbers import Integral
+
 import numpy as np
 from sklearn.base import BaseEstimator, TransformerMixin
+from sklearn.utils._param_validation import Interval
 from sklearn.utils.validation import check_array, check_is_fitted
 
 from .graph import SceneGraph, check_graphs
@@ -19,7 +22,8 @@ class QuantileStumpBinner(TransformerMixin, BaseEstimator):
     Parameters
     ----------
     n_bins : int, default=10
-        Stumps per feature.
+        Stumps per feature.  An ``X`` without columns gives an output
+        without columns (an edge-feature type may be empty).
 
     Attributes
     ----------
@@ -35,6 +39,8 @@ class QuantileStumpBinner(TransformerMixin, BaseEstimator):
     >>> QuantileStumpBinner(n_bins=2).fit_transform(np.arange(6.0)[:, None]).sum(axis=0)
     array([2, 4])
     """
+
+    _parameter_constraints = {"n_bins": [Interval(Integral, 1, None, closed="left")]}
 
     def __init__(self, n_bins=10):
         self.n_bins = n_bins
@@ -52,9 +58,8 @@ class QuantileStumpBinner(TransformerMixin, BaseEstimator):
         -------
         self : QuantileStumpBinner
         """
-        X = check_array(X)
-        if not isinstance(self.n_bins, (int, np.integer)) or self.n_bins < 1:
-            raise ValueError(f"n_bins must be a positive int, got {self.n_bins!r}")
+        self._validate_params()
+        X = check_array(X, ensure_min_features=0)  # a type may have no columns
         q = np.arange(1, self.n_bins + 1) / (self.n_bins + 1)
         self.stumps_ = np.quantile(X, q, axis=0).T
         self.n_features_in_ = X.shape[1]
@@ -72,7 +77,7 @@ class QuantileStumpBinner(TransformerMixin, BaseEstimator):
         bits : ndarray of shape (n_samples, n_features * n_bins), int8
         """
         check_is_fitted(self)
-        X = check_array(X)
+        X = check_array(X, ensure_min_features=0)  # a type may have no columns
         if X.shape[1] != self.n_features_in_:
             raise ValueError(f"X has {X.shape[1]} features, the binner was fitted with "
                              f"{self.n_features_in_}")
@@ -110,6 +115,8 @@ class SceneGraphBinner(TransformerMixin, BaseEstimator):
     (8, 3)
     """
 
+    _parameter_constraints = {"n_bins": [Interval(Integral, 1, None, closed="left")]}
+
     def __init__(self, n_bins=10):
         self.n_bins = n_bins
 
@@ -126,6 +133,7 @@ class SceneGraphBinner(TransformerMixin, BaseEstimator):
         -------
         self : SceneGraphBinner
         """
+        self._validate_params()
         graphs = check_graphs(X)
         self.node_binner_ = QuantileStumpBinner(self.n_bins).fit(
             np.vstack([g.node_features for g in graphs]))
@@ -133,6 +141,10 @@ class SceneGraphBinner(TransformerMixin, BaseEstimator):
         self.edge_binners_ = {}
         for t in types:
             rows = [g.edge_features[t] for g in graphs if t in g.edge_features and g.n_edges]
+            widths = {f.shape[1] for f in rows}
+            if len(widths) > 1:
+                raise ValueError(f"X: edge_features[{t!r}] has different widths "
+                                 f"{sorted(widths)} across graphs")
             if rows:
                 self.edge_binners_[t] = QuantileStumpBinner(self.n_bins).fit(np.vstack(rows))
         return self
@@ -150,13 +162,22 @@ class SceneGraphBinner(TransformerMixin, BaseEstimator):
         """
         check_is_fitted(self, "node_binner_")
         out = []
-        for g in check_graphs(X):
+        d = self.node_binner_.n_features_in_
+        for i, g in enumerate(check_graphs(X)):
+            if g.node_features.shape[1] != d:
+                raise ValueError(f"X[{i}].node_features has {g.node_features.shape[1]} columns, "
+                                 f"the binner was fitted on {d}")
             ef = {}
             for t, F in g.edge_features.items():
                 if t not in self.edge_binners_:
-                    raise ValueError(f"edge-feature type {t!r} was not seen in fit")
-                ef[t] = (self.edge_binners_[t].transform(F) if len(F) else
-                         np.zeros((0, self.edge_binners_[t].n_features_in_ * self.n_bins)))
+                    raise ValueError(f"X[{i}]: edge-feature type {t!r} was not seen in fit "
+                                     f"(fitted types: {sorted(self.edge_binners_)})")
+                b = self.edge_binners_[t]
+                if len(F) and F.shape[1] != b.n_features_in_:  # no rows: width unknowable
+                    raise ValueError(f"X[{i}].edge_features[{t!r}] has {F.shape[1]} columns, "
+                                     f"the binner was fitted on {b.n_features_in_}")
+                ef[t] = (b.transform(F) if len(F) else
+                         np.zeros((0, b.n_features_in_ * self.n_bins), dtype=np.int8))
             out.append(SceneGraph(self.node_binner_.transform(g.node_features), edges=g.edges,
                                   edge_features=ef, labels=g.labels, attributes=g.attributes,
                                   scene_id=g.scene_id, segment_ids=g.segment_ids,

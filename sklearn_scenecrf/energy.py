@@ -13,6 +13,22 @@ import numpy as np
 __all__ = ["Energy", "InferenceResult", "canonical_edges"]
 
 
+def _float_array(name, value):
+    try:
+        arr = np.asarray(value)
+        if arr.dtype.kind == "O":
+            arr = arr.astype(float)
+    except (TypeError, ValueError) as exc:
+        raise TypeError(f"{name} must be a numeric array: {exc}") from None
+    if arr.dtype.kind not in "iuf":
+        raise TypeError(f"{name} must be a numeric array, got dtype {arr.dtype}")
+    arr = arr.astype(float, copy=False)
+    # a NaN score makes every backend's answer meaningless (HiGHS errors, max-flow wraps)
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} holds NaN or inf (non-finite scores)")
+    return arr
+
+
 def canonical_edges(edges):
     """Map directed edges to undirected ones with ``i < j``, each once.
 
@@ -56,6 +72,11 @@ class Energy:
         ``pairwise[e, l, k]`` is the score of ``Y[i, l] * Y[j, k]`` for
         ``(i, j) = edges[e]``.
 
+    Scores must be finite.  Edges may repeat, run both ways or be self loops:
+    every edge adds its table (a self loop ``(i, i)`` scores its diagonal,
+    since ``Y[i, l] * Y[i, l] == Y[i, l]`` for a single-label ``Y``), and
+    :meth:`canonical` merges them into one table per pair.
+
     See Also
     --------
     InferenceResult : What a backend returns for an energy.
@@ -89,9 +110,20 @@ class Energy:
     pairwise: np.ndarray
 
     def __post_init__(self):
-        self.unary = np.asarray(self.unary, dtype=float)
-        self.edges = np.asarray(self.edges, dtype=np.intp).reshape(-1, 2)
-        self.pairwise = np.asarray(self.pairwise, dtype=float)
+        self.unary = _float_array("unary", self.unary)
+        if self.unary.ndim != 2:
+            raise ValueError(f"unary must have shape (n_nodes, n_classes), got {self.unary.shape}")
+        edges = np.asarray(self.edges)
+        if edges.size == 0:
+            edges = np.empty((0, 2), dtype=np.intp)
+        if edges.ndim != 2 or edges.shape[1] != 2:
+            raise ValueError(f"edges must have shape (n_edges, 2), got {edges.shape}")
+        if edges.dtype.kind not in "iu":
+            # a float index would be truncated silently by astype
+            if edges.dtype.kind != "f" or not np.all(np.mod(edges, 1) == 0):
+                raise TypeError(f"edges must hold integer node indices, got dtype {edges.dtype}")
+        self.edges = edges.astype(np.intp, copy=False)
+        self.pairwise = _float_array("pairwise", self.pairwise)
         n, k = self.unary.shape
         if self.pairwise.shape != (len(self.edges), k, k):
             raise ValueError(
@@ -99,7 +131,7 @@ class Energy:
                 f"got {self.pairwise.shape}"
             )
         if len(self.edges) and (self.edges.min() < 0 or self.edges.max() >= n):
-            raise ValueError("edges refer to nodes outside 0..n_nodes-1")
+            raise ValueError(f"edges refer to nodes outside 0..{n - 1}")
 
     @property
     def n_nodes(self):
@@ -153,10 +185,21 @@ class Energy:
         """``Y`` as an ``(n_nodes, n_classes)`` float matrix (class indices one-hot)."""
         Y = np.asarray(Y)
         if Y.ndim == 1:
+            if Y.shape != (self.n_nodes,):
+                raise ValueError(f"labels must have shape ({self.n_nodes},), got {Y.shape}")
+            if Y.size and Y.dtype.kind not in "iu":
+                if Y.dtype.kind != "f" or not np.all(Y == np.round(Y)):
+                    raise TypeError(f"labels must be class indices (ints), got dtype {Y.dtype}")
+                Y = Y.astype(np.intp)
+            if Y.size and Y.max() >= self.n_classes:
+                raise ValueError(f"labels must lie in -1..{self.n_classes - 1}, got {Y.max()}")
             out = np.zeros((self.n_nodes, self.n_classes))
             ok = Y >= 0
             out[np.flatnonzero(ok), Y[ok]] = 1.0
             return out
+        if Y.shape != self.unary.shape:
+            raise ValueError(f"Y must have shape {self.unary.shape} (or be one class per "
+                             f"node), got {Y.shape}")
         return Y.astype(float, copy=False)
 
 

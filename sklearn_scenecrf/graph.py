@@ -9,15 +9,22 @@ __all__ = ["SceneGraph"]
 
 def _as_float_matrix(name, value, n_rows=None):
     try:
-        arr = np.asarray(value, dtype=float)
+        arr = np.asarray(value)
+        if arr.dtype.kind == "O":
+            arr = arr.astype(float)
     except (TypeError, ValueError) as exc:
         raise TypeError(f"{name} must be a numeric array: {exc}") from None
+    # numpy would parse strings, and cast booleans and complex numbers
+    if arr.dtype.kind not in "iuf":
+        raise TypeError(f"{name} must be a numeric array, got dtype {arr.dtype}")
+    arr = arr.astype(float, copy=False)
     if arr.ndim == 1 and n_rows is not None and arr.size == 0 and n_rows == 0:
         arr = arr.reshape(0, 0)
     if arr.ndim != 2:
         raise ValueError(f"{name} must be 2-D, got shape {arr.shape}")
     if n_rows is not None and arr.shape[0] != n_rows:
-        raise ValueError(f"{name} has {arr.shape[0]} rows, expected {n_rows}")
+        raise ValueError(f"{name} has {arr.shape[0]} rows, expected {n_rows} (one per "
+                         f"{'edge' if name.startswith('edge') else 'node'})")
     if not np.all(np.isfinite(arr)):
         bad = np.argwhere(~np.isfinite(arr))[0]
         raise ValueError(
@@ -37,12 +44,19 @@ class SceneGraph:
     Parameters
     ----------
     node_features : array-like of shape (n_nodes, n_node_features)
-        One row per segment (the paper's N1-N9, binned or raw).
+        One row per segment (the paper's N1-N9, binned or raw), finite.
+
+    Every field is checked: a wrong type raises a TypeError, a wrong shape,
+    an edge outside the nodes, a self loop or a NaN/inf feature a
+    ValueError, each naming the field.
     edges : array-like of shape (n_edges, 2), int, default=empty
-        Directed node pairs ``(i, j)``.  Features of ``(i, j)`` and
-        ``(j, i)`` may differ ("on top of" is not symmetric).
+        Directed node pairs ``(i, j)``, ``i != j`` (self loops are refused).
+        Features of ``(i, j)`` and ``(j, i)`` may differ ("on top of" is not
+        symmetric).  Both directions, and repeated pairs, are allowed: each
+        edge adds its own pairwise score, so the model sees ``(i, j)`` and
+        ``(j, i)`` as two pieces of context for the same pair of segments.
     edge_features : dict of str to array-like of shape (n_edges, d_t)
-        Edge features grouped by *type*, e.g. ``"associative"`` and
+        Finite edge features grouped by *type*, e.g. ``"associative"`` and
         ``"non_associative"``.  The classifier decides which class pairs each
         type is used on.
     labels : array-like of shape (n_nodes,), default=None
@@ -81,30 +95,17 @@ class SceneGraph:
         n = self.node_features.shape[0]
         if n == 0:
             raise ValueError("SceneGraph has no nodes (empty graph)")
-        if self.edges is None:
-            self.edges = np.empty((0, 2), dtype=np.intp)
-        edges = np.asarray(self.edges)
-        if edges.size == 0:
-            edges = np.empty((0, 2), dtype=np.intp)
-        if edges.ndim != 2 or edges.shape[1] != 2:
-            raise ValueError(f"edges must have shape (n_edges, 2), got {edges.shape}")
-        if not np.issubdtype(edges.dtype, np.integer):
-            if not np.all(np.mod(edges, 1) == 0):
-                raise TypeError("edges must hold integer node indices")
-        edges = edges.astype(np.intp)
-        if len(edges) and (edges.min() < 0 or edges.max() >= n):
-            raise ValueError(
-                f"edges refer to node {edges.max() if edges.max() >= n else edges.min()}"
-                f", outside 0..{n - 1}"
-            )
-        self.edges = edges
+        self.edges = self._check_edges(self.edges, n)
         if not isinstance(self.edge_features, dict):
             raise TypeError(
                 "edge_features must be a dict mapping a type name to an "
                 f"(n_edges, d) array, got {type(self.edge_features).__name__}"
             )
+        bad_keys = [t for t in self.edge_features if not isinstance(t, str)]
+        if bad_keys:
+            raise TypeError(f"edge_features keys must be str type names, got {bad_keys[:3]!r}")
         self.edge_features = {
-            str(t): _as_float_matrix(f"edge_features[{t!r}]", f, len(edges))
+            t: _as_float_matrix(f"edge_features[{t!r}]", f, len(self.edges))
             for t, f in self.edge_features.items()
         }
         if self.labels is not None:
@@ -127,6 +128,41 @@ class SceneGraph:
                     f"segment_ids has shape {seg.shape}, expected ({n},)"
                 )
             self.segment_ids = seg
+        if self.scene_id is not None and not isinstance(self.scene_id, str):
+            raise TypeError(f"scene_id must be a str or None, got {type(self.scene_id).__name__}")
+        if self.metadata is None:
+            self.metadata = {}
+        if not isinstance(self.metadata, dict):
+            raise TypeError(f"metadata must be a dict, got {type(self.metadata).__name__}")
+
+    @staticmethod
+    def _check_edges(edges, n):
+        if edges is None:
+            return np.empty((0, 2), dtype=np.intp)
+        try:
+            edges = np.asarray(edges)
+        except (TypeError, ValueError) as exc:  # ragged lists
+            raise TypeError(f"edges must be an (n_edges, 2) integer array: {exc}") from None
+        if edges.size == 0:
+            return np.empty((0, 2), dtype=np.intp)
+        if edges.ndim != 2 or edges.shape[1] != 2:
+            raise ValueError(f"edges must have shape (n_edges, 2), got {edges.shape}")
+        if edges.dtype.kind == "f":
+            if not np.all(np.isfinite(edges)) or not np.all(np.mod(edges, 1) == 0):
+                raise TypeError("edges must hold integer node indices (got NaN, inf or "
+                                "fractions)")
+        elif edges.dtype.kind not in "iu":
+            raise TypeError(f"edges must hold integer node indices, got dtype {edges.dtype}")
+        if edges.min() < 0 or edges.max() >= n:
+            bad = edges.max() if edges.max() >= n else edges.min()
+            raise ValueError(f"edges refer to node {bad}, outside 0..{n - 1}")
+        edges = edges.astype(np.intp)
+        loops = np.flatnonzero(edges[:, 0] == edges[:, 1])
+        if len(loops):
+            raise ValueError(f"edges hold {len(loops)} self loops (first: edge {loops[0]} = "
+                             f"({edges[loops[0], 0]}, {edges[loops[0], 1]})); a segment is "
+                             "not its own context")
+        return edges
 
     @property
     def n_nodes(self):

@@ -64,11 +64,34 @@ def _flatten(y_true, y_pred):
         yt, yp = np.concatenate(y_true), np.concatenate(y_pred)
     if yt.shape != yp.shape:
         raise ValueError(f"y_true has shape {yt.shape}, y_pred {yp.shape}")
+    if yt.ndim != 1:
+        raise ValueError(f"y_true and y_pred must hold one label per segment, got shape "
+                         f"{yt.shape}; use attribute_scores for attribute matrices")
     if yt.size == 0:
         raise ValueError("no segments to score")
+    for name, v in (("y_true", yt), ("y_pred", yp)):
+        if v.dtype.kind == "f" and np.isnan(v).any():
+            raise ValueError(f"{name} holds NaN labels")
+        if v.dtype.kind not in "biufOUS":
+            raise TypeError(f"{name} must hold ints or strings, got dtype {v.dtype}")
+    kt, kp = _kind(yt), _kind(yp)
+    if kt != kp and "mixed" not in (kt, kp):
+        # "1" == 1 after a cast to str, but "wall" never equals 3: every segment
+        # would count as wrong without a word
+        raise TypeError(f"y_true holds {kt} labels but y_pred holds {kp} labels")
     if yt.dtype.kind in "OUS" or yp.dtype.kind in "OUS":
         yt, yp = yt.astype(str), yp.astype(str)
     return yt, yp
+
+
+def _kind(y):
+    """``"number"``, ``"string"`` or ``"mixed"`` (an object array of both)."""
+    if y.dtype.kind in "biuf":
+        return "number"
+    if y.dtype.kind in "US":
+        return "string"
+    kinds = {isinstance(v, (str, np.str_)) for v in y.tolist()}
+    return "mixed" if len(kinds) > 1 else ("string" if kinds == {True} else "number")
 
 
 def labelling_scores(y_true, y_pred, labels=None):
@@ -82,7 +105,16 @@ def labelling_scores(y_true, y_pred, labels=None):
         (:data:`UNLABELLED`).
     labels : array-like, default=None
         Classes to average over for the macro figures; default the classes
-        present in ``y_true``.
+        present in ``y_true``.  Each must occur in ``y_true``.
+
+    Raises
+    ------
+    ValueError
+        If the scene counts or shapes differ, there is nothing to score,
+        labels are NaN, or ``labels`` names a class absent from ``y_true``.
+    TypeError
+        If one side holds strings and the other numbers (they can never
+        match).
 
     Returns
     -------
@@ -118,9 +150,22 @@ def labelling_scores(y_true, y_pred, labels=None):
         "micro_recall": correct.sum() / len(yt),
         "coverage": n_lab / len(yt),
     }
-    classes = np.unique(yt) if labels is None else np.asarray(labels)
-    if classes.dtype.kind in "OUS":
-        classes = classes.astype(str)
+    if labels is None:
+        classes = np.unique(yt)
+    else:
+        classes = np.asarray(labels)
+        if classes.ndim != 1 or classes.size == 0:
+            raise ValueError(f"labels must be a non-empty 1-D list of classes, got shape "
+                             f"{classes.shape}")
+        if yt.dtype.kind in "US" or classes.dtype.kind in "OUS":
+            classes = classes.astype(str)
+        if len(np.unique(classes)) != len(classes):
+            raise ValueError("labels holds repeated classes (they would count twice)")
+        absent = classes[~np.isin(classes, yt)]
+        if absent.size:
+            raise ValueError(f"labels names classes that are not in y_true: "
+                             f"{absent[:5].tolist()}; their recall is undefined (leave "
+                             "labels=None to average over the classes present)")
     prec, rec = [], []
     for c in classes:
         tp = np.sum(correct & (yt == c))
@@ -220,8 +265,7 @@ def attribute_scores(Y_true, Y_pred):
     >>> s["per_attribute_recall"].tolist()
     [1.0, 0.5]
     """
-    Yt = np.vstack([np.asarray(a) for a in Y_true]).astype(bool)
-    Yp = np.vstack([np.asarray(a) for a in Y_pred]).astype(bool)
+    Yt, Yp = _indicator_stack("Y_true", Y_true), _indicator_stack("Y_pred", Y_pred)
     if Yt.shape != Yp.shape:
         raise ValueError(f"Y_true has shape {Yt.shape}, Y_pred {Yp.shape}")
     tp = (Yt & Yp).sum(axis=0)
@@ -234,6 +278,29 @@ def attribute_scores(Y_true, Y_pred):
         "per_attribute_precision": pa,
         "per_attribute_recall": ra,
     }
+
+
+def _indicator_stack(name, Y):
+    """Scenes' 0/1 matrices stacked as one bool matrix (checked, not cast)."""
+    try:
+        stacked = np.asarray(Y)
+    except ValueError:  # scenes of different sizes
+        stacked = None
+    if stacked is not None and stacked.ndim == 2:
+        Y = [stacked]  # one stacked matrix
+    mats = [np.asarray(a) for a in Y]
+    if not mats:
+        raise ValueError(f"{name} is empty: no scenes to score")
+    for i, a in enumerate(mats):
+        if a.ndim != 2:
+            raise ValueError(f"{name}[{i}] must be a (n_segments, n_attributes) matrix, got "
+                             f"shape {a.shape}")
+        if a.dtype.kind not in "biuf" or not np.all((a == 0) | (a == 1)):
+            raise ValueError(f"{name}[{i}] must be a 0/1 matrix")
+    if len({a.shape[1] for a in mats}) > 1:
+        raise ValueError(f"{name}: scenes have different attribute counts "
+                         f"{sorted({a.shape[1] for a in mats})}")
+    return np.vstack(mats).astype(bool)
 
 
 def fold_average(per_fold):
@@ -257,7 +324,13 @@ def fold_average(per_fold):
     >>> fold_average([{"micro_recall": 0.5}, {"micro_recall": 0.7}])
     {'micro_recall': 0.6}
     """
+    per_fold = list(per_fold)
+    if not per_fold:
+        raise ValueError("per_fold is empty: no folds to average")
     keys = per_fold[0].keys()
+    for i, f in enumerate(per_fold):
+        if f.keys() != keys:
+            raise ValueError(f"per_fold[{i}] has keys {sorted(f)}, per_fold[0] {sorted(keys)}")
     return {k: float(np.mean([f[k] for f in per_fold])) for k in keys
             if np.ndim(per_fold[0][k]) == 0}
 

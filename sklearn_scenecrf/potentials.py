@@ -54,8 +54,16 @@ def class_pair_mask(kind, n_classes, object_parts=None):
         return np.ones((n_classes, n_classes), dtype=bool)
     if kind == "object_associative":
         mask = np.eye(n_classes, dtype=bool)
-        for parts in object_parts or ():
-            parts = np.asarray(parts, dtype=np.intp)
+        for o, parts in enumerate(object_parts or ()):
+            parts = np.asarray(parts)
+            if parts.ndim != 1 or (parts.size and parts.dtype.kind not in "iu"):
+                raise TypeError(f"object_parts[{o}] must be a list of class indices, got "
+                                f"{parts.tolist()!r}")
+            # a negative index would wrap around to another class silently
+            if parts.size and (parts.min() < 0 or parts.max() >= n_classes):
+                raise ValueError(f"object_parts[{o}] = {parts.tolist()} holds classes "
+                                 f"outside 0..{n_classes - 1}")
+            parts = parts.astype(np.intp)
             mask[np.ix_(parts, parts)] = True
         return mask
     raise ValueError(f"unknown class-pair set {kind!r}; expected one of {PAIR_SETS}")

@@ -333,7 +333,10 @@ def test_scaling():
     with pytest.raises(ValueError):
         solve_qpbo(energy, scale=0)
     nan_unary = np.where(np.arange(3) == 0, np.nan, energy.unary)
-    bad = Energy(nan_unary, energy.edges, energy.pairwise)
+    with pytest.raises(ValueError, match="unary holds NaN or inf"):
+        Energy(nan_unary, energy.edges, energy.pairwise)
+    bad = Energy(energy.unary.copy(), energy.edges, energy.pairwise)
+    bad.unary[0, 0] = np.nan  # changed in place after the check
     with pytest.raises(ValueError, match="non-finite"):
         solve_qpbo(bad)
     # Huge magnitudes get a scale below 1 and still give a valid bound.

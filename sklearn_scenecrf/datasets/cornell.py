@@ -56,22 +56,53 @@ def default_data_dir():
     return None
 
 
+def _read_text(path, what):
+    """The text of a data file, with clean errors for missing, binary or odd paths."""
+    path = Path(path)
+    if not path.exists():
+        raise FileNotFoundError(f"no such {what} file: {path}")
+    if not path.is_file():
+        raise ValueError(f"{path}: is not a file ({what})")
+    raw = path.read_bytes()
+    if b"\0" in raw:
+        raise ValueError(f"{path}: not a text file (NUL bytes); expected {what}")
+    try:
+        return raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ValueError(f"{path}: not UTF-8 text ({exc.reason} at byte {exc.start}); "
+                         f"expected {what}") from None
+
+
 def _parse_sparse(tokens, n_features, where):
     """'idx:val' tokens (1-based idx) to a dense row."""
     row = np.zeros(n_features)
     if not tokens:
         return row
-    try:
-        pairs = np.array([t.split(":") for t in tokens], dtype=float)
-    except ValueError:
-        raise ValueError(f"{where}: features must be 'index:value' pairs") from None
-    if pairs.ndim != 2 or pairs.shape[1] != 2:
-        raise ValueError(f"{where}: features must be 'index:value' pairs")
-    idx = pairs[:, 0].astype(int) - 1
-    if idx.min() < 0 or idx.max() >= n_features:
+    idx, vals = _split_pairs(tokens, where)
+    if idx.min() < 1 or idx.max() > n_features:
         raise ValueError(f"{where}: feature index outside 1..{n_features}")
-    row[idx] = pairs[:, 1]
+    row[idx - 1] = vals
     return row
+
+
+def _split_pairs(tokens, where):
+    """Indices (ints >= 1) and finite values of 'idx:val' tokens."""
+    parts = [t.split(":") for t in tokens]
+    if any(len(q) != 2 for q in parts):
+        raise ValueError(f"{where}: features must be 'index:value' pairs")
+    try:
+        idx = np.array([int(q[0]) for q in parts])
+        vals = np.array([float(q[1]) for q in parts])
+    except ValueError:
+        raise ValueError(f"{where}: features must be 'index:value' pairs with an integer "
+                         "index and a numeric value") from None
+    if idx.min() < 1:
+        raise ValueError(f"{where}: feature indices start at 1, got {idx.min()}")
+    if len(np.unique(idx)) != len(idx):
+        raise ValueError(f"{where}: repeated feature index")
+    if not np.all(np.isfinite(vals)):
+        raise ValueError(f"{where}: feature values hold NaN or inf")
+    return idx, vals
 
 
 def read_svmstruct_scene(path, class_names=None):
@@ -94,6 +125,18 @@ def read_svmstruct_scene(path, class_names=None):
     graph : SceneGraph
         ``metadata`` holds ``n_classes``, ``edge_labels`` and ``path``.
 
+    Raises
+    ------
+    FileNotFoundError
+        If ``path`` does not exist.
+    ValueError
+        If the file is not this format, naming the file and line: a header
+        that is not four integers with ``N >= 1``, ``E >= 0``, ``K >= 1``,
+        ``0 <= A``; fewer or more lines than announced; non-numeric or
+        non-finite values, repeated feature indices; classes outside
+        ``1..K``; repeated segment ids; edges naming unknown segments, self
+        loops, or edge classes that differ from their nodes' classes.
+
     Examples
     --------
     A scene of two segments, two classes and one associative edge feature:
@@ -114,57 +157,58 @@ def read_svmstruct_scene(path, class_names=None):
     {'associative': (2, 1), 'non_associative': (2, 1)}
     """
     path = Path(path)
-    with open(path) as fh:
-        lines = [ln.split() for ln in fh if ln.strip()]
-    if not lines:
+    numbered = [(no, ln.split()) for no, ln in
+                enumerate(_read_text(path, "svm_struct scene").splitlines(), 1) if ln.strip()]
+    if not numbered:
         raise ValueError(f"{path}: empty file")
+    head = numbered[0][1]
     try:
-        n, e, k, a = (int(v) for v in lines[0])
+        if len(head) != 4:
+            raise ValueError
+        n, e, k, a = (int(v) for v in head)
     except ValueError:
         raise ValueError(
-            f"{path}: line 1 must be 'N E K A' (four integers), got {' '.join(lines[0])!r}"
+            f"{path}: line 1 must be 'N E K A' (four integers), got {' '.join(head)[:80]!r}"
         ) from None
     if n < 1:
-        raise ValueError(f"{path}: scene has no nodes")
-    if len(lines) < 1 + n + e:
+        raise ValueError(f"{path}: line 1: N={n}: the scene has no nodes")
+    if e < 0 or k < 1 or a < 0:
+        raise ValueError(f"{path}: line 1: need E >= 0, K >= 1 and A >= 0, got E={e}, K={k}, "
+                         f"A={a}")
+    if len(numbered) < 1 + n + e:
         raise ValueError(
             f"{path}: truncated file: header announces {n} nodes and {e} edges, "
-            f"found {len(lines) - 1} data lines"
+            f"found {len(numbered) - 1} data lines"
         )
-    node_rows = lines[1:1 + n]
-    edge_rows = lines[1 + n:1 + n + e]
+    if len(numbered) > 1 + n + e:
+        raise ValueError(
+            f"{path}:{numbered[1 + n + e][0]}: more data lines than the {n} nodes and {e} "
+            "edges the header announces")
+    node_rows = numbered[1:1 + n]
+    edge_rows = numbered[1 + n:]
 
-    def width(rows, skip):
-        m = 0
-        for r in rows:
-            if len(r) > skip:
-                m = max(m, int(r[-1].split(":")[0]))
-        return m
-
-    d_n = width(node_rows, 2)
-    d_e = width(edge_rows, 4)
     labels = np.empty(n, dtype=int)
     segs = np.empty(n, dtype=int)
-    X = np.empty((n, d_n))
-    for r, toks in enumerate(node_rows):
-        where = f"{path}:{r + 2}"
+    node_feats = []
+    for r, (no, toks) in enumerate(node_rows):
+        where = f"{path}:{no}"
         if len(toks) < 2:
             raise ValueError(f"{where}: node line needs '<class> <segment> features'")
         try:
             labels[r], segs[r] = int(toks[0]), int(toks[1])
         except ValueError:
             raise ValueError(f"{where}: class and segment id must be integers") from None
-        X[r] = _parse_sparse(toks[2:], d_n, where)
-    if labels.min() < 1 or labels.max() > k:
-        raise ValueError(f"{path}: node classes must lie in 1..{k}")
+        if not 1 <= labels[r] <= k:
+            raise ValueError(f"{where}: node class {labels[r]} outside 1..{k}")
+        node_feats.append(_split_pairs(toks[2:], where) if len(toks) > 2 else None)
     pos = {s: i for i, s in enumerate(segs)}
     if len(pos) != n:
         raise ValueError(f"{path}: repeated segment ids")
     edges = np.empty((e, 2), dtype=np.intp)
     edge_labels = np.empty((e, 2), dtype=int)
-    F = np.empty((e, d_e))
-    for r, toks in enumerate(edge_rows):
-        where = f"{path}:{r + 2 + n}"
+    edge_feats = []
+    for r, (no, toks) in enumerate(edge_rows):
+        where = f"{path}:{no}"
         if len(toks) < 4:
             raise ValueError(
                 f"{where}: edge line needs '<class_i> <class_j> <seg_i> <seg_j> features'")
@@ -175,26 +219,48 @@ def read_svmstruct_scene(path, class_names=None):
             raise ValueError(f"{where}: edge classes and segment ids must be integers") from None
         except KeyError as exc:
             raise ValueError(f"{where}: edge names unknown segment {exc.args[0]}") from None
-        F[r] = _parse_sparse(toks[4:], d_e, where)
-    if not 0 <= a <= d_e:
-        raise ValueError(f"{path}: A={a} associative features but edges have {d_e}")
+        if edges[r, 0] == edges[r, 1]:
+            raise ValueError(f"{where}: edge joins segment {toks[2]} to itself")
+        if np.any(edge_labels[r] != labels[edges[r]]):
+            raise ValueError(f"{where}: edge classes {tuple(edge_labels[r])} differ from the "
+                             f"classes {tuple(labels[edges[r]])} of its segments")
+        edge_feats.append(_split_pairs(toks[4:], where) if len(toks) > 4 else None)
+
+    def dense(parsed, rows):
+        d = max((int(q[0].max()) for q in parsed if q is not None), default=0)
+        out = np.zeros((len(parsed), d))
+        for r, q in enumerate(parsed):
+            if q is not None:
+                out[r, q[0] - 1] = q[1]
+        return out
+
+    X = dense(node_feats, node_rows)
+    F = dense(edge_feats, edge_rows)
+    d_e = F.shape[1]
+    if e and a > d_e:
+        raise ValueError(f"{path}: line 1: A={a} associative features but edges have {d_e}")
+    if not e:
+        F = np.zeros((0, a))
     if class_names is not None:
         names = np.asarray(class_names, dtype=object)
-        if len(names) != k:
-            raise ValueError(f"{path}: K={k} but {len(names)} class names given")
+        if names.ndim != 1 or len(names) != k:
+            raise ValueError(f"{path}: K={k} but {names.size} class names given")
         labels = names[labels - 1].astype(str)
     scene = re.sub(r"^datas_", "", path.stem)
-    return SceneGraph(
-        X, edges, {"associative": F[:, :a], "non_associative": F[:, a:]},
-        labels=labels, scene_id=scene, segment_ids=segs,
-        metadata={"n_classes": k, "edge_labels": edge_labels, "path": str(path)},
-    )
+    try:
+        return SceneGraph(
+            X, edges, {"associative": F[:, :a], "non_associative": F[:, a:]},
+            labels=labels, scene_id=scene, segment_ids=segs,
+            metadata={"n_classes": k, "edge_labels": edge_labels, "path": str(path)},
+        )
+    except (TypeError, ValueError) as exc:  # pragma: no cover - checked above
+        raise ValueError(f"{path}: {exc}") from None
 
 
-def _lines(path):
-    """The non-empty lines of a text file, stripped."""
-    with open(path) as fh:
-        return [ln.strip() for ln in fh if ln.strip()]
+def _lines(path, what):
+    """The non-empty lines of a text file, stripped, with their line numbers."""
+    return [(no, ln.strip()) for no, ln in enumerate(_read_text(path, what).splitlines(), 1)
+            if ln.strip()]
 
 
 def read_fold_file(path):
@@ -208,8 +274,35 @@ def read_fold_file(path):
     -------
     names : list of str
         One per non-empty line.
+
+    Raises
+    ------
+    ValueError
+        If the file is empty, not text, repeats a name, or a line holds more
+        than one name.
+
+    Examples
+    --------
+    >>> import pathlib, tempfile
+    >>> from sklearn_scenecrf.datasets import read_fold_file
+    >>> with tempfile.TemporaryDirectory() as d:
+    ...     f = pathlib.Path(d) / "fold1_test.txt"
+    ...     _ = f.write_text("datas_1.txt\\ndatas_2.txt\\n")
+    ...     out = read_fold_file(f)
+    >>> out
+    ['datas_1.txt', 'datas_2.txt']
     """
-    return _lines(path)
+    rows = _lines(path, "fold")
+    if not rows:
+        raise ValueError(f"{path}: empty fold file")
+    for no, ln in rows:
+        if len(ln.split()) != 1:
+            raise ValueError(f"{path}:{no}: one scene file name a line, got {ln[:80]!r}")
+    names = [ln for _, ln in rows]
+    if len(set(names)) != len(names):
+        dup = sorted({x for x in names if names.count(x) > 1})
+        raise ValueError(f"{path}: repeated scene files {dup[:3]}")
+    return names
 
 
 def read_label_names(path):
@@ -222,20 +315,33 @@ def read_label_names(path):
     Returns
     -------
     names : list of str
+
+    Examples
+    --------
+    >>> import pathlib, tempfile
+    >>> from sklearn_scenecrf.datasets import read_label_names
+    >>> with tempfile.TemporaryDirectory() as d:
+    ...     f = pathlib.Path(d) / "labels.txt"
+    ...     _ = f.write_text("wall\\nfloor\\n")
+    ...     out = read_label_names(f)
+    >>> out
+    ['wall', 'floor']
     """
-    return _lines(path)
+    names = [ln for _, ln in _lines(path, "label names")]
+    if not names:
+        raise ValueError(f"{path}: empty label-name file")
+    return names
 
 
 def _int_table(path, what):
     rows = []
-    with open(path) as fh:
-        for no, ln in enumerate(fh, 1):
-            if not ln.strip():
-                continue
-            try:
-                rows.append([int(v) for v in ln.split()])
-            except ValueError:
-                raise ValueError(f"{path}:{no}: {what} must hold integers") from None
+    for no, ln in _lines(path, what):
+        try:
+            rows.append((no, [int(v) for v in ln.split()]))
+        except ValueError:
+            raise ValueError(f"{path}:{no}: {what} must hold integers, got {ln[:80]!r}") from None
+    if not rows:
+        raise ValueError(f"{path}: empty {what} file")
     return rows
 
 
@@ -250,11 +356,33 @@ def read_label_map(path):
     -------
     label_map : dict of int to int
         Raw label (1-based line of ``labels.txt``) to class (1..K).
+
+    Raises
+    ------
+    ValueError
+        If a line is not two integers >= 1, or a raw label is mapped twice.
+
+    Examples
+    --------
+    >>> import pathlib, tempfile
+    >>> from sklearn_scenecrf.datasets import read_label_map
+    >>> with tempfile.TemporaryDirectory() as d:
+    ...     f = pathlib.Path(d) / "home_labelmap.txt"
+    ...     _ = f.write_text("33 1\\n1 1\\n2 2\\n")
+    ...     out = read_label_map(f)
+    >>> out
+    {33: 1, 1: 1, 2: 2}
     """
-    rows = _int_table(path, "a label map")
-    if any(len(r) != 2 for r in rows):
-        raise ValueError(f"{path}: every label-map line needs 'raw_label class'")
-    return {r[0]: r[1] for r in rows}
+    out = {}
+    for no, r in _int_table(path, "a label map"):
+        if len(r) != 2:
+            raise ValueError(f"{path}:{no}: every label-map line needs 'raw_label class'")
+        if min(r) < 1:
+            raise ValueError(f"{path}:{no}: raw labels and classes start at 1, got {r}")
+        if r[0] in out:
+            raise ValueError(f"{path}:{no}: raw label {r[0]} is mapped twice")
+        out[r[0]] = r[1]
+    return out
 
 
 def read_object_map(path):
@@ -268,8 +396,30 @@ def read_object_map(path):
     -------
     objects : list of list of int
         The 1-based classes of each object's parts.
+
+    Raises
+    ------
+    ValueError
+        If a line holds a non-integer, a class below 1 or a repeated class.
+
+    Examples
+    --------
+    >>> import pathlib, tempfile
+    >>> from sklearn_scenecrf.datasets import read_object_map
+    >>> with tempfile.TemporaryDirectory() as d:
+    ...     f = pathlib.Path(d) / "home_objectmap.txt"
+    ...     _ = f.write_text("1\\n3 16 17\\n")
+    ...     out = read_object_map(f)
+    >>> out
+    [[1], [3, 16, 17]]
     """
-    return _int_table(path, "an object map")
+    rows = _int_table(path, "an object map")
+    for no, r in rows:
+        if min(r) < 1:
+            raise ValueError(f"{path}:{no}: object-map classes start at 1, got {r}")
+        if len(set(r)) != len(r):
+            raise ValueError(f"{path}:{no}: repeated class in {r}")
+    return [r for _, r in rows]
 
 
 def read_raw_node_features(path):
@@ -286,30 +436,52 @@ def read_raw_node_features(path):
     raw : Bunch
         ``scene`` (int), ``segment`` (int), ``raw_label`` (int),
         ``data`` (n, n_features) and ``feature_names``.
+
+    Raises
+    ------
+    ValueError
+        If there is no ``@DATA`` section, fewer than four columns, a row of
+        another length, a non-numeric or non-finite value, or a
+        non-integer scene, segment or label.
+
+    Examples
+    --------
+    >>> import pathlib, tempfile
+    >>> from sklearn_scenecrf.datasets import read_raw_node_features
+    >>> with tempfile.TemporaryDirectory() as d:
+    ...     f = pathlib.Path(d) / "home_data_nodefeats.txt"
+    ...     _ = f.write_text("#scene\\n#segment\\n#label\\n#height\\n@DATA\\n1 7 3 0.5\\n")
+    ...     raw = read_raw_node_features(f)
+    >>> raw.segment.tolist(), raw.data.tolist(), raw.feature_names.tolist()
+    ([7], [[0.5]], ['height'])
     """
     path = Path(path)
     names, rows, in_data = [], [], False
-    with open(path) as fh:
-        for no, ln in enumerate(fh, 1):
-            s = ln.strip()
-            if not s:
-                continue
-            if not in_data:
-                if s.startswith("#"):
-                    names.append(s[1:])
-                elif s == "@DATA":
-                    in_data = True
-                continue
-            try:
-                rows.append([float(v) for v in s.split()])
-            except ValueError:
-                raise ValueError(f"{path}:{no}: non-numeric value") from None
-            if len(rows[-1]) != len(names):
-                raise ValueError(
-                    f"{path}:{no}: {len(rows[-1])} values, header names {len(names)} columns")
+    for no, s in _lines(path, "raw node features"):
+        if not in_data:
+            if s.startswith("#"):
+                names.append(s[1:])
+            elif s == "@DATA":
+                in_data = True
+                if len(names) < 4:
+                    raise ValueError(f"{path}:{no}: the header names {len(names)} columns; "
+                                     "need scene, segment, label and at least one feature")
+            continue
+        try:
+            rows.append([float(v) for v in s.split()])
+        except ValueError:
+            raise ValueError(f"{path}:{no}: non-numeric value") from None
+        if len(rows[-1]) != len(names):
+            raise ValueError(
+                f"{path}:{no}: {len(rows[-1])} values, header names {len(names)} columns")
+        if not np.all(np.isfinite(rows[-1])):
+            raise ValueError(f"{path}:{no}: NaN or inf value")
     if not in_data or not rows:
         raise ValueError(f"{path}: no @DATA section with rows")
     a = np.asarray(rows)
+    ids = a[:, :3]
+    if np.any(ids != np.round(ids)):
+        raise ValueError(f"{path}: the scene, segment and label columns must hold integers")
     return Bunch(scene=a[:, 0].astype(int), segment=a[:, 1].astype(int),
                  raw_label=a[:, 2].astype(int), data=a[:, 3:],
                  feature_names=np.array(names[3:]))
@@ -333,6 +505,14 @@ def load_cornell(data_dir, kind="home"):
         ``object_parts`` (lists of class indices, 0-based), ``raw`` (the raw
         node features Bunch with a ``labels`` column of class names, ``None``
         for unmapped segments; or None) and ``kind``.
+
+    Raises
+    ------
+    ValueError
+        If the directory is missing or holds no scenes for ``kind``, or a
+        file is corrupt (see the readers), the label map names raw labels
+        beyond ``labels.txt``, the object map classes beyond the label map,
+        or a fold's training and test files share a scene.
 
     See Also
     --------
@@ -361,6 +541,8 @@ def load_cornell(data_dir, kind="home"):
     >>> import shutil
     >>> shutil.rmtree(root)
     """
+    if not isinstance(kind, str) or not kind or any(ch in kind for ch in "/\\"):
+        raise ValueError(f"kind must be a name such as 'home' or 'office', got {kind!r}")
     root = Path(data_dir)
     if not root.is_dir():
         raise ValueError(f"data directory {root} does not exist")
@@ -368,19 +550,29 @@ def load_cornell(data_dir, kind="home"):
     class_names = None
     label_map = None
     if (meta / f"{kind}_labelmap.txt").exists() and (meta / "labels.txt").exists():
-        label_map = read_label_map(meta / f"{kind}_labelmap.txt")
+        map_file = meta / f"{kind}_labelmap.txt"
+        label_map = read_label_map(map_file)
         raw_names = read_label_names(meta / "labels.txt")
+        beyond = sorted(r for r in label_map if r > len(raw_names))
+        if beyond:
+            raise ValueError(f"{map_file}: raw labels {beyond[:5]} are beyond the "
+                             f"{len(raw_names)} lines of {meta / 'labels.txt'}")
         K = max(label_map.values())
         class_names = []
         for c in range(1, K + 1):
             raws = sorted(r for r, cc in label_map.items() if cc == c)
             if not raws:
-                raise ValueError(f"{meta}/{kind}_labelmap.txt: class {c} has no raw label")
+                raise ValueError(f"{map_file}: class {c} has no raw label")
             class_names.append(raw_names[raws[0] - 1])
     object_parts = []
     if (meta / f"{kind}_objectmap.txt").exists():
-        object_parts = [[c - 1 for c in obj] for obj in read_object_map(
-            meta / f"{kind}_objectmap.txt") if len(obj) > 1]
+        objects = read_object_map(meta / f"{kind}_objectmap.txt")
+        if class_names is not None:
+            beyond = sorted({c for obj in objects for c in obj if c > len(class_names)})
+            if beyond:
+                raise ValueError(f"{meta / f'{kind}_objectmap.txt'}: classes {beyond[:5]} are "
+                                 f"beyond the {len(class_names)} classes of the label map")
+        object_parts = [[c - 1 for c in obj] for obj in objects if len(obj) > 1]
     sdir = root / kind
     files = sorted(sdir.glob("datas_*.txt"), key=lambda p: (len(p.stem), p.stem)) \
         if sdir.is_dir() else []
@@ -393,10 +585,15 @@ def load_cornell(data_dir, kind="home"):
             break
         idx = {n: j for j, n in enumerate(names)}
         try:
-            folds.append((np.array([idx[n] for n in read_fold_file(tr)]),
-                          np.array([idx[n] for n in read_fold_file(te)])))
+            train = np.array([idx[n] for n in read_fold_file(tr)])
+            test = np.array([idx[n] for n in read_fold_file(te)])
         except KeyError as exc:
             raise ValueError(f"fold {i} names scene file {exc.args[0]} that is not in {sdir}") from None
+        both = sorted(set(train) & set(test))
+        if both:  # a test scene seen in training: every score of the fold would be inflated
+            raise ValueError(f"fold {i}: scene files {[names[j] for j in both][:3]} are in "
+                             f"both {tr.name} and {te.name}")
+        folds.append((train, test))
     raw = None
     rawf = root / f"{kind}_data_nodefeats.txt"
     if rawf.exists():

@@ -1,5 +1,7 @@
 """Synthetic scene graphs whose classes can only be told apart with context."""
 
+import numbers
+
 import numpy as np
 from sklearn.utils import check_random_state
 
@@ -48,12 +50,23 @@ def make_scene_graphs(n_scenes=20, *, n_object_types=2, objects_per_scene=(2, 5)
     >>> sorted(graphs[0].edge_features)
     ['associative', 'non_associative']
     """
+    for name, v in (("n_scenes", n_scenes), ("n_object_types", n_object_types),
+                    ("n_node_features", n_node_features)):
+        if not isinstance(v, numbers.Integral) or isinstance(v, bool):
+            raise TypeError(f"{name} must be an int, got {type(v).__name__}")
+        if v < 1:
+            raise ValueError(f"{name} must be >= 1, got {v}")
+    try:
+        lo, hi = objects_per_scene
+        ok = all(isinstance(v, numbers.Integral) for v in (lo, hi)) and 1 <= lo <= hi
+    except (TypeError, ValueError):
+        ok = False
+    if not ok:
+        raise ValueError(f"objects_per_scene must be (lo, hi) ints with 1 <= lo <= hi, got "
+                         f"{objects_per_scene!r}")
+    if not isinstance(noise, numbers.Real) or not np.isfinite(noise) or noise < 0:
+        raise ValueError(f"noise must be a finite number >= 0, got {noise!r}")
     rng = check_random_state(random_state)
-    lo, hi = objects_per_scene
-    if not 1 <= lo <= hi:
-        raise ValueError(f"objects_per_scene must be (lo, hi) with 1 <= lo <= hi, got {objects_per_scene}")
-    if n_scenes < 1 or n_object_types < 1 or n_node_features < 1:
-        raise ValueError("n_scenes, n_object_types and n_node_features must be >= 1")
     names = [f"obj{t}_{p}" for t in range(n_object_types) for p in ("top", "base")]
     base_means = 2.0 * rng.standard_normal((n_object_types, n_node_features))
     top_mean = np.zeros(n_node_features)
