@@ -211,6 +211,8 @@ def check_graphs(X, name="X"):
     """
     if isinstance(X, SceneGraph):
         raise TypeError(f"{name} must be a list of SceneGraph, got a single SceneGraph")
+    if isinstance(X, (str, bytes, dict)):  # iterable, but of keys or characters
+        raise TypeError(f"{name} must be a list of SceneGraph, got {type(X).__name__}")
     try:
         graphs = list(X)
     except TypeError:

@@ -159,7 +159,11 @@ def read_scene(path, *, remove_nonfinite=False, name=None):
     >>> t.labels.tolist(), bool(np.array_equal(t.points, s.points))
     (['wall', 'floor'], True)
     """
-    path = Path(path)
+    path = _as_path(path)
+    if not isinstance(remove_nonfinite, (bool, np.bool_)):
+        raise TypeError(f"remove_nonfinite must be True or False, got {remove_nonfinite!r}")
+    if name is not None and not isinstance(name, str):
+        raise TypeError(f"name must be a str or None, got {type(name).__name__}")
     ext = _check_extension(path)
     if not path.is_file():
         if path.exists():
@@ -215,7 +219,10 @@ def write_scene(scene, path, *, colors=None, binary=True):
     """
     if not isinstance(scene, Scene):
         raise TypeError(f"scene must be a Scene, got {type(scene).__name__}")
-    path = Path(path)
+    scene.validate()  # a field changed in place would otherwise be written as it is
+    path = _as_path(path)
+    if not isinstance(binary, (bool, np.bool_)):
+        raise TypeError(f"binary must be True or False, got {binary!r}")
     ext = _check_extension(path)
     n = scene.n_points
     if colors is not None:
@@ -372,6 +379,12 @@ def write_labelled_scene(scene, path, labels_per_point=None, *, classes=None, bi
 
 
 # -- reading ----------------------------------------------------------------------
+def _as_path(path):
+    if not isinstance(path, (str, bytes)) and not hasattr(path, "__fspath__"):
+        raise TypeError(f"path must be a str or path-like, got {type(path).__name__}")
+    return Path(path.decode() if isinstance(path, bytes) else path)
+
+
 def _check_extension(path):
     ext = path.suffix.lower()
     if ext not in SUPPORTED_EXTENSIONS:

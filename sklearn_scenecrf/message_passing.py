@@ -114,6 +114,11 @@ def mplp(energy, *, max_iter=100, tol=1e-7, target=None, check_every=5):
     >>> round(mplp(e).bound, 6)  # labels (0, 1): 1 + 0.5 + 2
     3.5
     """
+    for name, v, low in (("max_iter", max_iter, 0), ("check_every", check_every, 1)):
+        if not isinstance(v, (int, np.integer)) or isinstance(v, bool) or v < low:
+            raise ValueError(f"{name} must be an int >= {low}, got {v!r}")
+    if not np.isfinite(tol) or tol < 0:
+        raise ValueError(f"tol must be a finite number >= 0, got {tol!r}")
     e = energy.canonical()
     U, P, E = e.unary, e.pairwise, e.edges
     n, K = U.shape

@@ -180,6 +180,12 @@ class JointFeatureMap:
         K = self.n_classes
         types = sorted(edge_feature_sizes)
         blocks = []
+        if not isinstance(potentials, dict) and potentials not in POTENTIALS:
+            # checked first: without edge types the name would otherwise go unread
+            raise ValueError(
+                f"unknown potentials {potentials!r}; expected one of {POTENTIALS} "
+                "or a dict of edge-feature type to class-pair set"
+            )
         if isinstance(potentials, dict):
             unknown = set(potentials) - set(types)
             if unknown:

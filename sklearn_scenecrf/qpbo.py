@@ -544,6 +544,8 @@ def icm(energy, labels, max_sweeps=20):
         raise ValueError(f"labels must have shape ({n},)")
     if n == 0 or K == 0:
         return lab
+    if lab.max() >= K or lab.min() < -1:
+        raise ValueError(f"labels must lie in -1..{K - 1} (-1: start at the unary argmax)")
     missing = lab < 0
     lab[missing] = np.argmax(U[missing], axis=1)
     D, rows, nbr, ptr = _neighbourhoods(canon)
@@ -687,6 +689,10 @@ def solve_qpbo_complete(energy, *, exact_solver=None, max_enumeration=100000, mp
         ``n_changed_by_polish``, ``qpbo`` (the info of :func:`solve_qpbo`),
         ``seconds``.
     """
+    if not isinstance(max_enumeration, (int, np.integer)) or max_enumeration < 1:
+        raise ValueError(f"max_enumeration must be an int >= 1, got {max_enumeration!r}")
+    if not isinstance(mplp_iter, (int, np.integer)) or mplp_iter < 0:
+        raise ValueError(f"mplp_iter must be an int >= 0, got {mplp_iter!r}")
     t0 = time.perf_counter()
     canon = _canonical(energy)
     n, K = canon.unary.shape

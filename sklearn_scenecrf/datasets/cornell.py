@@ -222,8 +222,9 @@ def read_svmstruct_scene(path, class_names=None):
         if edges[r, 0] == edges[r, 1]:
             raise ValueError(f"{where}: edge joins segment {toks[2]} to itself")
         if np.any(edge_labels[r] != labels[edges[r]]):
-            raise ValueError(f"{where}: edge classes {tuple(edge_labels[r])} differ from the "
-                             f"classes {tuple(labels[edges[r]])} of its segments")
+            raise ValueError(f"{where}: edge classes {tuple(edge_labels[r].tolist())} differ "
+                             f"from the classes {tuple(labels[edges[r]].tolist())} of its "
+                             "segments")
         edge_feats.append(_split_pairs(toks[4:], where) if len(toks) > 4 else None)
 
     def dense(parsed, rows):
