@@ -102,7 +102,10 @@ class SceneGraphBinner(TransformerMixin, BaseEstimator):
     node_binner_ : QuantileStumpBinner
         Fitted on the node features of all training graphs.
     edge_binners_ : dict of str to QuantileStumpBinner
-        One per edge-feature type, fitted on its edges.
+        One per edge-feature type, fitted on its edges (types that only
+        edgeless training graphs had get none).
+    edge_widths_ : dict of str to int
+        Raw width of every edge-feature type seen in fit.
 
     Examples
     --------
@@ -139,6 +142,7 @@ class SceneGraphBinner(TransformerMixin, BaseEstimator):
             np.vstack([g.node_features for g in graphs]))
         types = sorted({t for g in graphs for t in g.edge_features})
         self.edge_binners_ = {}
+        self.edge_widths_ = {}
         for t in types:
             rows = [g.edge_features[t] for g in graphs if t in g.edge_features and g.n_edges]
             widths = {f.shape[1] for f in rows}
@@ -147,6 +151,10 @@ class SceneGraphBinner(TransformerMixin, BaseEstimator):
                                  f"{sorted(widths)} across graphs")
             if rows:
                 self.edge_binners_[t] = QuantileStumpBinner(self.n_bins).fit(np.vstack(rows))
+                self.edge_widths_[t] = widths.pop()
+            else:  # only edgeless graphs (one segment): the type is known, its stumps are not
+                self.edge_widths_[t] = max(g.edge_features[t].shape[1] for g in graphs
+                                           if t in g.edge_features)
         return self
 
     def transform(self, X):
@@ -168,16 +176,23 @@ class SceneGraphBinner(TransformerMixin, BaseEstimator):
                 raise ValueError(f"X[{i}].node_features has {g.node_features.shape[1]} columns, "
                                  f"the binner was fitted on {d}")
             ef = {}
+            widths = getattr(self, "edge_widths_", None) or {
+                t: b.n_features_in_ for t, b in self.edge_binners_.items()}
             for t, F in g.edge_features.items():
-                if t not in self.edge_binners_:
+                if t not in widths:
                     raise ValueError(f"X[{i}]: edge-feature type {t!r} was not seen in fit "
-                                     f"(fitted types: {sorted(self.edge_binners_)})")
-                b = self.edge_binners_[t]
-                if len(F) and F.shape[1] != b.n_features_in_:  # no rows: width unknowable
+                                     f"(fitted types: {sorted(widths)})")
+                if not len(F):  # no rows: nothing to bin, and the width is unknowable
+                    ef[t] = np.zeros((0, widths[t] * self.n_bins), dtype=np.int8)
+                    continue
+                b = self.edge_binners_.get(t)
+                if b is None:
+                    raise ValueError(f"X[{i}]: edge-feature type {t!r} had no edges in the "
+                                     "training graphs, so its stumps were never placed")
+                if F.shape[1] != b.n_features_in_:
                     raise ValueError(f"X[{i}].edge_features[{t!r}] has {F.shape[1]} columns, "
                                      f"the binner was fitted on {b.n_features_in_}")
-                ef[t] = (b.transform(F) if len(F) else
-                         np.zeros((0, b.n_features_in_ * self.n_bins), dtype=np.int8))
+                ef[t] = b.transform(F)
             out.append(SceneGraph(self.node_binner_.transform(g.node_features), edges=g.edges,
                                   edge_features=ef, labels=g.labels, attributes=g.attributes,
                                   scene_id=g.scene_id, segment_ids=g.segment_ids,

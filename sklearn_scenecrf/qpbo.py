@@ -274,18 +274,44 @@ def _labels_from_Y(Y):
     return np.where(unique, np.argmax(Y, axis=1), -1)
 
 
-def sum_to_one_reparametrization(energy):
-    """An energy with the same scores on every single-label labelling, tuned for QPBO.
+def sum_to_one_reparametrization(energy, *, return_constant=False):
+    """An energy with the same scores, up to a constant, on every single-label labelling.
 
-    Under sum-to-one, adding ``a_l + b_k`` to an edge's table ``P[l, k]`` is
-    the same as adding ``a`` to node ``i``'s scores and ``b`` to node
-    ``j``'s, and adding a constant to all scores of a node changes every
-    labelling's score by that constant.  Dropping sum-to-one (as QPBO does)
-    breaks this equivalence, so the choice of representative matters: we
-    double-centre every pairwise table (row and column means move into the
-    unary terms) and shift each node's scores so that only its best class is
-    positive.  QPBO then rarely switches on several classes of one node, and
-    labels many more segments than on the raw energy.
+    Tuned for QPBO.  Under sum-to-one, adding ``a_l + b_k`` to an edge's
+    table ``P[l, k]`` is the same as adding ``a`` to node ``i``'s scores and
+    ``b`` to node ``j``'s, and adding a constant to all scores of a node
+    changes every labelling's score by that constant.  Dropping sum-to-one
+    (as QPBO does) breaks this equivalence, so the choice of representative
+    matters: we double-centre every pairwise table (row and column means move
+    into the unary terms) and shift each node's scores so that only its best
+    class is positive.  QPBO then rarely switches on several classes of one
+    node, and labels many more segments than on the raw energy.
+
+    Parameters
+    ----------
+    energy : Energy
+    return_constant : bool, default=False
+        Also return the constant ``c`` with ``energy.score(y) ==
+        reparametrized.score(y) + c`` for every single-label ``y`` (the sum of
+        the per-node shifts).  A bound on the re-parametrised energy (QPBO's
+        roof dual) bounds the original one after adding ``c``.
+
+    Returns
+    -------
+    reparametrized : Energy
+        Canonical edges.
+    constant : float
+        Only with ``return_constant=True``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from sklearn_scenecrf import Energy
+    >>> from sklearn_scenecrf.qpbo import sum_to_one_reparametrization
+    >>> e = Energy([[1.0, 0.0], [0.0, 0.5]], [[0, 1]], [[[0.0, 2.0], [0.0, 0.0]]])
+    >>> r, c = sum_to_one_reparametrization(e, return_constant=True)
+    >>> [round(r.score(y) + c, 6) == e.score(y) for y in ([0, 1], [1, 0], [1, 1])]
+    [True, True, True]
     """
     e = energy.canonical()
     U = e.unary.copy()
@@ -297,10 +323,13 @@ def sum_to_one_reparametrization(energy):
         P = P - col
         np.add.at(U, e.edges[:, 0], row[:, :, 0])
         np.add.at(U, e.edges[:, 1], col[:, 0, :])
+    shift = np.zeros((len(U), 1))
     if U.shape[1] > 1:
         top2 = -np.partition(-U, 1, axis=1)[:, :2]
-        U = U - top2.mean(axis=1, keepdims=True)
-    return Energy(U, e.edges, P)
+        shift = top2.mean(axis=1, keepdims=True)
+        U = U - shift
+    out = Energy(U, e.edges, P)
+    return (out, float(shift.sum())) if return_constant else out
 
 
 def solve_qpbo(energy, *, multilabel=False, resolve_weak=True, scale=None):

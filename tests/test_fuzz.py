@@ -1,0 +1,435 @@
+"""Property-based and fuzz tests (issue 5, part 2), with hypothesis.
+
+Random energies and scene graphs go through every inference backend, random
+small scenes through every transformer, and corrupted files through every
+reader.  The runs are derandomised (the same examples every time, no example
+database) and kept small: see ``max_examples`` on each test.
+"""
+
+import itertools
+import warnings
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, event, given, settings
+from hypothesis import strategies as st
+from hypothesis.extra import numpy as hnp
+
+from sklearn_scenecrf import (EdgeGraphBuilder, Energy, NodeFeaturizer,
+                              ParsimoniousMRFClassifier, Scene, SceneGraph, SceneGraphBinner,
+                              SceneSegmenter, get_inference, make_scene_graphs)
+from sklearn_scenecrf.datasets import read_svmstruct_scene
+from sklearn_scenecrf.io import read_scene, write_scene
+from sklearn_scenecrf.qpbo import solve_qpbo, sum_to_one_reparametrization
+
+SETTINGS = dict(deadline=None, derandomize=True, database=None,
+                suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large,
+                                       HealthCheck.function_scoped_fixture])
+SINGLE_LABEL = ("mip", "lp", "qpbo_complete")
+
+
+def _tol(e):
+    """Slack for comparing scores: HiGHS stops at a relative gap of 1e-6."""
+    return 1e-5 * (1.0 + np.abs(e.unary).sum() + np.abs(e.pairwise).sum())
+
+
+def _brute_force(e):
+    """Best single-label score by enumerating all K**n labellings."""
+    n, K = e.unary.shape
+    Y = np.array(list(itertools.product(range(K), repeat=n)))
+    s = e.unary[np.arange(n), Y].sum(axis=1)
+    if len(e.edges):
+        s = s + e.pairwise[np.arange(len(e.edges)), Y[:, e.edges[:, 0]],
+                           Y[:, e.edges[:, 1]]].sum(axis=1)
+    return float(s.max())
+
+
+# -- strategies -------------------------------------------------------------------------
+@st.composite
+def energies(draw, max_nodes=8, max_classes=5, loops=True):
+    """Small energies: 1-8 nodes, 2-5 classes, random edges with repeats, both
+    directions and (for ``loops``) self loops; scores at three magnitudes."""
+    n = draw(st.integers(1, max_nodes))
+    K = draw(st.integers(2, max_classes))
+    pair = st.tuples(st.integers(0, n - 1), st.integers(0, n - 1))
+    if not loops:
+        pair = pair.filter(lambda p: p[0] != p[1])
+    edges = draw(st.lists(pair, max_size=14)) if (loops or n > 1) else []
+    if edges:  # repeated edges and their reverses
+        edges += draw(st.lists(st.sampled_from(edges), max_size=3))
+        edges += [(j, i) for i, j in draw(st.lists(st.sampled_from(edges), max_size=3))]
+    scale = draw(st.sampled_from([1e-2, 1.0, 1e3]))
+    values = st.floats(-4, 4, allow_nan=False, width=32)
+    unary = draw(hnp.arrays(np.float64, (n, K), elements=values))
+    pairwise = draw(hnp.arrays(np.float64, (len(edges), K, K), elements=values))
+    return Energy(scale * unary, np.array(edges, dtype=np.intp).reshape(-1, 2), scale * pairwise)
+
+
+@st.composite
+def point_clouds(draw):
+    """Small scans, including degenerate ones: a plane, a line, a corner,
+    repeated points, one spot; optional colours and labels."""
+    n = draw(st.integers(20, 250))
+    seed = draw(st.integers(0, 2**32 - 1))
+    rng = np.random.default_rng(seed)
+    shape = draw(st.sampled_from(["cloud", "plane", "corner", "line", "spot", "repeats"]))
+    if shape == "cloud":
+        pts = rng.random((n, 3))
+    elif shape == "plane":
+        pts = np.c_[rng.random((n, 2)), np.zeros(n)]
+    elif shape == "corner":
+        m = n // 2
+        pts = np.vstack([np.c_[rng.random((m, 2)), np.zeros(m)],
+                         np.c_[rng.random(n - m), np.zeros(n - m), rng.random(n - m)]])
+    elif shape == "line":
+        pts = np.c_[np.linspace(0, 1, n), np.zeros(n), np.zeros(n)]
+    elif shape == "spot":
+        pts = np.tile(rng.random(3), (n, 1))
+    else:
+        pts = rng.random((n, 3))
+        pts[rng.integers(0, n, n // 2)] = pts[0]
+    pts = pts * draw(st.sampled_from([0.05, 0.5, 3.0])) + draw(st.sampled_from([0.0, 100.0]))
+    colors = rng.random((n, 3)) if draw(st.booleans()) else None
+    labels = rng.choice(["wall", "floor", ""], n) if draw(st.booleans()) else None
+    return Scene(pts, colors=colors, labels=labels, name=f"{shape}-{seed}")
+
+
+# -- inference backends -----------------------------------------------------------------
+@settings(max_examples=80, **SETTINGS)
+@given(energies())
+def test_backends_label_every_segment_and_mip_scores_best(e):
+    n, K = e.unary.shape
+    tol = _tol(e)
+    res = {name: get_inference(name)(e) for name in SINGLE_LABEL + ("qpbo",)}
+    for name in SINGLE_LABEL:  # one label per segment
+        labels = np.asarray(res[name].labels)
+        assert labels.shape == (n,) and labels.dtype.kind in "iu", name
+        assert labels.min() >= 0 and labels.max() < K, name
+    best = e.score(res["mip"].labels)
+    assert res["mip"].objective == pytest.approx(best, abs=tol)
+    for name in ("lp", "qpbo_complete"):  # the exact optimum beats every labelling
+        assert best >= e.score(res[name].labels) - tol, name
+    assert res["lp"].objective >= best - tol  # relaxations bound it from above
+    # QPBO's documented contract: half-integral Y, -1 where a row is not one class,
+    # its objective an upper bound; a complete labelling is optimal
+    q = res["qpbo"]
+    assert q.labels.shape == (n,) and q.labels.min() >= -1 and q.labels.max() < K
+    assert np.all(np.isin(q.Y, (0.0, 0.5, 1.0)))
+    one_hot = (q.Y == 1).sum(axis=1) == 1
+    assert np.array_equal(q.labels >= 0, one_hot & ((q.Y == 0.5).sum(axis=1) == 0))
+    assert np.array_equal(q.labels[q.labels >= 0], np.argmax(q.Y, axis=1)[q.labels >= 0])
+    if q.optimal and (q.labels >= 0).all():
+        assert e.score(q.labels) == pytest.approx(best, abs=tol)
+    # the roof dual of the re-parametrised energy, plus its constant, bounds the optimum
+    # (the "qpbo" backend leaves the constant out of its objective: see the xfail below)
+    r, c = sum_to_one_reparametrization(e, return_constant=True)
+    assert solve_qpbo(r).objective + c >= best - tol
+
+
+@settings(max_examples=60, **SETTINGS)
+@given(energies(max_nodes=6, max_classes=4))
+def test_mip_equals_brute_force(e):
+    best = _brute_force(e)
+    res = get_inference("mip")(e)
+    assert e.score(res.labels) == pytest.approx(best, abs=_tol(e))
+    assert e.score(get_inference("qpbo_complete")(e).labels) <= best + _tol(e)
+
+
+def _cbc_available():
+    try:
+        import pulp
+    except ImportError:
+        return False
+    return pulp.COIN_CMD(msg=False).available() or pulp.PULP_CBC_CMD(msg=False).available()
+
+
+@pytest.mark.skipif(not _cbc_available(), reason="PuLP with CBC is not installed")
+@settings(max_examples=12, **SETTINGS)
+@given(energies(max_nodes=6, max_classes=4).filter(lambda e: np.abs(e.unary).max() >= 1))
+def test_pulp_with_cbc_agrees_with_mip(e):
+    # magnitudes >= 1: CBC's absolute tolerances (~1e-6) mislabel energies of ~1e-6
+    # (reported for mip.solve_pulp)
+    res = get_inference("pulp")(e)
+    assert res.labels.shape == (e.n_nodes,) and res.labels.min() >= 0
+    assert e.score(res.labels) == pytest.approx(e.score(get_inference("mip")(e).labels),
+                                                abs=_tol(e))
+
+
+@settings(max_examples=50, **SETTINGS)
+@given(energies(), st.data())
+def test_edge_direction_order_and_repeats_do_not_change_the_problem(e, data):
+    # reversing an edge transposes its table; splitting one into two repeated edges
+    # and shuffling the edge order leave every labelling's score as it was
+    m = len(e.edges)
+    flip = np.array(data.draw(st.lists(st.booleans(), min_size=m, max_size=m)), bool)
+    edges = np.where(flip[:, None], e.edges[:, ::-1], e.edges)
+    P = np.where(flip[:, None, None], e.pairwise.transpose(0, 2, 1), e.pairwise)
+    split = np.array(data.draw(st.lists(st.booleans(), min_size=m, max_size=m)), bool)
+    edges = np.concatenate([edges, edges[split]])
+    P = np.concatenate([P, P[split]])
+    P[:m][split] *= 0.25
+    P[m:] *= 0.75
+    order = np.array(data.draw(st.permutations(range(len(edges)))), dtype=np.intp)
+    e2 = Energy(e.unary, edges[order].reshape(-1, 2), P[order].reshape(-1, e.n_classes,
+                                                                          e.n_classes))
+    tol = _tol(e)
+    for _ in range(3):
+        y = np.array(data.draw(st.lists(st.integers(-1, e.n_classes - 1), min_size=e.n_nodes,
+                                        max_size=e.n_nodes)))
+        assert e2.score(y) == pytest.approx(e.score(y), abs=tol)
+    c1, c2 = e.canonical(), e2.canonical()
+    np.testing.assert_array_equal(c1.edges, c2.edges)
+    np.testing.assert_allclose(c1.pairwise, c2.pairwise, atol=tol)
+    np.testing.assert_allclose(c1.unary, c2.unary, atol=tol)
+    for name in ("mip", "qpbo_complete"):
+        lab = get_inference(name)(e2).labels
+        assert lab.min() >= 0
+    assert e.score(get_inference("mip")(e2).labels) == pytest.approx(
+        e.score(get_inference("mip")(e).labels), abs=tol)
+
+
+# -- a fitted classifier on synthetic graphs ---------------------------------------------
+@pytest.fixture(scope="module")
+def fitted():
+    graphs, parts = make_scene_graphs(8, noise=1.0, random_state=0, return_object_parts=True)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        clf = ParsimoniousMRFClassifier(C=1.0, object_parts=parts,
+                                        train_inference="qpbo_complete", max_iter=60).fit(graphs)
+    tests = make_scene_graphs(6, noise=1.0, objects_per_scene=(1, 4), random_state=1)
+    return clf, tests
+
+
+def _permuted(g, perm, edge_order):
+    """``g`` with node ``perm[k]`` renumbered ``k`` and the edges reordered."""
+    inv = np.argsort(perm)
+    return SceneGraph(g.node_features[perm], inv[g.edges][edge_order],
+                      {t: f[edge_order] for t, f in g.edge_features.items()},
+                      labels=g.labels[perm], scene_id=g.scene_id)
+
+
+@settings(max_examples=25, **SETTINGS)
+@given(st.data())
+def test_predictions_do_not_depend_on_node_order(fitted, data):
+    clf, tests = fitted
+    g = tests[data.draw(st.integers(0, len(tests) - 1), label="graph")]
+    perm = np.array(data.draw(st.permutations(range(g.n_nodes)), label="nodes"))
+    order = np.array(data.draw(st.permutations(range(g.n_edges)), label="edges"), dtype=np.intp)
+    h = _permuted(g, perm, order)
+    [e], [f] = clf.energies([g]), clf.energies([h])
+    np.testing.assert_allclose(f.unary, e.unary[perm], rtol=1e-12, atol=1e-12)
+    [a], [b] = clf.predict([g]), clf.predict([h])
+    if not np.array_equal(b, a[perm]):  # only a tie may break differently
+        ia = np.searchsorted(clf.classes_, a)
+        ib = np.searchsorted(clf.classes_, b)[np.argsort(perm)]
+        assert e.score(ib) == pytest.approx(e.score(ia), abs=_tol(e))
+
+
+@st.composite
+def random_graphs(draw, n_features=6):
+    """Graphs of the synthetic layout with random edges (repeats, both directions)."""
+    n = draw(st.integers(1, 8))
+    pair = st.tuples(st.integers(0, n - 1), st.integers(0, n - 1)).filter(lambda p: p[0] != p[1])
+    edges = draw(st.lists(pair, max_size=16)) if n > 1 else []
+    if edges:
+        edges += draw(st.lists(st.sampled_from(edges), max_size=4))
+    m = len(edges)
+    f = st.floats(-5, 5, allow_nan=False, width=32)
+    return SceneGraph(draw(hnp.arrays(np.float64, (n, n_features), elements=f)),
+                      np.array(edges, dtype=np.intp).reshape(-1, 2),
+                      {"associative": draw(hnp.arrays(np.float64, (m, 1), elements=f)),
+                       "non_associative": draw(hnp.arrays(np.float64, (m, 2), elements=f))})
+
+
+@settings(max_examples=25, **SETTINGS)
+@given(random_graphs(), st.data())
+def test_random_graphs_through_every_backend(fitted, g, data):
+    clf, _ = fitted
+    [e] = clf.energies([g])
+    assert np.all(np.isfinite(e.unary)) and np.all(np.isfinite(e.pairwise))
+    for name in SINGLE_LABEL:
+        [pred] = clf.predict([g], inference=name)
+        assert pred.shape == (g.n_nodes,) and np.isin(pred, clf.classes_).all(), name
+    [pred] = clf.predict([g], inference="qpbo")  # may leave segments unlabelled
+    assert np.isin(pred, np.append(clf.classes_, "unlabelled")).all()
+    # a repeated edge adds its pairwise score once more (SceneGraph's documented rule)
+    if g.n_edges:
+        rep = np.array(data.draw(st.lists(st.integers(0, g.n_edges - 1), min_size=1,
+                                          max_size=4)))
+        g2 = SceneGraph(g.node_features, np.concatenate([g.edges, g.edges[rep]]),
+                        {t: np.concatenate([f, f[rep]]) for t, f in g.edge_features.items()})
+        [e2] = clf.energies([g2])
+        y = np.array(data.draw(st.lists(st.integers(0, len(clf.classes_) - 1),
+                                        min_size=g.n_nodes, max_size=g.n_nodes)))
+        extra = e.pairwise[rep, y[g.edges[rep, 0]], y[g.edges[rep, 1]]].sum()
+        assert e2.score(y) == pytest.approx(e.score(y) + extra, abs=_tol(e2))
+        [pred2] = clf.predict([g2])
+        assert pred2.shape == (g.n_nodes,)
+
+
+# -- the front end on random small scans --------------------------------------------------
+@settings(max_examples=30, **SETTINGS)
+@given(point_clouds(), st.sampled_from([0.05, 0.2]), st.sampled_from([1, 5]),
+       st.sampled_from([None, 0.01]), st.sampled_from([0.1, 0.6]))
+def test_transformers_on_random_scans(scene, radius, min_size, voxel, context):
+    n = scene.n_points
+    [seg] = SceneSegmenter(radius=radius, min_size=min_size, voxel_size=voxel).fit_transform(
+        [scene])
+    assert seg.n_points == n and seg.segments.shape == (n,)
+    ids = np.unique(seg.segments[seg.segments >= 0])
+    assert seg.segments.min() >= -1 and np.array_equal(ids, np.arange(len(ids)))
+    np.testing.assert_array_equal(seg.points, scene.points)
+    event(f"segments: {min(len(ids), 3)}{'+' if len(ids) >= 3 else ''}")
+    if len(ids) == 0:  # every segment below min_size: the documented error
+        with pytest.raises(ValueError, match="no point belongs to a segment"):
+            NodeFeaturizer().fit_transform([seg])
+        return
+    [g] = NodeFeaturizer().fit_transform([seg])
+    assert g.n_nodes == len(ids) and g.node_features.shape[1] == len(
+        NodeFeaturizer().fit([seg]).get_feature_names_out())
+    assert np.all(np.isfinite(g.node_features))
+    [h] = EdgeGraphBuilder(context_range=context).fit_transform([g])
+    event("with edges" if h.n_edges else "no edges")
+    assert h.n_nodes == g.n_nodes and np.array_equal(h.node_features, g.node_features)
+    if h.n_edges:
+        assert h.edges.min() >= 0 and h.edges.max() < h.n_nodes
+        assert np.all(h.edges[:, 0] != h.edges[:, 1])
+        fwd = {tuple(p) for p in h.edges.tolist()}
+        assert fwd == {(j, i) for i, j in fwd}  # both directions
+    for t, F in h.edge_features.items():
+        assert F.shape[0] == h.n_edges and np.all(np.isfinite(F)), t
+    [b] = SceneGraphBinner(n_bins=3).fit_transform([h])
+    assert b.node_features.shape == (h.n_nodes, 3 * h.node_features.shape[1])
+    assert set(np.unique(b.node_features)) <= {0, 1}
+    for t, F in b.edge_features.items():
+        assert F.shape == (h.n_edges, 3 * h.edge_features[t].shape[1])
+    np.testing.assert_array_equal(b.edges, h.edges)
+
+
+# -- files: round trips, and corrupted bytes ------------------------------------------------
+FORMATS = [("pcd", True), ("pcd", False), ("ply", True), ("ply", False)]
+
+
+@settings(max_examples=25, **SETTINGS)
+@given(point_clouds(), st.sampled_from(FORMATS))
+def test_write_read_round_trip(tmp_path, scene, fmt):
+    ext, binary = fmt
+    back = read_scene(write_scene(scene, tmp_path / f"r.{ext}", binary=binary))
+    for key in ("points", "colors", "labels"):
+        a, b = getattr(scene, key), getattr(back, key)
+        assert (a is None) == (b is None), key
+        if a is not None:
+            np.testing.assert_array_equal(a, b, err_msg=key)
+
+
+@pytest.fixture(scope="module")
+def valid_files(tmp_path_factory):
+    """The bytes of one valid file per format, to corrupt."""
+    tmp_path = tmp_path_factory.mktemp("valid")
+    rng = np.random.default_rng(0)
+    n = 12
+    s = Scene(rng.normal(size=(n, 3)), colors=rng.random((n, 3)),
+              normals=rng.normal(size=(n, 3)), camera_index=rng.integers(-1, 2, n),
+              segments=rng.integers(-1, 4, n), labels=rng.choice(["wall", "floor", ""], n),
+              metadata={"distance": rng.random(n)})
+    files = {f"{ext}-{'binary' if binary else 'ascii'}":
+             (ext, write_scene(s, tmp_path / f"v.{ext}", binary=binary).read_bytes())
+             for ext, binary in FORMATS}
+    files["svm_struct"] = ("txt", (
+        "3 2 17 1\n1 7 1:1 2:0 3:1\n3 8 1:0 2:1 3:1\n16 9 1:1 2:1 3:0\n"
+        "3 16 8 9 1:1 2:0 3:1\n16 3 9 8 1:0 2:1 3:1\n").encode())
+    return files
+
+
+@st.composite
+def mutations(draw, raw):
+    """Up to four edits of a file: truncate, overwrite bytes, insert bytes, delete
+    a span, or change a digit (counts and sizes in headers)."""
+    b = bytearray(raw)
+    for _ in range(draw(st.integers(1, 4))):
+        op = draw(st.sampled_from(["truncate", "overwrite", "insert", "delete", "digit"]))
+        if not b:
+            break
+        i = draw(st.integers(0, len(b) - 1))
+        if op == "truncate":
+            del b[i:]
+        elif op == "overwrite":
+            new = draw(st.binary(min_size=1, max_size=4))
+            b[i:i + len(new)] = new
+        elif op == "insert":
+            b[i:i] = draw(st.one_of(st.binary(min_size=1, max_size=6), st.sampled_from(
+                [b"nan ", b"inf ", b"-1 ", b"\n", b"# x\n", b"1:2 ", b"99999999 ", b" "])))
+        elif op == "delete":
+            del b[i:i + draw(st.integers(1, 16))]
+        else:
+            digits = [k for k, c in enumerate(b) if 48 <= c <= 57]
+            if digits:
+                b[digits[draw(st.integers(0, len(digits) - 1))]] = draw(st.integers(48, 57))
+    return bytes(b)
+
+
+@pytest.mark.parametrize("kind", ["pcd-binary", "pcd-ascii", "ply-binary", "ply-ascii",
+                                  "svm_struct"])
+@settings(max_examples=100, **SETTINGS)
+@given(data=st.data())
+def test_corrupted_files_give_clean_errors(tmp_path, valid_files, kind, data):
+    ext, raw = valid_files[kind]
+    path = tmp_path / (f"datas_1.txt" if ext == "txt" else f"c.{ext}")
+    path.write_bytes(data.draw(mutations(raw), label="bytes"))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # a reader warning instead of an error is a failure too
+        try:
+            out = read_svmstruct_scene(path) if ext == "txt" else read_scene(path)
+        except (ValueError, TypeError) as exc:
+            event("clean error")
+            assert str(path) in str(exc)  # names the file
+            return
+    event("parsed")
+    # what parses must be a valid, finite result
+    if ext == "txt":
+        assert out.n_nodes >= 1 and np.all(np.isfinite(out.node_features))
+    else:
+        assert out.n_points >= 1 and np.all(np.isfinite(out.points))
+        out.validate()
+
+
+# -- regressions found by these tests ----------------------------------------------------------
+def test_regression_binner_on_a_graph_without_edges():
+    # a one-segment scene has edge-feature types but no edges: fit_transform raised
+    # "edge-feature type 'associative' was not seen in fit"
+    g = SceneGraph(np.ones((1, 3)), edge_features={"associative": np.zeros((0, 2)),
+                                                   "non_associative": np.zeros((0, 4))})
+    [b] = SceneGraphBinner(n_bins=3).fit_transform([g])
+    assert b.edge_features["associative"].shape == (0, 6)
+    assert b.edge_features["non_associative"].shape == (0, 12)
+    full = SceneGraph(np.ones((2, 3)), [[0, 1]], {"associative": np.ones((1, 2)),
+                                                  "non_associative": np.ones((1, 4))})
+    with pytest.raises(ValueError, match="had no edges in the training graphs"):
+        SceneGraphBinner(n_bins=3).fit([g]).transform([full])
+
+
+def test_regression_unknown_potentials_without_edge_types():
+    from sklearn_scenecrf.potentials import JointFeatureMap
+
+    with pytest.raises(ValueError, match="unknown potentials 'parsimonius'"):
+        JointFeatureMap(3, 2, {}, "parsimonius")
+
+
+@pytest.mark.xfail(strict=True, raises=IndexError,
+                   reason="features._thin: the int64 cell key overflows for scenes spanning "
+                          "more than ~2**21 cells of `resolution` per axis (e.g. millimetres)")
+def test_edge_builder_on_a_scan_in_millimetres():
+    rng = np.random.default_rng(0)
+    scene = Scene(rng.random((2000, 3)) * 1e4)  # a 10 m room in millimetres
+    [seg] = SceneSegmenter(radius=50, distance_threshold=5, min_size=1).fit_transform([scene])
+    graphs = NodeFeaturizer().fit_transform([seg])
+    EdgeGraphBuilder(context_range=600).fit_transform(graphs)
+
+
+@pytest.mark.xfail(strict=True, reason="inference._qpbo reports the roof dual of the "
+                   "re-parametrised energy without the constant of the per-node shifts")
+def test_qpbo_backend_objective_bounds_the_optimum():
+    e = Energy([[5.0, 3.0]], np.empty((0, 2), dtype=np.intp), np.zeros((0, 2, 2)))
+    res = get_inference("qpbo")(e)
+    assert res.labels.tolist() == [0]
+    assert res.objective >= 5.0  # it reports 1.0, the score of the shifted energy
