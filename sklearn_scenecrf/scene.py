@@ -15,6 +15,8 @@ __all__ = ["Scene", "NO_COLOR", "check_scenes"]
 #: Colour given to every point of a scan without colour (mid grey), so the
 #: colour features of such a scan are constants (documented in NodeFeaturizer).
 NO_COLOR = 0.5
+_EMPTY_OPEN3D = ("the Open3D cloud has no points (Open3D's readers return an empty cloud "
+                 "for a file they cannot read; read_scene(path) says what is wrong)")
 _PER_POINT = ("points", "colors", "normals", "camera_index", "pixels", "segments", "labels")
 
 
@@ -372,30 +374,68 @@ class Scene:
 
     # -- Open3D ------------------------------------------------------------------
     @classmethod
-    def from_open3d(cls, cloud, **kwargs):
+    def from_open3d(cls, cloud, *, remove_nonfinite=False, **kwargs):
         """A scene from an ``open3d.geometry.PointCloud`` (or tensor PointCloud).
 
         Extra per-point fields (camera index, segments, labels) and the
         capture go in ``kwargs``; the tensor API's extra attributes
         ``camera_index``, ``segments`` and ``labels`` are read when present.
+        8-bit colours (the tensor API's ``uint8``) are divided by 255.
+
+        Parameters
+        ----------
+        cloud : open3d.geometry.PointCloud or open3d.t.geometry.PointCloud
+        remove_nonfinite : bool, default=False
+            Drop the points holding NaN or inf (:meth:`drop_nonfinite`);
+            when False they raise a ValueError.
+        **kwargs
+            Other :class:`Scene` fields.
+
+        Returns
+        -------
+        scene : Scene
+
+        Raises
+        ------
+        ValueError
+            If the cloud has no points: Open3D's readers return an empty
+            cloud, with only a printed warning, for a file they cannot read
+            (:func:`~sklearn_scenecrf.read_scene` says what is wrong).
+
+        Examples
+        --------
+        >>> import numpy as np, open3d as o3d
+        >>> from sklearn_scenecrf import Scene
+        >>> cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.eye(3)))
+        >>> Scene.from_open3d(cloud).n_points
+        3
         """
         import open3d as o3d
 
         if isinstance(cloud, o3d.t.geometry.PointCloud):
+            if "positions" not in cloud.point or len(cloud.point.positions) == 0:
+                raise ValueError(_EMPTY_OPEN3D)
             attrs = {}
             for key in ("colors", "normals", "camera_index", "segments", "labels"):
                 if key in cloud.point:
                     v = cloud.point[key].numpy()
                     attrs[key] = v.reshape(len(v)) if key in (
                         "camera_index", "segments", "labels") else v
-            attrs.update(kwargs)
-            return cls(cloud.point.positions.numpy().astype(float), **attrs)
-        if not isinstance(cloud, o3d.geometry.PointCloud):
+            if "colors" in attrs and attrs["colors"].dtype == np.uint8:
+                attrs["colors"] = attrs["colors"] / 255.0
+            points = cloud.point.positions.numpy().astype(float)
+        elif isinstance(cloud, o3d.geometry.PointCloud):
+            if not cloud.has_points():
+                raise ValueError(_EMPTY_OPEN3D)
+            attrs = {"colors": np.asarray(cloud.colors) if cloud.has_colors() else None,
+                     "normals": np.asarray(cloud.normals) if cloud.has_normals() else None}
+            points = np.asarray(cloud.points).copy()
+        else:
             raise TypeError(f"expected an open3d PointCloud, got {type(cloud).__name__}")
-        attrs = {"colors": np.asarray(cloud.colors) if cloud.has_colors() else None,
-                 "normals": np.asarray(cloud.normals) if cloud.has_normals() else None}
         attrs.update(kwargs)
-        return cls(np.asarray(cloud.points).copy(), **attrs)
+        if remove_nonfinite:
+            return cls.drop_nonfinite(points, **attrs)
+        return cls(points, **attrs)
 
     def to_open3d(self, colors=None):
         """An ``open3d.geometry.PointCloud`` (points, colours, normals).
@@ -405,7 +445,8 @@ class Scene:
         import open3d as o3d
 
         cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(self.points))
-        c = self.colors if colors is None else np.asarray(colors, dtype=float)
+        c = self.colors if colors is None else _array("colors", colors, float, (3,),
+                                                       self.n_points)
         if c is not None:
             cloud.colors = o3d.utility.Vector3dVector(c)
         if self.normals is not None:

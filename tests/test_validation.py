@@ -33,6 +33,12 @@ CAM = np.eye(4)[None]
 IMG = np.zeros((1, 4, 6, 3))
 
 
+def _o3d():
+    import open3d
+
+    return open3d
+
+
 def scene(**kw):
     return Scene(kw.pop("points", P5.copy()), **kw)  # a copy: some cases write into it
 
@@ -249,6 +255,17 @@ CASES = [
      TypeError, "unknown Scene fields \\['colours'\\]"),
     ("scene", "subset mask length", lambda t: scene().subset(np.ones(3, bool)), ValueError,
      r"mask must have shape \(5,\)"),
+    ("scene", "Open3D cloud empty", lambda t: Scene.from_open3d(_o3d().geometry.PointCloud()),
+     ValueError, "the Open3D cloud has no points"),
+    ("scene", "Open3D tensor cloud empty", lambda t: Scene.from_open3d(
+        _o3d().t.geometry.PointCloud()), ValueError, "the Open3D cloud has no points"),
+    ("scene", "Open3D cloud NaN", lambda t: Scene.from_open3d(_o3d().geometry.PointCloud(
+        _o3d().utility.Vector3dVector(np.array([[np.nan, 0, 0], [0, 0, 0]])))),
+     ValueError, "points holds NaN or inf in 1 rows"),
+    ("scene", "from_open3d not a cloud", lambda t: Scene.from_open3d(P5), TypeError,
+     "expected an open3d PointCloud, got ndarray"),
+    ("scene", "to_open3d colours rows", lambda t: scene().to_open3d(colors=np.zeros((2, 3))),
+     ValueError, "colors has 2 rows but the scene has 5 points"),
     ("scene", "segmenter: 1 point", lambda t: SceneSegmenter().fit([Scene(np.zeros((1, 3)))]),
      ValueError, "X\\[0\\] has 1 points; segmenting needs at least 3"),
     ("scene", "featurizer: no segments", lambda t: NodeFeaturizer().fit_transform([scene()]),
@@ -676,6 +693,16 @@ def test_drop_nonfinite_keeps_a_finite_scene_whole_and_still_checks_the_capture(
     assert s.n_points == 5 and s.metadata["n_removed_nonfinite"] == 0 and s.name == "ok"
     with pytest.raises(ValueError, match="cameras holds NaN or inf"):
         Scene.drop_nonfinite(P5, cameras=CAM * np.nan)
+
+
+def test_from_open3d_drops_nonfinite_points_on_request():
+    o3d = _o3d()
+    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(
+        np.array([[np.nan, 0, 0], [0, 0, 0], [1, 1, 1]])))
+    cloud.colors = o3d.utility.Vector3dVector(np.full((3, 3), 0.5))
+    s = Scene.from_open3d(cloud, remove_nonfinite=True)
+    assert s.n_points == 2 and s.metadata["n_removed_nonfinite"] == 1
+    assert s.colors.shape == (2, 3)
 
 
 def test_subset_cuts_per_point_metadata():
