@@ -164,6 +164,29 @@ class SceneGraph:
                              "not its own context")
         return edges
 
+    def validate(self):
+        """Check every field again, e.g. after changing an array in place.
+
+        :func:`check_graphs` (so the binner and the classifier) calls this.
+
+        Returns
+        -------
+        self : SceneGraph
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> from sklearn_scenecrf import SceneGraph
+        >>> g = SceneGraph(np.eye(2), edges=[[0, 1]])
+        >>> g.edges[0, 1] = 0
+        >>> g.validate()
+        Traceback (most recent call last):
+        ...
+        ValueError: edges hold 1 self loops (first: edge 0 = (0, 0)); ...
+        """
+        self.__post_init__()
+        return self
+
     @property
     def n_nodes(self):
         return self.node_features.shape[0]
@@ -226,6 +249,11 @@ def check_graphs(X, name="X"):
             raise TypeError(
                 f"{name}[{i}] is a {type(g).__name__}, expected SceneGraph"
             )
+    for i, g in enumerate(graphs):
+        try:
+            g.validate()  # catches arrays changed in place since the graph was made
+        except (TypeError, ValueError) as exc:
+            raise type(exc)(f"{name}[{i}] (scene {g.scene_id!r}): {exc}") from None
     d = {g.node_features.shape[1] for g in graphs}
     if len(d) > 1:
         raise ValueError(f"{name}: graphs have different node feature sizes {sorted(d)}")

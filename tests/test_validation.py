@@ -56,6 +56,11 @@ def energy(**kw):
     return Energy(**args)
 
 
+def _changed(g, field, value):
+    getattr(g, field)[0, -1] = value
+    return g
+
+
 def mutated(field, value):
     s = scene(name="s")
     getattr(s, field)[0] = value
@@ -326,6 +331,12 @@ CASES = [
      r"segment_ids has shape \(2,\)"),
     ("graph", "scene_id int", lambda t: graph(scene_id=3), TypeError, "scene_id must be a str"),
     ("graph", "metadata list", lambda t: graph(metadata=[]), TypeError, "metadata must be a dict"),
+    ("graph", "NaN written in place, check_graphs", lambda t: check_graphs(
+        [graph(), _changed(graph(scene_id="g"), "node_features", np.nan)]),
+     ValueError, r"X\[1\] \(scene 'g'\): node_features contains NaN"),
+    ("graph", "self loop written in place, classifier", lambda t: node_only().predict(
+        [_changed(SceneGraph(np.ones((2, 6)), [[0, 1]]), "edges", 0)]),
+     ValueError, r"X\[0\] \(scene None\): edges hold 1 self loops"),
     ("graph", "check_graphs single", lambda t: check_graphs(graph()), TypeError,
      "got a single SceneGraph"),
     ("graph", "check_graphs empty", lambda t: check_graphs([]), ValueError, "X is empty"),
