@@ -15,11 +15,8 @@ alone is violated by more than ``tol``, no inference is run.
 
 import time
 
-import highspy
 import numpy as np
 import scipy.sparse as sp
-
-from ._highs import new_highs
 
 __all__ = ["OneSlackResult", "solve_dual_qp", "one_slack_cutting_plane"]
 
@@ -60,13 +57,30 @@ def solve_dual_qp(G, b, C):
     ``max u.b - 1/2 u'(G/s)u`` with ``sum(u) <= C s``, where every number is
     of order one (the raw Gram matrix of joint-feature differences is of
     order 1e8, which stalls the solver or drowns in its tolerances).  If
-    HiGHS does not finish, accelerated projected gradient takes over.
+    HiGHS does not finish, fails, or highspy cannot be imported,
+    accelerated projected gradient takes over.
     """
     m = len(b)
     b = np.asarray(b, dtype=float)
     s = max(float(np.max(np.diag(G))), 1e-300)
     Q = np.asarray(G, dtype=float) / s
     cap = C * s
+    try:
+        u, ok = _highs_qp(Q, b, cap)
+    except Exception:  # noqa: BLE001 - no working highspy: the gradient method alone
+        u, ok = np.zeros(m), False
+    if not ok:
+        u = _dual_pg(Q, b, cap, u)
+    return _project_capped_simplex(u, cap) / s
+
+
+def _highs_qp(Q, b, cap):
+    """The rescaled dual in HiGHS' QP solver: ``(u, optimal)``."""
+    import highspy
+
+    from ._highs import new_highs
+
+    m = len(b)
     h = new_highs()
     h.setOptionValue("qp_iteration_limit", 20 * m + 1000)
     h.setOptionValue("time_limit", 10.0)
@@ -82,9 +96,7 @@ def solve_dual_qp(G, b, C):
     u = np.maximum(np.asarray(h.getSolution().col_value, dtype=float), 0.0)
     if len(u) != m or not np.all(np.isfinite(u)):
         u = np.zeros(m)
-    if h.getModelStatus() != highspy.HighsModelStatus.kOptimal:
-        u = _dual_pg(Q, b, cap, u)
-    return _project_capped_simplex(u, cap) / s
+    return u, h.getModelStatus() == highspy.HighsModelStatus.kOptimal
 
 
 class OneSlackResult:

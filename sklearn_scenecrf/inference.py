@@ -28,6 +28,44 @@ InferenceResult``.  Names:
     The MIP through PuLP (CBC by default, or GLPK, Gurobi, CPLEX, ...).
 
 Any callable with the signature above is accepted as well.
+
+*Time limits.*  A search stopped by ``time_limit`` returns its best labelling
+with an :class:`~sklearn_scenecrf.mip.InferenceTimeLimitWarning` and
+``optimal=False``: for ``"mip"`` HiGHS' incumbent, or the starting labelling
+(that of ``"qpbo_complete"``) when HiGHS had nothing better; for ``"pulp"``
+likewise the solver's incumbent or that starting labelling.
+
+*Fallbacks.*  A named backend that fails, by a solver error, a missing or
+unlicensed solver (``"pulp:GUROBI_CMD"`` without Gurobi) or a failing
+``import highspy``, does not end the run: the next backend of its chain
+solves the scene, with an :class:`InferenceFallbackWarning` that names the
+backend that failed, the error and the backend used instead.  The chains
+(single-label mode; :func:`fallback_chain`):
+
+- ``"mip"``: ``"scipy-milp"`` (the same program in
+  :func:`scipy.optimize.milp`, SciPy's own build of HiGHS: no starting
+  labelling, no pruning), then ``"qpbo_complete"`` (every segment labelled,
+  no optimality proof);
+- ``"lp"``: ``"qpbo"`` (roof duality, also a relaxation), then the chain of
+  ``"mip"``;
+- ``"qpbo"``, ``"qpbo_complete"`` and ``"pulp[:SOLVER]"``: ``"mip"`` and its
+  chain.
+
+In multi-label mode ``"mip"`` already is :func:`scipy.optimize.milp` and
+falls back to ``"qpbo"``; ``"lp"`` to ``"qpbo"``, ``"qpbo"`` and ``"pulp"``
+to ``"mip"``.  A backend already tried is not tried again; when every one
+fails, a RuntimeError lists them all.  A ``ValueError`` or ``TypeError``
+from the backend asked for (a bad argument, e.g. ``"qpbo_complete"`` in
+multi-label mode, or an unknown PuLP solver name) is raised as it is.  A
+callable backend has no chain.  The result's ``info`` records
+``"backend"`` (the one that solved the scene) and ``"fallbacks"``, a list
+of ``(backend, error)`` for those that failed.
+
+:class:`~sklearn_scenecrf.ParsimoniousMRFClassifier` adds one more step per
+scene (see its ``inference_failures_``): a scene on which the whole chain
+fails is labelled by ``"qpbo_complete"`` and, failing that, by its ground
+truth while learning (no violated constraint from it) or by the unary
+scores alone while predicting.
 """
 
 import functools
@@ -35,14 +73,32 @@ import warnings
 
 from . import mip as _mip
 
-__all__ = ["get_inference", "INFERENCE_METHODS", "InferenceFallbackWarning"]
+__all__ = ["get_inference", "fallback_chain", "INFERENCE_METHODS", "InferenceFallbackWarning"]
 
 #: Names of the inference backends (``inference=``, ``train_inference=``; also ``"pulp:<SOLVER>"``).
 INFERENCE_METHODS = ("mip", "lp", "qpbo", "qpbo_complete", "pulp")
 
 
 class InferenceFallbackWarning(UserWarning):
-    """A backend failed and a documented fallback solved the scene instead."""
+    """A backend failed and a documented fallback solved the scene instead.
+
+    Issued by the named backends of :func:`get_inference` (the message names
+    the backend, the error and the fallback; see :func:`fallback_chain`) and
+    by :class:`~sklearn_scenecrf.ParsimoniousMRFClassifier` for a scene
+    whose inference failed (the message names the scene too).
+
+    Examples
+    --------
+    >>> import warnings
+    >>> from sklearn_scenecrf import Energy, InferenceFallbackWarning, get_inference
+    >>> energy = Energy([[1.0, 0.0], [0.0, 0.5]], [[0, 1]], [[[0.0, 2.0], [0.0, 0.0]]])
+    >>> with warnings.catch_warnings():
+    ...     # make any fallback an error, e.g. to insist on an exact solver
+    ...     warnings.simplefilter("error", InferenceFallbackWarning)
+    ...     res = get_inference("mip")(energy)
+    >>> res.info["backend"], res.info["fallbacks"]
+    ('mip', [])
+    """
 
 
 def _qpbo(energy, *, multilabel=False, time_limit=None):
@@ -80,6 +136,10 @@ def _pulp(energy, *, multilabel=False, time_limit=None, solver=None):
                            solver=solver)
 
 
+def _scipy_milp(energy, *, multilabel=False, time_limit=None):
+    return _mip._solve_milp(energy, multilabel=multilabel, time_limit=time_limit)
+
+
 _BACKENDS = {
     "mip": _mip.solve_mip,
     "lp": _mip.solve_lp,
@@ -87,26 +147,148 @@ _BACKENDS = {
     "qpbo_complete": _qpbo_complete,
     "pulp": _pulp,
 }
+# not names users pick: the program in SciPy's own HiGHS (a fallback), and the
+# learner's first, cheapest oracle
+_FALLBACK_BACKENDS = {"scipy-milp": _scipy_milp,
+                      "qpbo_complete (no MPLP start)": functools.partial(_qpbo_complete,
+                                                                         mplp_iter=0)}
+
+# the next backends to try when one fails, expanded transitively (see the module docstring)
+_FALLBACK_CHAIN = {
+    False: {"mip": ("scipy-milp", "qpbo_complete"), "lp": ("qpbo", "mip"),
+            "qpbo": ("mip",), "qpbo_complete": ("mip",), "pulp": ("mip",),
+            "scipy-milp": ("qpbo_complete",),
+            "qpbo_complete (no MPLP start)": ("qpbo_complete",)},
+    True: {"mip": ("qpbo",), "lp": ("qpbo",), "qpbo": ("mip",), "pulp": ("mip",),
+           "scipy-milp": ("qpbo",), "qpbo_complete": ()},
+}
 
 
-def _with_fallback(name, fn):
-    """Run ``fn``; if it fails (not by a bad argument), warn and solve by MIP."""
+def fallback_chain(method, multilabel=False):
+    """The backends tried, in turn, when a named backend fails.
 
-    @functools.wraps(fn)
-    def run(energy, *, multilabel=False, time_limit=None):
-        try:
-            return fn(energy, multilabel=multilabel, time_limit=time_limit)
-        except (ValueError, TypeError):
-            raise
-        except Exception as exc:  # solver crash, missing binary, licence error
-            if name == "mip":
-                raise
-            warnings.warn(
-                f"inference backend {name!r} failed ({type(exc).__name__}: {exc}); "
-                "falling back to 'mip'", InferenceFallbackWarning, stacklevel=3)
-            return _mip.solve_mip(energy, multilabel=multilabel, time_limit=time_limit)
+    Parameters
+    ----------
+    method : str
+        A backend name (``"pulp:<SOLVER>"`` included).
+    multilabel : bool, default=False
 
-    return run
+    Returns
+    -------
+    chain : list of str
+        Backend names, the first fallback first; ``"scipy-milp"`` is the
+        program of ``"mip"`` in :func:`scipy.optimize.milp`.  Empty for a
+        callable.
+
+    Examples
+    --------
+    >>> from sklearn_scenecrf.inference import fallback_chain
+    >>> fallback_chain("mip")
+    ['scipy-milp', 'qpbo_complete']
+    >>> fallback_chain("pulp:GUROBI_CMD")
+    ['mip', 'scipy-milp', 'qpbo_complete']
+    >>> fallback_chain("mip", multilabel=True)
+    ['qpbo']
+    """
+    if callable(method):
+        return []
+    base = str(method).partition(":")[0]
+    table = _FALLBACK_CHAIN[bool(multilabel)]
+    seen, out, todo = {base}, [], list(table.get(base, ()))
+    while todo:
+        name = todo.pop(0)
+        if name in seen:
+            continue
+        seen.add(name)
+        out.append(name)
+        todo[:0] = table.get(name, ())  # depth first: a fallback's own chain comes next
+    return out
+
+
+def _backend_name(method):
+    """A readable name for a backend (named, partial or callable)."""
+    if isinstance(method, str):
+        return method
+    func = getattr(method, "func", method)  # functools.partial
+    return getattr(func, "__name__", None) or type(func).__name__
+
+
+def _named(name):
+    """The raw backend function of a name (no fallbacks)."""
+    if name in _FALLBACK_BACKENDS:
+        return _FALLBACK_BACKENDS[name]
+    base, _, solver = name.partition(":")
+    if solver:
+        return functools.partial(_pulp, solver=solver)
+    return _BACKENDS[base]
+
+
+def _run_chain(method, energy, *, multilabel=False, time_limit=None, warn=True,
+               strict=True):
+    """Solve by ``method`` or, if it fails, by the backends of its chain.
+
+    Returns ``(result or None, failed)``: ``failed`` lists ``(backend,
+    "Error: message")`` for every backend that failed, in order; ``result``
+    carries ``info["backend"]`` and ``info["fallbacks"]``.  With ``strict``
+    a ValueError or TypeError of ``method`` itself (a bad argument) is
+    raised.
+    """
+    fn = method if callable(method) else _named(method)
+    name = _backend_name(method)
+    failed = []
+    res = None
+    try:
+        res = fn(energy, multilabel=multilabel, time_limit=time_limit)
+    except (ValueError, TypeError) as exc:
+        if strict:
+            raise  # a bad argument: no other backend would do better
+        failed.append((name, f"{type(exc).__name__}: {exc}"))
+    except Exception as exc:  # solver crash, missing binary or module, licence error
+        failed.append((name, f"{type(exc).__name__}: {exc}"))
+    if res is None:
+        for fb in fallback_chain(method, multilabel):
+            if warn:
+                warnings.warn(
+                    f"inference backend {failed[-1][0]!r} failed ({failed[-1][1]}); "
+                    f"falling back to {fb!r}", InferenceFallbackWarning, stacklevel=4)
+            try:
+                res = _named(fb)(energy, multilabel=multilabel, time_limit=time_limit)
+            except Exception as exc:  # noqa: BLE001 - the next one may work
+                failed.append((fb, f"{type(exc).__name__}: {exc}"))
+                continue
+            name = fb
+            break
+    if res is not None:
+        res.info = dict(res.info or {}, backend=name, fallbacks=list(failed))
+    return res, failed
+
+
+def _solve_with_fallback(method, energy, *, multilabel=False, time_limit=None, warn=True):
+    """:func:`_run_chain`, raising a RuntimeError that lists every failure if all fail."""
+    res, failed = _run_chain(method, energy, multilabel=multilabel, time_limit=time_limit,
+                             warn=warn)
+    if res is None:
+        tried = "; ".join(f"{b!r} ({e})" for b, e in failed)
+        raise RuntimeError(f"inference failed with every backend of the chain: {tried}")
+    return res
+
+
+class _NamedBackend:
+    """The public backend callable of a name: its chain of fallbacks, warning on each.
+
+    A class rather than a closure, so that it pickles (process pools).
+    """
+
+    def __init__(self, method):
+        self.method = method
+        self.__name__ = method
+
+    def __call__(self, energy, *, multilabel=False, time_limit=None):
+        return _solve_with_fallback(self.method, energy, multilabel=multilabel,
+                                    time_limit=time_limit)
+
+    def __repr__(self):
+        return f"get_inference({self.method!r})"
 
 
 def get_inference(method):
@@ -124,13 +306,22 @@ def get_inference(method):
     backend : callable
         ``backend(energy, *, multilabel=False, time_limit=None)`` returning an
         :class:`~sklearn_scenecrf.energy.InferenceResult`.  A named backend
-        other than ``"mip"`` that fails (not by a bad argument) warns with
-        :class:`InferenceFallbackWarning` and solves the scene by ``"mip"``.
+        that fails (by a solver error, a solver that is not installed or
+        licensed, a failing ``import highspy``; not by a bad argument) warns
+        with :class:`InferenceFallbackWarning`, naming the backend and the
+        error, and the next backend of its chain solves the scene
+        (:func:`fallback_chain`): ``"mip"`` -> ``"scipy-milp"`` ->
+        ``"qpbo_complete"``; ``"lp"`` -> ``"qpbo"`` -> the chain of
+        ``"mip"``; ``"qpbo"``, ``"qpbo_complete"`` and ``"pulp[:S]"`` -> the
+        chain of ``"mip"``.  ``info["backend"]`` names the backend that
+        solved it and ``info["fallbacks"]`` lists those that failed.  A
+        callable is returned as it is, with no fallbacks.
 
     Raises
     ------
     ValueError
-        For an unknown name.
+        For an unknown name, or an unknown PuLP solver in ``"pulp:<SOLVER>"``
+        (when PuLP is installed).
 
     Examples
     --------
@@ -150,11 +341,16 @@ def get_inference(method):
     if not isinstance(method, str):
         raise TypeError(f"inference must be a name or a callable, got {type(method).__name__}")
     base, _, solver = method.partition(":")
-    if base not in _BACKENDS or (solver and base != "pulp"):
+    if base not in _BACKENDS or (solver and base != "pulp") or method.endswith(":"):
         raise ValueError(
             f"unknown inference method {method!r}; expected one of "
             f"{INFERENCE_METHODS} (or 'pulp:<SOLVER>') or a callable")
-    fn = _BACKENDS[base]
     if solver:
-        fn = functools.partial(_pulp, solver=solver)
-    return _with_fallback(base, fn)
+        try:
+            import pulp
+        except ImportError:  # then the backend fails and falls back when it runs
+            pulp = None
+        if pulp is not None and solver not in pulp.listSolvers():
+            raise ValueError(f"unknown PuLP solver {solver!r} in {method!r}; PuLP knows "
+                             f"{', '.join(dict.fromkeys(pulp.listSolvers()))}")
+    return _NamedBackend(method)

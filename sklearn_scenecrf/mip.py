@@ -15,12 +15,10 @@ positive score, ``z >= y_i + y_j - 1`` for a negative one.
 import time
 import warnings
 
-import highspy
 import numpy as np
 import scipy.sparse as sp
 from scipy.optimize import Bounds, LinearConstraint, milp
 
-from ._highs import new_highs
 from .energy import Energy, InferenceResult, canonical_edges
 
 __all__ = [
@@ -157,7 +155,23 @@ def _round(Y, multilabel):
     return labels, R
 
 
+def _highspy():
+    """highspy, imported where it is needed.
+
+    Without it (a broken or missing wheel) the package still loads: the
+    backends that need it fail with an ImportError, which
+    :func:`~sklearn_scenecrf.inference.get_inference` answers by falling back
+    to SciPy's own build of HiGHS (:func:`scipy.optimize.milp`).
+    """
+    import highspy
+
+    return highspy
+
+
 def _highs_model(c, A, lo, hi, integrality=None):
+    highspy = _highspy()
+    from ._highs import new_highs
+
     A = sp.csc_matrix(A)
     lp = highspy.HighsLp()
     lp.num_col_ = len(c)
@@ -200,6 +214,7 @@ def _seeded_mip(energy, time_limit, mip_rel_gap, prune):
     from .qpbo import expansion, icm, solve_qpbo_complete, sum_to_one_reparametrization
 
     t0 = time.perf_counter()
+    highspy = _highspy()  # fail before the seed's work when it is missing
     n, K = energy.unary.shape
     seed = solve_qpbo_complete(sum_to_one_reparametrization(energy)).labels
     value = energy.score(seed)
@@ -217,6 +232,12 @@ def _seeded_mip(energy, time_limit, mip_rel_gap, prune):
         if node_mask.sum(axis=1).max() <= 1:
             # only the seed's classes survive: it is optimal
             return seed, True, "optimal (dual bound)", 0.0, info
+    if time_limit is not None and time.perf_counter() - t0 >= float(time_limit):
+        # the seed and the bound used the time up: no search at all
+        info["returned"] = "seed"
+        return seed, False, ("time limit reached before the MIP search started; the "
+                             "starting labelling (graph cut and expansion moves) is returned"), \
+            float("inf"), info
     c, A, lo, hi, ny, index = build_program(energy, False, node_mask, pair_mask)
     yi, yk = index[0]
     ze, zl, zk = index[1]
@@ -239,16 +260,24 @@ def _seeded_mip(energy, time_limit, mip_rel_gap, prune):
     h.run()
     status = h.getModelStatus()
     x = np.asarray(h.getSolution().col_value, dtype=float)
-    Y, _ = _unpack(energy, x, ny, index) if len(x) == len(c) else (None, None)
-    if status == highspy.HighsModelStatus.kOptimal:
-        return _round(Y, False)[0], True, "optimal", 0.0, info
-    gap = float(h.getInfo().mip_gap)
-    if status == highspy.HighsModelStatus.kTimeLimit:
-        labels = seed
-        if Y is not None and np.all(np.isfinite(Y)):
-            found = _round(Y, False)[0]
-            labels = found if energy.score(found) > value else seed
-        return labels, False, "time limit reached", gap, info
+    # an incumbent only if HiGHS says it has a feasible one of the right size
+    feasible = (len(x) == len(c) and np.all(np.isfinite(x))
+                and int(h.getInfo().primal_solution_status) == 2)
+    found = _round(_unpack(energy, x, ny, index)[0], False)[0] if feasible else None
+    if status == highspy.HighsModelStatus.kOptimal and found is not None:
+        info["returned"] = "incumbent"
+        return found, True, "optimal", 0.0, info
+    if status in (highspy.HighsModelStatus.kTimeLimit, highspy.HighsModelStatus.kInterrupt,
+                  highspy.HighsModelStatus.kIterationLimit):
+        gap = float(h.getInfo().mip_gap)
+        if found is not None and energy.score(found) > value:
+            info["returned"] = "incumbent"
+            return found, False, "time limit reached; returning HiGHS' best incumbent", gap, info
+        info["returned"] = "seed"
+        what = ("HiGHS found nothing better than" if found is not None
+                else "HiGHS had no incumbent:")
+        return seed, False, (f"time limit reached; {what} the starting labelling "
+                             "(graph cut and expansion moves) is returned"), gap, info
     raise RuntimeError(f"HiGHS failed on the labelling program: {status}")
 
 
@@ -263,8 +292,12 @@ def solve_mip(energy, *, multilabel=False, time_limit=None, relax=False,
         Drop the sum-to-one constraint (attribute mode).
     time_limit : float, default=None
         Seconds; when hit, the best solution found is returned with an
-        :class:`InferenceTimeLimitWarning` (the LP solution rounded if HiGHS
-        had no incumbent yet).
+        :class:`InferenceTimeLimitWarning` and ``optimal=False``.  In
+        single-label mode that is HiGHS' incumbent or, if HiGHS had none
+        better (or the seed and bound used the time up), the starting
+        labelling; in multi-label mode (:func:`scipy.optimize.milp`) the
+        rounded LP relaxation if there was no incumbent.  The limit bounds the
+        search; the starting labelling and the MPLP bound are computed first.
     relax : bool, default=False
         Solve the LP relaxation instead (see :func:`solve_lp`).
     mip_rel_gap : float, default=1e-6
@@ -280,6 +313,15 @@ def solve_mip(energy, *, multilabel=False, time_limit=None, relax=False,
     -------
     InferenceResult
 
+    Raises
+    ------
+    ImportError
+        Single-label mode without a working highspy.
+    RuntimeError
+        If HiGHS fails (neither an optimum nor a stop at the time limit).
+        :func:`~sklearn_scenecrf.inference.get_inference` turns both into a
+        fallback to :func:`scipy.optimize.milp`.
+
     Notes
     -----
     Single-label problems go to HiGHS through highspy, which accepts a
@@ -289,7 +331,16 @@ def solve_mip(energy, *, multilabel=False, time_limit=None, relax=False,
     from its first node and a search stopped by the time limit returns a
     labelling at least as good as that one.  ``info`` reports the dual
     ``bound``, ``n_variables`` of the full program and ``n_kept`` after
-    pruning.
+    pruning, and ``returned``: ``"incumbent"`` or ``"seed"``.
+
+    Examples
+    --------
+    >>> from sklearn_scenecrf import Energy
+    >>> from sklearn_scenecrf.mip import solve_mip
+    >>> energy = Energy([[1.0, 0.0], [0.0, 0.5]], [[0, 1]], [[[0.0, 2.0], [0.0, 0.0]]])
+    >>> res = solve_mip(energy)
+    >>> res.labels.tolist(), res.objective, res.optimal
+    ([0, 1], 3.5, True)
     """
     t0 = time.perf_counter()
     energy = energy.canonical()
@@ -300,12 +351,28 @@ def solve_mip(energy, *, multilabel=False, time_limit=None, relax=False,
                     mip_gap=gap)
         if not optimal:
             warnings.warn(
-                f"MIP inference hit its time limit of {time_limit} s; returning the "
-                f"best solution found (gap {gap:.3g})",
-                InferenceTimeLimitWarning, stacklevel=2)
+                f"MIP inference hit its time limit of {time_limit} s: {message} "
+                f"(gap {gap:.3g})", InferenceTimeLimitWarning, stacklevel=2)
         R = energy.as_indicator(labels)
         info["seconds"] = time.perf_counter() - t0
         return InferenceResult(R, labels, energy.score(R), optimal=optimal, info=info)
+    return _solve_milp(energy, multilabel=multilabel, time_limit=time_limit, relax=relax,
+                       mip_rel_gap=mip_rel_gap, t0=t0)
+
+
+def _nan_if_none(v):
+    return float("nan") if v is None else float(v)
+
+
+def _solve_milp(energy, *, multilabel=False, time_limit=None, relax=False,
+                mip_rel_gap=1e-6, t0=None):
+    """The program in :func:`scipy.optimize.milp`: SciPy's own build of HiGHS.
+
+    No starting labelling and no pruning; it needs no highspy, which makes
+    it the fallback of ``"mip"`` (see :mod:`~sklearn_scenecrf.inference`).
+    """
+    t0 = time.perf_counter() if t0 is None else t0
+    energy = energy.canonical()
     c, A, lo, hi, ny, index = build_program(energy, multilabel)
     integrality = np.zeros(len(c), dtype=np.uint8)
     if not relax:
@@ -322,21 +389,26 @@ def solve_mip(energy, *, multilabel=False, time_limit=None, relax=False,
     hit_limit = res.status == 1
     if res.x is None:
         if not hit_limit:
-            raise RuntimeError(f"HiGHS failed on the labelling program: {res.message}")
+            raise RuntimeError(f"HiGHS (scipy.optimize.milp) failed on the labelling "
+                               f"program: {res.message}")
+        if relax:
+            raise RuntimeError(f"the LP relaxation hit its time limit of {time_limit} s "
+                               "with no solution")
         # no incumbent before the time limit: fall back to the rounded LP
         warnings.warn(
             f"MIP inference hit its time limit of {time_limit} s with no "
             "integer solution; returning the rounded LP relaxation",
-            InferenceTimeLimitWarning, stacklevel=2)
-        out = solve_mip(energy, multilabel=multilabel, relax=True)
+            InferenceTimeLimitWarning, stacklevel=3)
+        out = _solve_milp(energy, multilabel=multilabel, relax=True)
         labels, R = _round(out.Y, multilabel)
-        info.update(fallback="lp", seconds=time.perf_counter() - t0)
+        info.update(fallback="lp", returned="rounded LP", seconds=time.perf_counter() - t0)
         return InferenceResult(R, labels, energy.score(R), optimal=False, info=info)
     if hit_limit:
         warnings.warn(
-            f"MIP inference hit its time limit of {time_limit} s; returning the "
-            f"best solution found (gap {getattr(res, 'mip_gap', float('nan')):.3g})",
-            InferenceTimeLimitWarning, stacklevel=2)
+            f"{'LP' if relax else 'MIP'} inference hit its time limit of {time_limit} s; "
+            "returning the best solution found (gap "
+            f"{_nan_if_none(getattr(res, 'mip_gap', None)):.3g})",
+            InferenceTimeLimitWarning, stacklevel=3)
     Y, Z = _unpack(energy, res.x, ny, index)
     info["seconds"] = time.perf_counter() - t0
     if relax:
@@ -359,19 +431,100 @@ def solve_lp(energy, *, multilabel=False, time_limit=None):
     return solve_mip(energy, multilabel=multilabel, time_limit=time_limit, relax=True)
 
 
+def _pulp_solver(pulp, solver, time_limit):
+    """A PuLP solver object, checked to be usable here."""
+    if solver is None:
+        # PuLP 3 prefers an installed CBC (COIN_CMD) over its bundled one
+        coin = pulp.COIN_CMD(msg=False, timeLimit=time_limit)
+        if coin.available():
+            return coin
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", DeprecationWarning)
+            solver = pulp.PULP_CBC_CMD(msg=False, timeLimit=time_limit)
+    elif isinstance(solver, str):
+        if solver not in pulp.listSolvers():
+            raise ValueError(f"unknown PuLP solver {solver!r}; PuLP knows "
+                             f"{', '.join(dict.fromkeys(pulp.listSolvers()))}")
+        kwargs = {"msg": False}
+        if time_limit is not None:
+            kwargs["timeLimit"] = time_limit
+        solver = pulp.getSolver(solver, **kwargs)
+    if not solver.available():
+        raise RuntimeError(f"PuLP solver {getattr(solver, 'name', solver)} is not available "
+                           "here (not installed, not on the PATH, or not licensed)")
+    return solver
+
+
+def _start_labelling(energy, multilabel):
+    """What a stopped PuLP search returns when it has nothing better.
+
+    The labelling ``"qpbo_complete"`` gives (single-label; the seed of
+    :func:`solve_mip`), or the roof-dual labelling of QPBO with undecided
+    indicators off (multi-label).  Neither needs HiGHS.
+    """
+    from .qpbo import solve_qpbo, solve_qpbo_complete, sum_to_one_reparametrization
+
+    if multilabel:
+        return (solve_qpbo(energy, multilabel=True).Y > 0.75).astype(float)
+    return solve_qpbo_complete(sum_to_one_reparametrization(energy)).labels
+
+
 def solve_pulp(energy, *, multilabel=False, time_limit=None, solver=None, relax=False):
     """:func:`solve_mip` through PuLP, so that CBC, GLPK, Gurobi or CPLEX can solve it.
 
     Parameters
     ----------
+    energy : Energy
+    multilabel : bool, default=False
+        Drop the sum-to-one constraint (attribute mode).
+    time_limit : float, default=None
+        Seconds for the solver.  A search it stops returns, with an
+        :class:`InferenceTimeLimitWarning` and ``optimal=False``, the better
+        of the solver's incumbent and the starting labelling (that of
+        ``"qpbo_complete"``; in multi-label mode QPBO's roof-dual
+        labelling), which is what it gets when the solver found nothing.
     solver : pulp solver or str, default=None
         A PuLP solver object (``pulp.GUROBI_CMD()``, ...) or its name for
         ``pulp.getSolver``; default PuLP's CBC.
+    relax : bool, default=False
+        Solve the LP relaxation instead.
+
+    Returns
+    -------
+    InferenceResult
+
+    Raises
+    ------
+    ValueError
+        For a solver name PuLP does not know.
+    RuntimeError
+        If the solver is not available here (not installed or licensed), or
+        ends with no solution for another reason than its time limit.
+        :func:`~sklearn_scenecrf.inference.get_inference` falls back to
+        ``"mip"`` then.
+    ImportError
+        Without PuLP.
+
+    Notes
+    -----
+    PuLP reports CBC stopped by its time limit with a solution as
+    ``"Optimal"``; the solution status (``sol_status``) tells the two apart,
+    and only a proven optimum has ``optimal=True``.
+
+    Examples
+    --------
+    >>> from sklearn_scenecrf import Energy
+    >>> from sklearn_scenecrf.mip import solve_pulp
+    >>> energy = Energy([[1.0, 0.0], [0.0, 0.5]], [[0, 1]], [[[0.0, 2.0], [0.0, 0.0]]])
+    >>> res = solve_pulp(energy)
+    >>> res.labels.tolist(), round(res.objective, 6), res.optimal
+    ([0, 1], 3.5, True)
     """
     import pulp
 
     t0 = time.perf_counter()
     energy = energy.canonical()
+    solver = _pulp_solver(pulp, solver, time_limit)
     c, A, lo, hi, ny, index = build_program(energy, multilabel)
     prob = pulp.LpProblem("scene_labelling", pulp.LpMinimize)
     cat = pulp.LpContinuous if relax else pulp.LpBinary
@@ -392,37 +545,51 @@ def solve_pulp(energy, *, multilabel=False, time_limit=None, solver=None, relax=
             prob += expr == hi[r]
         else:
             prob += expr <= hi[r]
-    if solver is None:
-        # PuLP 3 prefers an installed CBC (COIN_CMD) over its bundled one
-        coin = pulp.COIN_CMD(msg=False, timeLimit=time_limit)
-        if coin.available():
-            solver = coin
-        else:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", DeprecationWarning)
-                solver = pulp.PULP_CBC_CMD(msg=False, timeLimit=time_limit)
-    elif isinstance(solver, str):
-        kwargs = {"msg": False}
-        if time_limit is not None:
-            kwargs["timeLimit"] = time_limit
-        solver = pulp.getSolver(solver, **kwargs)
     prob.solve(solver)
     status = pulp.LpStatus[prob.status]
-    if status != "Optimal":
-        values = [v.value() for v in x]
-        if any(v is None for v in values):
-            raise RuntimeError(f"PuLP solver returned status {status!r} with no solution")
-        warnings.warn(f"PuLP solver stopped with status {status!r}",
-                      InferenceTimeLimitWarning, stacklevel=2)
-    xv = np.array([v.value() or 0.0 for v in x])
-    Y, Z = _unpack(energy, xv, ny, index)
-    labels, R = _round(Y, multilabel)
-    info = {"status": status, "edges": energy.edges, "seconds": time.perf_counter() - t0}
+    # solution status: 1 optimal, 2 feasible (stopped early), 0 none, < 0 infeasible
+    sol_status = getattr(prob, "sol_status", None)
+    if sol_status is None:  # PuLP < 2.2 has no solution status
+        sol_status = 1 if status == "Optimal" else 0
+    optimal = status == "Optimal" and sol_status == 1
+    info = {"status": status, "sol_status": pulp.LpSolution.get(sol_status, sol_status),
+            "edges": energy.edges, "solver": getattr(solver, "name", str(solver))}
+    values = [v.value() for v in x]
+    have = sol_status in (1, 2) and not any(v is None for v in values)
+    stopped = time_limit is not None and status in ("Not Solved", "Optimal")
+    if not optimal and not have and (relax or not stopped):
+        raise RuntimeError(f"PuLP solver {info['solver']} ended with status {status!r} "
+                           f"({info['sol_status']}) and no solution")
+    xv = np.array([v or 0.0 for v in values]) if have else None
     if relax:
-        return InferenceResult(Y, labels, float(-(c @ xv)), Z=Z,
-                               optimal=status == "Optimal", info=info)
-    return InferenceResult(R, labels, energy.score(R), optimal=status == "Optimal",
-                           info=info)
+        if not optimal:
+            warnings.warn(f"PuLP solver {info['solver']} stopped with status {status!r} "
+                          f"({info['sol_status']}) before the LP optimum",
+                          InferenceTimeLimitWarning, stacklevel=2)
+        Y, Z = _unpack(energy, xv, ny, index)
+        info["seconds"] = time.perf_counter() - t0
+        return InferenceResult(Y, _round(Y, multilabel)[0], float(-(c @ xv)), Z=Z,
+                               optimal=optimal, info=info)
+    R = _round(_unpack(energy, xv, ny, index)[0], multilabel)[1] if have else None
+    if not optimal:
+        start = _start_labelling(energy, multilabel)
+        if R is None or energy.score(start) > energy.score(R):
+            R = energy.as_indicator(start) if not multilabel else start
+            info["returned"] = "seed"
+            what = ("it had no solution: the starting labelling (graph cut and expansion "
+                    "moves) is returned" if not have else
+                    "its incumbent was no better than the starting labelling, returned instead")
+        else:
+            info["returned"] = "incumbent"
+            what = "returning its best incumbent"
+        warnings.warn(f"PuLP solver {info['solver']} stopped (status {status!r}, "
+                      f"{info['sol_status']}; time limit {time_limit} s): {what}",
+                      InferenceTimeLimitWarning, stacklevel=2)
+    else:
+        info["returned"] = "incumbent"
+    labels = np.argmax(R, axis=1) if not multilabel else np.full(len(R), -1)
+    info["seconds"] = time.perf_counter() - t0
+    return InferenceResult(R, labels, energy.score(R), optimal=optimal, info=info)
 
 
 class WarmStartLP:
@@ -458,6 +625,7 @@ class WarmStartLP:
         """Solve the relaxation for an energy on the same graph."""
         if multilabel:
             return solve_lp(energy, multilabel=True, time_limit=time_limit)
+        highspy = _highspy()
         t0 = time.perf_counter()
         energy = energy.canonical()
         if energy.edges.shape != self.edges.shape or np.any(energy.edges != self.edges):
