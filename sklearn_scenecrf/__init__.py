@@ -11,10 +11,11 @@ from .datasets import load_cornell, make_scene_graphs
 from .energy import Energy, InferenceResult
 from .features import EdgeGraphBuilder, NodeFeaturizer
 from .graph import SceneGraph
-from .inference import INFERENCE_METHODS, get_inference
+from .inference import INFERENCE_METHODS, InferenceFallbackWarning, fallback_chain, get_inference
 from .metrics import SCORERS, attribute_scores, fold_average, labelling_scores
 from .io import read_scene, write_labelled_scene, write_scene
 from .mip import InferenceTimeLimitWarning
+from .persistence import ModelVersionError, check_model_version, load_model, save_model
 from .plotting import plot_confusion_matrix, plot_labelled_scene, plot_objects, point_labels
 from .scene import Scene
 from .search import LocatedObject, SegmentPrediction, find_objects, predict_segments
@@ -38,6 +39,12 @@ __all__ = [
     "get_inference",
     "INFERENCE_METHODS",
     "InferenceTimeLimitWarning",
+    "InferenceFallbackWarning",
+    "fallback_chain",
+    "save_model",
+    "load_model",
+    "check_model_version",
+    "ModelVersionError",
     "labelling_scores",
     "attribute_scores",
     "fold_average",

@@ -1,6 +1,6 @@
 """`ParsimoniousMRFClassifier`: the paper's MRF learned by a structural SVM."""
 
-import functools
+import threading
 import time
 import warnings
 from numbers import Integral, Real
@@ -11,11 +11,15 @@ from sklearn.utils._param_validation import Interval, StrOptions
 from sklearn.utils.parallel import Parallel, delayed
 from sklearn.utils.validation import check_is_fitted
 
+from . import _version
 from .cutting_plane import one_slack_cutting_plane
 from .graph import check_graphs
-from .inference import INFERENCE_METHODS, _qpbo_complete, get_inference
+from .energy import InferenceResult
+from .inference import (INFERENCE_METHODS, InferenceFallbackWarning, _named, _run_chain,
+                        get_inference)
 from .metrics import UNLABELLED
 from .mip import WarmStartLP
+from .persistence import check_model_version
 from .potentials import POTENTIALS, JointFeatureMap
 
 __all__ = ["ParsimoniousMRFClassifier"]
@@ -25,26 +29,141 @@ def _chunks(n, n_chunks):
     return [c for c in np.array_split(np.arange(n), max(1, min(n, n_chunks))) if len(c)]
 
 
+#: What the learner uses for a scene on which every backend failed: its true
+#: labelling, which adds no violated constraint (Delta = 0, the same Psi).
+GROUND_TRUTH = "ground truth"
+#: What prediction uses for such a scene: the class of best unary score per segment.
+UNARY_ARGMAX = "unary scores alone"
+
+
+def _infer_scene(method, energy, multilabel, time_limit, scene, last_resort):
+    """One scene's inference that survives failing backends.
+
+    The named backend and its chain of fallbacks (see
+    :mod:`~sklearn_scenecrf.inference`), then ``"qpbo_complete"`` (``"qpbo"``
+    in multi-label mode) if not tried yet.  Returns ``(result or None,
+    failures)``: a dict per failed backend with the scene, the backend, the
+    error and the backend used next (``last_resort`` when none was left).
+    """
+    res, failed = _run_chain(method, energy, multilabel=multilabel, time_limit=time_limit,
+                             warn=False, strict=False)
+    if res is None:
+        fb = "qpbo" if multilabel else "qpbo_complete"
+        if fb not in {b for b, _ in failed}:
+            try:
+                res = _named(fb)(energy, multilabel=multilabel, time_limit=time_limit)
+                res.info = dict(res.info or {}, backend=fb, fallbacks=list(failed))
+            except Exception as exc:  # noqa: BLE001 - the last resort follows
+                failed.append((fb, f"{type(exc).__name__}: {exc}"))
+    used = [b for b, _ in failed[1:]] + [res.info["backend"] if res is not None
+                                         else last_resort]
+    return res, [{"scene": scene, "backend": b, "error": err, "fallback": nxt}
+                 for (b, err), nxt in zip(failed, used)]
+
+
+def _captured(fn, *args):
+    """``fn(*args)`` and the warnings it issued, to be issued again by the caller.
+
+    A process worker's warnings never reach the user, so they travel back
+    with the results.  Only in a main thread: ``catch_warnings`` is not
+    thread-safe, and a thread's warnings reach the user anyway.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        return fn(*args), []
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        out = fn(*args)
+    return out, [(w.category, str(w.message)) for w in caught]
+
+
 def _loss_augmented_chunk(jfm, preps, loss_unary, loss_const, w, method, multilabel,
-                          time_limit):
-    """Loss-augmented inference on a few scenes: joint features and losses."""
-    infer = get_inference(method)
-    psis, losses = [], []
-    for prep, lu, lc in zip(preps, loss_unary, loss_const):
-        energy = jfm.energy(prep, w, unary_extra=lu)
-        res = infer(energy, multilabel=multilabel, time_limit=time_limit)
-        psis.append(jfm.psi(prep, res.Y, res.Z))
-        losses.append(lc + float(np.sum(lu * res.Y)))
-    return psis, losses
+                          time_limit, scenes):
+    """Loss-augmented inference on a few scenes: joint features, losses, failures.
+
+    A scene on which every backend failed gets ``None`` for its joint
+    features (its ground truth is used, see :data:`GROUND_TRUTH`) and a loss
+    of 0.
+    """
+    def run():
+        psis, losses, failures = [], [], []
+        for prep, lu, lc, i in zip(preps, loss_unary, loss_const, scenes):
+            energy = jfm.energy(prep, w, unary_extra=lu)
+            res, failed = _infer_scene(method, energy, multilabel, time_limit, i,
+                                       GROUND_TRUTH)
+            failures += failed
+            if res is None:
+                psis.append(None)
+                losses.append(0.0)
+                continue
+            psis.append(jfm.psi(prep, res.Y, res.Z))
+            losses.append(lc + float(np.sum(lu * res.Y)))
+        return psis, losses, failures
+
+    (psis, losses, failures), caught = _captured(run)
+    return psis, losses, failures, caught
 
 
-def _predict_chunk(jfm, preps, w, method, multilabel, time_limit):
-    infer = get_inference(method)
-    out = []
-    for prep in preps:
-        res = infer(jfm.energy(prep, w), multilabel=multilabel, time_limit=time_limit)
-        out.append((res.labels, res.Y, res.objective, res.info.get("seconds")))
-    return out
+def _unary_labelling(energy, multilabel):
+    """The last resort of prediction: every segment's best unary score."""
+    unary = energy.unary
+    if multilabel:
+        Y = (unary > 0).astype(float)
+        labels = np.full(len(unary), -1)
+    else:
+        labels = np.argmax(unary, axis=1)
+        Y = energy.as_indicator(labels)
+    return InferenceResult(Y, labels, energy.score(Y), optimal=False,
+                           info={"backend": UNARY_ARGMAX})
+
+
+def _predict_chunk(jfm, preps, w, method, multilabel, time_limit, scenes):
+    def run():
+        out, failures = [], []
+        for prep, i in zip(preps, scenes):
+            energy = jfm.energy(prep, w)
+            res, failed = _infer_scene(method, energy, multilabel, time_limit, i,
+                                       UNARY_ARGMAX)
+            failures += failed
+            if res is None:
+                res = _unary_labelling(energy, multilabel)
+            out.append((res.labels, res.Y, res.objective, res.info.get("seconds")))
+        return out, failures
+
+    (out, failures), caught = _captured(run)
+    return out, failures, caught
+
+
+def _reissue(caught):
+    """Issue again the warnings a chunk recorded (once per message)."""
+    for category, message in dict.fromkeys(caught):
+        warnings.warn(message, category, stacklevel=4)
+
+
+def _failure_key(f):
+    return f["scene"], f["backend"], f["error"], f["fallback"]
+
+
+def _report(failures, stage):
+    """One warning per backend, error and fallback, naming the scenes.
+
+    ``stage`` is ``"learning"`` (loss-augmented inference; the records carry
+    the round) or ``"predicting"``.
+    """
+    groups = {}
+    for f in failures:
+        groups.setdefault((f.get("iteration"), f["backend"], f["error"], f["fallback"]),
+                          []).append(f["scene"])
+    for (it, backend, error, fallback), scenes in groups.items():
+        when = f"while learning (round {it})" if stage == "learning" else "while predicting"
+        used = {GROUND_TRUTH: "the ground-truth labelling (the scene adds no violated "
+                              "constraint this round)",
+                UNARY_ARGMAX: "the unary scores alone (each segment's best class, no "
+                              "context)"}.get(fallback, repr(fallback))
+        noun = "scene" if len(scenes) == 1 else "scenes"
+        warnings.warn(
+            f"inference {when} failed on {noun} {', '.join(map(str, scenes))} with "
+            f"backend {backend!r} ({error}); used {used} instead",
+            InferenceFallbackWarning, stacklevel=4)
 
 
 class ParsimoniousMRFClassifier(ClassifierMixin, BaseEstimator):
@@ -130,7 +249,8 @@ class ParsimoniousMRFClassifier(ClassifierMixin, BaseEstimator):
     time_limit : float, default=None
         Seconds allowed per scene for inference in :meth:`predict` (and for
         MIP loss-augmented inference); when hit, the best solution found is
-        used and a warning is issued.  The warm-started LP of learning runs
+        used and an :class:`~sklearn_scenecrf.mip.InferenceTimeLimitWarning`
+        is issued (see :mod:`~sklearn_scenecrf.inference`).  The warm-started LP of learning runs
         without a limit, since only an optimal LP certifies convergence.
     n_jobs : int, default=None
         Scenes solved in parallel, through ``sklearn.utils.parallel``.
@@ -158,6 +278,28 @@ class ParsimoniousMRFClassifier(ClassifierMixin, BaseEstimator):
         Number of node features.
     edge_scale_ : float
         The factor applied to the edge features.
+    inference_failures_ : list of dict
+        Every failure of loss-augmented inference while learning, in order:
+        ``iteration`` (the round, as in ``training_history_``), ``scene``
+        (index into ``X``), ``backend``, ``error`` (type and message) and
+        ``fallback`` (what was used next).  Empty when nothing failed.
+
+    Notes
+    -----
+    Inference never silently drops a scene.  A named backend that fails
+    falls back along its chain (:func:`~sklearn_scenecrf.inference.fallback_chain`);
+    if the whole chain fails on a scene, ``"qpbo_complete"`` (``"qpbo"`` in
+    multi-label mode) labels it, and failing that, while learning, its
+    ground truth (no violated constraint from that scene in that round;
+    when every scene of a round gets there, :meth:`fit` raises a
+    RuntimeError), and while predicting, each segment's best unary score.
+    Each such failure issues an
+    :class:`~sklearn_scenecrf.inference.InferenceFallbackWarning` naming the
+    scene, the backend and the error (while learning, the first time a scene
+    fails in a given way, and a summary at the end of :meth:`fit`), also
+    when the scenes run in worker processes (``n_jobs``).  A certificate of
+    convergence (``converged_``) covers the scenes as the fallbacks solved
+    them.
 
     Examples
     --------
@@ -204,6 +346,22 @@ class ParsimoniousMRFClassifier(ClassifierMixin, BaseEstimator):
         self.n_jobs = n_jobs
         self.verbose = verbose
         self.random_state = random_state
+
+    # -- pickling ------------------------------------------------------------------
+    def __getstate__(self):
+        # the package release travels with the state, so that a plain
+        # joblib.dump/pickle of the model (or of a pipeline around it) is
+        # refused by an incompatible release instead of misbehaving there
+        state = dict(super().__getstate__())
+        state["_scenecrf_version"] = _version.__version__
+        return state
+
+    def __setstate__(self, state):
+        state = dict(state)
+        version = state.pop("_scenecrf_version", None)
+        if version is not None:  # pickles from before 0.1.0 carry none
+            check_model_version(version, what=f"this pickled {type(self).__name__}")
+        super().__setstate__(state)
 
     def __sklearn_tags__(self):
         tags = super().__sklearn_tags__()
@@ -346,16 +504,36 @@ class ParsimoniousMRFClassifier(ClassifierMixin, BaseEstimator):
         psi_true = np.array([jfm.psi(p, Y) for p, Y in zip(preps, Ys)])
         loss_unary, loss_const = self._loss_terms(Ys)
         method = self.train_inference
-        get_inference(method)  # fail early on a bad name
+        self._check_backends()
         chunks = _chunks(len(graphs), self._n_workers())
         parallel = Parallel(n_jobs=self.n_jobs)
         timings = []
+        failures = []  # of every round, reported as they happen
+        reported = set()
+        rounds = [0]
 
         def timed(solve):
             def oracle(w):
                 t = time.perf_counter()
-                psis, losses = solve(w)
+                rounds[0] += 1
+                psis, losses, failed = solve(w)
                 timings.append(time.perf_counter() - t)
+                for f in failed:
+                    f["iteration"] = rounds[0]
+                failures.extend(failed)
+                # a warning the first time a scene fails in a given way; every
+                # failure goes to inference_failures_ and the summary at the end
+                new = [f for f in failed if _failure_key(f) not in reported]
+                reported.update(_failure_key(f) for f in new)
+                _report(new, "learning")
+                truth = [k for k, p in enumerate(psis) if p is None]
+                if len(truth) == len(psis):
+                    raise RuntimeError(
+                        f"loss-augmented inference failed on every scene in round "
+                        f"{rounds[0]}, with every backend: nothing to learn from (first "
+                        f"error: {failed[0]['backend']!r}: {failed[0]['error']})")
+                for k in truth:  # its true labelling: no violated constraint
+                    psis[k] = psi_true[k]
                 return np.asarray(psis), np.asarray(losses)
 
             return oracle
@@ -363,13 +541,15 @@ class ParsimoniousMRFClassifier(ClassifierMixin, BaseEstimator):
         def chunked(infer, multilabel, time_limit):
             def solve(w):
                 args = [(jfm, [preps[i] for i in c], [loss_unary[i] for i in c],
-                         [loss_const[i] for i in c], w, infer, multilabel, time_limit)
-                        for c in chunks]
+                         [loss_const[i] for i in c], w, infer, multilabel, time_limit,
+                         c.tolist()) for c in chunks]
                 f = _loss_augmented_chunk
                 # one chunk: no worker pool to start
                 res = parallel(delayed(f)(*a) for a in args) if len(args) > 1 \
                     else [f(*a) for a in args]
-                return [p for r in res for p in r[0]], [v for r in res for v in r[1]]
+                _reissue([m for r in res for m in r[3]])
+                return ([p for r in res for p in r[0]], [v for r in res for v in r[1]],
+                        [f for r in res for f in r[2]])
 
             return timed(solve)
 
@@ -381,16 +561,30 @@ class ParsimoniousMRFClassifier(ClassifierMixin, BaseEstimator):
 
             def warm_one(i, w):
                 energy = jfm.energy(preps[i], w, unary_extra=loss_unary[i])
-                if warm[i] is None:
-                    warm[i] = WarmStartLP(energy.edges, *energy.unary.shape)
-                # no time limit while learning: a stopped LP is no valid cutting plane
-                res = warm[i].solve(energy)
+                failed = []
+                try:
+                    if warm[i] is None:
+                        warm[i] = WarmStartLP(energy.edges, *energy.unary.shape)
+                    # no time limit while learning: a stopped LP is no valid cutting plane
+                    res = warm[i].solve(energy)
+                except Exception as exc:  # noqa: BLE001 - a cold LP and the chain follow
+                    warm[i] = None  # built afresh next round
+                    failed = [{"scene": i, "backend": "lp (warm-started HiGHS)",
+                               "error": f"{type(exc).__name__}: {exc}", "fallback": "lp"}]
+                    res, more = _infer_scene("lp", energy, False, None, i, GROUND_TRUTH)
+                    failed += more
+                if res is None:
+                    return None, 0.0, failed
                 return (jfm.psi(preps[i], res.Y, res.Z),
-                        loss_const[i] + float(np.sum(loss_unary[i] * res.Y)))
+                        loss_const[i] + float(np.sum(loss_unary[i] * res.Y)), failed)
+
+            def solve_warm(w):
+                out = threads(delayed(warm_one)(i, w) for i in range(len(preps)))
+                return ([o[0] for o in out], [o[1] for o in out],
+                        [f for o in out for f in o[2]])
 
             # HiGHS releases the GIL, so threads share the persistent models
-            oracle = timed(lambda w: zip(*threads(
-                delayed(warm_one)(i, w) for i in range(len(preps)))))
+            oracle = timed(solve_warm)
         else:
             oracle = chunked(method, self.multilabel, self.time_limit)
         oracles = [oracle]
@@ -398,9 +592,9 @@ class ParsimoniousMRFClassifier(ClassifierMixin, BaseEstimator):
             # cheaper rounds first, the named oracle certifies the end: graph
             # cut and expansion alone (half the cost of qpbo_complete's MPLP
             # start, good enough while w is far off), then qpbo_complete
-            cheap = [functools.partial(_qpbo_complete, mplp_iter=0)]
+            cheap = ["qpbo_complete (no MPLP start)"]
             if method != "qpbo_complete":
-                cheap.append(_qpbo_complete)
+                cheap.append("qpbo_complete")
             oracles[:0] = [chunked(c, False, None) for c in cheap]
         t0 = time.perf_counter()
         result = one_slack_cutting_plane(
@@ -417,7 +611,30 @@ class ParsimoniousMRFClassifier(ClassifierMixin, BaseEstimator):
         self.n_iter_ = result.n_iter
         self.converged_ = result.converged
         self.training_history_ = result.history
+        self.inference_failures_ = failures
+        if failures:
+            per_scene = {}
+            for f in failures:
+                per_scene.setdefault(f["scene"], set()).add(f["iteration"])
+            warnings.warn(
+                f"loss-augmented inference failed {len(failures)} times while learning, on "
+                f"{len(per_scene)} of {len(graphs)} scenes ("
+                + ", ".join(f"scene {k}: {len(v)} rounds" for k, v in sorted(per_scene.items()))
+                + "); fallbacks were used, see inference_failures_",
+                InferenceFallbackWarning, stacklevel=2)
         return self
+
+    def _check_backends(self):
+        """Fail early on a bad backend name or one that cannot run in this mode."""
+        for param in ("inference", "train_inference"):
+            method = getattr(self, param)
+            try:
+                get_inference(method)
+            except (TypeError, ValueError) as exc:
+                raise type(exc)(f"{param}: {exc}") from None
+            if self.multilabel and isinstance(method, str) and method == "qpbo_complete":
+                raise ValueError(f"{param}='qpbo_complete' is for single-label mode; use "
+                                 "'qpbo', 'lp' or 'mip' with multilabel=True")
 
     def _edge_scale(self, graphs):
         if self.edge_scale != "auto":
@@ -477,15 +694,21 @@ class ParsimoniousMRFClassifier(ClassifierMixin, BaseEstimator):
     def _infer(self, X, method=None):
         graphs = self._check_X(X)
         method = self.inference if method is None else method
+        get_inference(method)  # a bad name fails here, not scene by scene
+        if self.multilabel and isinstance(method, str) and method == "qpbo_complete":
+            raise ValueError("inference='qpbo_complete' is for single-label mode; use "
+                             "'qpbo', 'lp' or 'mip' with multilabel=True")
         preps = [self._prepare(g) for g in graphs]
         chunks = _chunks(len(graphs), self._n_workers())
+        args = [(self.feature_map_, [preps[i] for i in c], self.coef_, method,
+                 self.multilabel, self.time_limit, c.tolist()) for c in chunks]
         if len(chunks) == 1:
-            return _predict_chunk(self.feature_map_, preps, self.coef_, method,
-                                  self.multilabel, self.time_limit)
-        res = Parallel(n_jobs=self.n_jobs)(delayed(_predict_chunk)(
-            self.feature_map_, [preps[i] for i in c], self.coef_, method,
-            self.multilabel, self.time_limit) for c in chunks)
-        return [r for part in res for r in part]
+            res = [_predict_chunk(*args[0])]
+        else:
+            res = Parallel(n_jobs=self.n_jobs)(delayed(_predict_chunk)(*a) for a in args)
+        _reissue([m for r in res for m in r[2]])
+        _report([f for r in res for f in r[1]], "predicting")
+        return [r for part in res for r in part[0]]
 
     def predict(self, X, inference=None):
         """Label the segments of every scene.

@@ -27,7 +27,6 @@ stdout.
 
 import argparse
 import csv
-import datetime
 import json
 import sys
 import time
@@ -40,15 +39,13 @@ from sklearn.pipeline import Pipeline
 
 from . import ParsimoniousMRFClassifier, __version__
 from .metrics import fold_average, labelling_scores
+from .persistence import MODEL_FORMAT  # the ``format`` entry of every model file
 
 __all__ = ["main", "build_parser", "save_model", "load_model", "Progress", "CLIError",
            "MODEL_FORMAT"]
 
 MODELS = ("node_only", "associative", "non_associative", "parsimonious")
 
-#: The ``format`` entry of every model file ``scenecrf train`` writes.
-MODEL_FORMAT = "sklearn-scenecrf model"
-_MODEL_FORMAT_VERSION = 1
 _CONTEXT_RANGE = {"office": 0.3, "home": 0.6}  # the paper's best context ranges
 
 
@@ -277,10 +274,10 @@ def _py(v):
 def save_model(path, pipeline, **info):
     """Write a fitted pipeline and what it was trained on to a joblib file.
 
-    The file holds a dict: ``format`` (:data:`MODEL_FORMAT`),
-    ``format_version``, ``version`` (of sklearn-scenecrf), ``created``,
-    ``pipeline``, ``classes`` (the classifier's, as Python values) and the
-    keyword arguments (e.g. ``kind``, ``context_range``, ``object_parts``).
+    :func:`sklearn_scenecrf.persistence.save_model`, whose record also holds
+    the keyword arguments (``scenecrf train`` gives ``kind``,
+    ``context_range``, ``object_parts``, ``potentials``, ``source``,
+    ``n_scenes``, ``n_segments``, ``settings`` and ``fit``).
 
     Parameters
     ----------
@@ -294,18 +291,9 @@ def save_model(path, pipeline, **info):
     -------
     path : Path
     """
-    import joblib
+    from .persistence import save_model as _save
 
-    record = {"format": MODEL_FORMAT, "format_version": _MODEL_FORMAT_VERSION,
-              "version": __version__,
-              "created": datetime.datetime.now(datetime.timezone.utc).isoformat(
-                  timespec="seconds"),
-              "classes": [_py(c) for c in pipeline.steps[-1][1].classes_]}
-    record.update(info)
-    record["pipeline"] = pipeline
-    path = Path(path)
-    joblib.dump(record, path, compress=3)
-    return path
+    return _save(path, pipeline, **info)
 
 
 def load_model(path):
@@ -316,36 +304,30 @@ def load_model(path):
     Returns
     -------
     record : dict
-        With ``pipeline`` and the training record (see :func:`save_model`).
+        The record of :func:`sklearn_scenecrf.persistence.load_model`, with
+        the pipeline under ``"pipeline"`` as well as ``"estimator"``.
 
     Raises
     ------
     CLIError
-        If the file is missing, cannot be unpickled or is not a model file
-        of this package.
+        If the file is missing, damaged, not a model file of this package,
+        or written by an incompatible release of it (the message says which).
     """
-    import joblib
+    from .persistence import ModelVersionError
+    from .persistence import load_model as _load
 
-    path = Path(path)
-    if not path.is_file():
-        raise CLIError(f"no such model file: {path}" if not path.exists()
-                       else f"{path} is not a file")
     try:
         with warnings.catch_warnings():
-            # a model pickled by another scikit-learn warns; we report versions ourselves
+            # one line per problem on stderr, not a Python warning
             warnings.simplefilter("ignore")
-            record = joblib.load(path)
-    except Exception as exc:  # pickle raises many kinds on foreign bytes
-        raise CLIError(f"{path} is not a sklearn-scenecrf model file (it cannot be "
-                       f"unpickled: {type(exc).__name__}); make one with `scenecrf train`"
-                       ) from None
-    if not isinstance(record, dict) or record.get("format") != MODEL_FORMAT \
-            or not hasattr(record.get("pipeline"), "predict"):
-        raise CLIError(f"{path} is not a sklearn-scenecrf model file (no model record "
-                       "in it); make one with `scenecrf train`")
-    if record.get("format_version", 0) > _MODEL_FORMAT_VERSION:
-        raise CLIError(f"{path} was written by a newer sklearn-scenecrf "
-                       f"({record.get('version')}); upgrade to read it")
+            record = _load(path)
+    except FileNotFoundError:
+        raise CLIError(f"no such model file: {path}") from None
+    except ModelVersionError as exc:
+        raise CLIError(str(exc)) from None
+    except ValueError as exc:
+        raise CLIError(str(exc)) from None
+    record["pipeline"] = record["estimator"]
     return record
 
 
