@@ -41,6 +41,7 @@ EDGE_FEATURE_NAMES = {
 _DEFAULT_VIEW_HEIGHT = 1.5
 _PARALLEL_COS = np.cos(np.deg2rad(10.0))
 _COPLANAR_SCALE = 0.05  # m: plane offset at which coplanarity falls to 1/e
+_MAX_BOX_PAIRS = 1 << 22  # candidate segment pairs tested at once
 
 
 def _hsv(colors):
@@ -329,6 +330,39 @@ def _closest_distances(points, offsets, lo, hi, pairs, radius):
     return dist
 
 
+def _box_pairs(lo, hi, reach, max_pairs=_MAX_BOX_PAIRS):
+    """Segment pairs ``(i, j)``, ``i < j``, whose bounding boxes come within ``reach``.
+
+    Sweep along x: in the order of the boxes' low x ends, box ``k`` can only
+    be near the boxes that follow it and start before its high x end plus
+    ``reach``; those candidates are tested in batches of at most
+    ``max_pairs``, so memory does not grow with the square of the number of
+    segments.  The pairs come sorted, as ``np.triu_indices`` would give them.
+    """
+    S = len(lo)
+    order = np.argsort(lo[:, 0], kind="stable")
+    stop = np.searchsorted(lo[order, 0], hi[order, 0] + reach, side="left")
+    n_cand = np.maximum(stop - np.arange(1, S + 1), 0)
+    ends = np.cumsum(n_cand)
+    out = []
+    first = 0
+    while first < S:
+        last = max(first + 1, int(np.searchsorted(ends, ends[first] - n_cand[first] + max_pairs,
+                                                  side="right")))
+        k = np.arange(first, min(last, S))
+        run = np.cumsum(n_cand[k]) - n_cand[k]  # where each box's candidates start
+        a = np.repeat(k, n_cand[k])  # positions in x order: box a, candidate b > a
+        b = a + 1 + np.arange(len(a)) - np.repeat(run, n_cand[k])
+        i = np.minimum(order[a], order[b])
+        j = np.maximum(order[a], order[b])
+        gap = np.maximum(0.0, np.maximum(lo[i] - hi[j], lo[j] - hi[i]))
+        near = np.linalg.norm(gap, axis=1) < reach
+        out.append(np.stack([i[near], j[near]], axis=1))
+        first = min(last, S)
+    pairs = np.concatenate(out) if out else np.empty((0, 2), np.int64)
+    return pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))]
+
+
 def _thin(points, offsets, resolution):
     """One point per occupied voxel of every segment (the points stay real points)."""
     S = len(offsets) - 1
@@ -355,10 +389,7 @@ def scene_edges(graph, context_range, resolution=None):
     S = len(off) - 1
     lo = np.minimum.reduceat(P, off[:-1], axis=0)
     hi = np.maximum.reduceat(P, off[:-1], axis=0)
-    i, j = np.triu_indices(S, k=1)
-    gap = np.maximum(0.0, np.maximum(lo[i] - hi[j], lo[j] - hi[i]))
-    cand = np.linalg.norm(gap, axis=1) < context_range
-    pairs = np.stack([i[cand], j[cand]], axis=1)
+    pairs = _box_pairs(lo, hi, context_range)
     d = _closest_distances(P, off, lo, hi, pairs, context_range)
     keep = d < context_range
     pairs, d = pairs[keep], d[keep]

@@ -19,6 +19,7 @@ from scipy.sparse.csgraph import connected_components, dijkstra
 from scipy.spatial import cKDTree
 from sklearn.base import BaseEstimator, TransformerMixin
 from sklearn.utils._param_validation import Interval
+from sklearn.utils.parallel import Parallel, delayed
 
 from .scene import Scene, check_scenes
 
@@ -166,8 +167,94 @@ def _per_voxel_sum(inverse, values, n_voxels):
 # ----------------------------------------------------------------------------
 # the graph criterion
 # ----------------------------------------------------------------------------
+def _link_test(feat, pairs, cos_threshold, distance_threshold):
+    """Which pairs pass the smoothness and continuity tests (float32 rows)."""
+    ok = np.empty(len(pairs), bool)
+    for start in range(0, len(pairs), _PAIR_CHUNK):
+        chunk = pairs[start:start + _PAIR_CHUNK]
+        a = np.take(feat, chunk[:, 0], axis=0)
+        b = np.take(feat, chunk[:, 1], axis=0)
+        d = b[:, 3:] - a[:, 3:]
+        ok[start:start + _PAIR_CHUNK] = (
+            (np.abs(np.einsum("ij,ij->i", a[:, :3], b[:, :3])) >= cos_threshold)
+            & (np.abs(np.einsum("ij,ij->i", a[:, :3], d)) <= distance_threshold)
+            & (np.abs(np.einsum("ij,ij->i", b[:, :3], d)) <= distance_threshold))
+    return ok
+
+
+class _Forest:
+    """Connected components of links that arrive in batches, in bounded memory.
+
+    Links are buffered; when the buffer exceeds ``budget`` they are merged
+    with the components found so far (each point's edge to the smallest
+    point of its component) and dropped, so at most ``budget + n`` edges are
+    ever held, however many links the radius graph has.
+    """
+
+    def __init__(self, n, budget):
+        self.n, self.budget = n, budget
+        self.buffer, self.size = [], 0
+        self.labels = np.arange(n)
+        self.root = np.arange(n)  # smallest point of each point's component
+
+    def add(self, links):
+        if len(links):
+            self.buffer.append(links)
+            self.size += len(links)
+            if self.size > self.budget:
+                self._merge()
+
+    def _merge(self):
+        moved = np.flatnonzero(self.root != np.arange(self.n))
+        tree_edges = np.stack([moved, self.root[moved]], axis=1).astype(self.buffer[0].dtype)
+        links = np.concatenate(self.buffer + [tree_edges])
+        self.buffer, self.size = [], 0
+        graph = coo_matrix((np.ones(len(links), np.int8), (links[:, 0], links[:, 1])),
+                           shape=(self.n, self.n)).tocsr()
+        n_comp, self.labels = connected_components(graph, directed=False)
+        first = np.empty(n_comp, np.int64)
+        first[self.labels[::-1]] = np.arange(self.n)[::-1]
+        self.root = first[self.labels]
+
+    def components(self):
+        if self.buffer:
+            self._merge()
+        return self.labels
+
+
+def _improve(best_off, best_q, p, q, off):
+    """Keep, per point ``p``, the candidate ``q`` of smallest (offset, index)."""
+    if not len(p):
+        return
+    order = np.lexsort((q, off, p))
+    first = order[np.r_[True, p[order][1:] != p[order][:-1]]]
+    p, q, off = p[first], q[first], off[first]
+    better = (off < best_off[p]) | ((off == best_off[p]) & (q < best_q[p]))
+    best_off[p[better]] = off[better]
+    best_q[p[better]] = q[better]
+
+
+def _buffer_budget(n):
+    """Pairs the link and Dijkstra buffers hold before they are compacted."""
+    return max(4 * n, 1 << 22)
+
+
+def _unfinished(pairs, done):
+    """The pairs with at least one end not done."""
+    return pairs[~(done[pairs[:, 0]] & done[pairs[:, 1]])]
+
+
+def _blocks(points, tree, chunk_size):
+    """Block bounds (contiguous runs of the k-d tree order) and a tree per block."""
+    n = len(points)
+    if chunk_size is None or chunk_size >= n:
+        return np.array([0, n]), [tree]
+    bounds = np.r_[np.arange(0, n, chunk_size), n]
+    return bounds, [cKDTree(points[s:e]) for s, e in zip(bounds[:-1], bounds[1:])]
+
+
 def _components(points, normals, anchors, tree, radius, cos_threshold,
-                distance_threshold):
+                distance_threshold, chunk_size=None):
     """Segment id (arbitrary order) of every point.
 
     Pairs closer than ``radius`` are *linked* when their normals differ by
@@ -179,55 +266,110 @@ def _components(points, normals, anchors, tree, radius, cos_threshold,
     whose tangent plane it lies closest to (if within the threshold); the
     remaining points join the nearest of those along links (multi-source
     Dijkstra), and points that reach none form components of their own.
+
+    The points must be in k-d tree order (``tree`` built on them).  The
+    radius graph is never held whole: the points are cut into blocks of
+    ``chunk_size`` consecutive points (compact boxes in tree order), and
+    block ``a`` enumerates its pairs with itself and with every later block
+    whose box lies within ``radius``.  Once block ``a`` is done its points'
+    counts are complete, so their core status is known and every pair whose
+    later end lies in a finished block is consumed at once: core links go to
+    a :class:`_Forest`, core/non-core pairs to a running best per non-core
+    point, and only the linked pairs that touch a non-core point are kept
+    (for the Dijkstra step).  Pairs into later blocks wait in those blocks'
+    queues.  The result does not depend on ``chunk_size`` (None: one block).
     """
     n = len(points)
-    pairs = tree.query_pairs(radius, output_type="ndarray")
-    if len(pairs) == 0:
-        return np.arange(n)
-    # float32 rows (normal, anchor) gathered in chunks: the tests are memory
-    # bound, and the points are in k-d tree order, so gathers are local
+    idx = np.int32 if n < 2 ** 31 else np.int64
+    bounds, trees = _blocks(points, tree, chunk_size)
+    n_blocks = len(trees)
+    lo = np.array([t.mins for t in trees])
+    hi = np.array([t.maxes for t in trees])
     origin = anchors[0]
     feat = np.hstack([normals, anchors - origin]).astype(np.float32)
-    ok = np.empty(len(pairs), bool)
-    for start in range(0, len(pairs), _PAIR_CHUNK):
-        chunk = pairs[start:start + _PAIR_CHUNK]
-        a = np.take(feat, chunk[:, 0], axis=0)
-        b = np.take(feat, chunk[:, 1], axis=0)
-        d = b[:, 3:] - a[:, 3:]
-        ok[start:start + _PAIR_CHUNK] = (
-            (np.abs(np.einsum("ij,ij->i", a[:, :3], b[:, :3])) >= cos_threshold)
-            & (np.abs(np.einsum("ij,ij->i", a[:, :3], d)) <= distance_threshold)
-            & (np.abs(np.einsum("ij,ij->i", b[:, :3], d)) <= distance_threshold))
-    n_all = np.bincount(pairs.ravel(), minlength=n)
-    n_ok = np.bincount(pairs[ok].ravel(), minlength=n)
-    core = (n_all > 0) & (n_ok >= CORE_FRACTION * n_all)
+    n_all = np.zeros(n, np.int64)
+    n_ok = np.zeros(n, np.int64)
+    core = np.zeros(n, bool)
+    best_off = np.full(n, np.inf)
+    best_q = np.full(n, -1, np.int64)
+    budget = _buffer_budget(n)
+    forest = _Forest(n, budget)
+    rest, n_rest, rest_limit = [], 0, budget  # linked pairs that touch a non-core point
+    waiting = [[] for _ in range(n_blocks)]
 
-    links = pairs[ok & core[pairs[:, 0]] & core[pairs[:, 1]]]
-    graph = coo_matrix((np.ones(len(links), np.int8), (links[:, 0], links[:, 1])),
-                       shape=(n, n)).tocsr()
-    _, comp = connected_components(graph, directed=False)
+    def count(pairs, ok, end, b):
+        s, e = bounds[b], bounds[b + 1]
+        both = np.bincount(2 * (pairs[:, end] - s) + ok, minlength=2 * (e - s)).reshape(-1, 2)
+        n_all[s:e] += both[:, 0] + both[:, 1]
+        n_ok[s:e] += both[:, 1]
+
+    def consume(pairs, ok):
+        ci, cj = core[pairs[:, 0]], core[pairs[:, 1]]
+        both = ci & cj
+        forest.add(pairs[ok & both])
+        cross = ci != cj
+        mixed, first_is_core = pairs[cross], ci[cross]
+        q = np.where(first_is_core, mixed[:, 0], mixed[:, 1]).astype(np.int64)
+        p = np.where(first_is_core, mixed[:, 1], mixed[:, 0]).astype(np.int64)
+        off = np.abs(np.einsum("ij,ij->i", normals[q], points[p] - anchors[q]))
+        near = off <= distance_threshold
+        _improve(best_off, best_q, p[near], q[near], off[near])
+        nonlocal n_rest, rest_limit
+        rest.append(pairs[ok & ~both])
+        n_rest += len(rest[-1])
+        if n_rest > rest_limit:  # drop the pairs whose ends both have a segment by now
+            rest[:] = [_unfinished(np.concatenate(rest), core | (best_q >= 0))]
+            n_rest = len(rest[0])
+            rest_limit = max(budget, 2 * n_rest)
+
+    for a in range(n_blocks):
+        s, e = bounds[a], bounds[a + 1]
+        own = trees[a].query_pairs(radius, output_type="ndarray").astype(idx) + idx(s)
+        own_ok = _link_test(feat, own, cos_threshold, distance_threshold)
+        count(own, own_ok, 0, a)
+        count(own, own_ok, 1, a)
+        # later blocks whose boxes come within radius (a hair more, for rounding)
+        gap = np.maximum(0.0, np.maximum(lo[a + 1:] - hi[a], lo[a] - hi[a + 1:]))
+        later = a + 1 + np.flatnonzero(np.linalg.norm(gap, axis=1) <= radius * (1 + 1e-9))
+        across = []
+        for b in later:
+            m = trees[a].sparse_distance_matrix(trees[b], radius, output_type="ndarray")
+            if not len(m):
+                continue
+            pairs = np.empty((len(m), 2), idx)
+            pairs[:, 0] = m["i"] + s
+            pairs[:, 1] = m["j"] + bounds[b]
+            del m
+            ok = _link_test(feat, pairs, cos_threshold, distance_threshold)
+            count(pairs, ok, 0, a)
+            count(pairs, ok, 1, b)
+            across.append((b, pairs, ok))
+        # block a has met all its pairs: its core points are known
+        core[s:e] = (n_all[s:e] > 0) & (n_ok[s:e] >= CORE_FRACTION * n_all[s:e])
+        consume(own, own_ok)
+        del own, own_ok
+        for pairs, ok in waiting[a]:
+            consume(pairs, ok)
+        waiting[a] = None
+        for b, pairs, ok in across:
+            waiting[b].append((pairs, ok))
+        del across
+
+    comp = forest.components()
     seg = np.where(core, comp, -1)
     if core.all():
         return seg
 
     # 1. a non-core point next to core points takes the segment of the core
     #    point on whose tangent plane it lies best (creases: the face it is on)
-    mixed = pairs[core[pairs[:, 0]] != core[pairs[:, 1]]]
-    first_is_core = core[mixed[:, 0]]
-    q = np.where(first_is_core, mixed[:, 0], mixed[:, 1])
-    p = np.where(first_is_core, mixed[:, 1], mixed[:, 0])
-    off = np.abs(np.einsum("ij,ij->i", normals[q], points[p] - anchors[q]))
-    near = off <= distance_threshold
-    p, q, off = p[near], q[near], off[near]
-    if len(p):
-        order = np.lexsort((q, off, p))
-        best = order[np.r_[True, p[order][1:] != p[order][:-1]]]
-        seg[p[best]] = comp[q[best]]
+    has = best_q >= 0
+    seg[has] = comp[best_q[has]]
 
     # 2. the rest: the nearest assigned point along links
     done = seg >= 0
-    rest = pairs[ok & ~(done[pairs[:, 0]] & done[pairs[:, 1]])]
-    del pairs, ok
+    rest = _unfinished(np.concatenate(rest), done).astype(np.int64)
+    # one order whatever the blocks, so that ties in Dijkstra break alike
+    rest = rest[np.lexsort((rest[:, 1], rest[:, 0]))]
     if done.any() and not done.all() and len(rest):
         ii, jj = rest[:, 0], rest[:, 1]
         length = np.maximum(np.linalg.norm(points[ii] - points[jj], axis=1), 1e-12)
@@ -380,17 +522,20 @@ class SceneSegmenter(TransformerMixin, BaseEstimator):
         "min_size": [Interval(Integral, 1, None, closed="left")],
         "voxel_size": [Interval(Real, 0, None, closed="neither"), None],
         "normal_neighbors": [Interval(Integral, MIN_POINTS, None, closed="left")],
+        "chunk_size": [Interval(Integral, 1, None, closed="left"), None],
         "n_jobs": [Integral, None],
     }
 
     def __init__(self, *, radius=0.03, angle_threshold=15, distance_threshold=0.01,
-                 min_size=50, voxel_size=None, normal_neighbors=30, n_jobs=None):
+                 min_size=50, voxel_size=None, normal_neighbors=30, chunk_size=100_000,
+                 n_jobs=None):
         self.radius = radius
         self.angle_threshold = angle_threshold
         self.distance_threshold = distance_threshold
         self.min_size = min_size
         self.voxel_size = voxel_size
         self.normal_neighbors = normal_neighbors
+        self.chunk_size = chunk_size
         self.n_jobs = n_jobs
 
     def __sklearn_tags__(self):
@@ -440,10 +585,13 @@ class SceneSegmenter(TransformerMixin, BaseEstimator):
             ``normals``.
         """
         self._check_params()
-        return [self._segment(s) for s in _check_scenes(X)]
+        scenes = _check_scenes(X)
+        n_jobs = effective_n_jobs(self.n_jobs)
+        if len(scenes) > 1 and n_jobs > 1:  # scenes in parallel, one thread each
+            return Parallel(n_jobs=self.n_jobs)(delayed(self._segment)(s, 1) for s in scenes)
+        return [self._segment(s, n_jobs) for s in scenes]
 
-    def _segment(self, scene):
-        workers = effective_n_jobs(self.n_jobs)
+    def _segment(self, scene, workers):
         points = scene.points
         view = _view_vectors(scene)
         given = None if scene.normals is None else _unit(scene.normals)
@@ -470,7 +618,7 @@ class SceneSegmenter(TransformerMixin, BaseEstimator):
             nrm_s = _orient(nrm_s, vview[order])
         cos_t = float(np.cos(np.deg2rad(self.angle_threshold)))
         seg_s = _components(pts_s, nrm_s, anchors, tree, float(self.radius), cos_t,
-                            float(self.distance_threshold))
+                            float(self.distance_threshold), self.chunk_size)
         seg = np.empty_like(seg_s)
         seg[order] = seg_s
         seg = _relabel(seg, weights, self.min_size)
