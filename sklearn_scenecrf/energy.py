@@ -73,9 +73,9 @@ class Energy:
         ``(i, j) = edges[e]``.
 
     Scores must be finite.  Edges may repeat, run both ways or be self loops:
-    every edge adds its table (a self loop ``(i, i)`` scores its diagonal,
-    since ``Y[i, l] * Y[i, l] == Y[i, l]`` for a single-label ``Y``), and
-    :meth:`canonical` merges them into one table per pair.
+    every edge adds its table (for a single-label ``Y`` a self loop
+    ``(i, i)`` scores its diagonal, since ``Y[i, l] * Y[i, l] == Y[i, l]``),
+    and :meth:`canonical` merges them into one table per pair.
 
     See Also
     --------
@@ -146,7 +146,14 @@ class Energy:
 
         The diagonal of a self loop is folded into the unary term
         (``Y_il * Y_il == Y_il`` for a binary indicator); its off-diagonal
-        terms are dropped.
+        terms are dropped, which is exact for single-label labellings only
+        (in multi-label mode ``Y_il * Y_ik`` may be 1, and QPBO refuses such
+        loops).
+
+        Returns
+        -------
+        canonical : Energy
+            One edge per unordered pair, ``i < j``, no self loops.
         """
         e, p = self.edges, self.pairwise
         unary = self.unary.copy()

@@ -98,6 +98,25 @@ def _canonical(energy):
     return Energy(energy.unary, np.stack([lo, hi], axis=1)[order], p[order])
 
 
+def _check_no_coupling_loops(energy):
+    """Refuse self loops whose off-diagonal scores couple two classes of one node.
+
+    :meth:`Energy.canonical` folds a loop's diagonal into the unary terms and
+    drops the rest, which is exact only under sum-to-one; without it (QPBO's
+    problem, multi-label mode) ``Y[i, l] * Y[i, k]`` can be 1, and dropping
+    the term would solve another problem than the one ``score`` evaluates.
+    """
+    e = energy.edges
+    loops = e[:, 0] == e[:, 1]
+    if loops.any():
+        K = energy.n_classes
+        if np.any(energy.pairwise[loops] * ~np.eye(K, dtype=bool) != 0):
+            raise ValueError(
+                "self loops with off-diagonal scores couple two classes of one node, which "
+                "the problem without sum-to-one (QPBO, multi-label mode) cannot hold; "
+                "canonicalise for single-label inference or leave the loops out")
+
+
 def _posiform(energy):
     """Minimisation posiform of ``-score`` over the n*K binaries.
 
@@ -343,7 +362,10 @@ def solve_qpbo(energy, *, multilabel=False, resolve_weak=True, scale=None):
     Parameters
     ----------
     energy : Energy
-        Problem to maximise; it is made canonical first.
+        Problem to maximise; it is made canonical first.  Self loops may
+        score only their diagonal (a ValueError otherwise: their
+        off-diagonal ``Y[i, l] * Y[i, k]`` terms have no place in the
+        canonical energy, yet count without sum-to-one).
     multilabel : bool, default False
         Only changes the reported ``labels``: all -1, since several classes
         per node are allowed and ``Y`` is the answer.  The solve is the same
@@ -377,6 +399,7 @@ def solve_qpbo(energy, *, multilabel=False, resolve_weak=True, scale=None):
         ``timings`` breakdown.
     """
     t0 = time.perf_counter()
+    _check_no_coupling_loops(energy)
     canon = _canonical(energy)
     n, K = canon.unary.shape
     N = n * K

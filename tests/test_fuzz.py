@@ -415,6 +415,26 @@ def test_regression_unknown_potentials_without_edge_types():
         JointFeatureMap(3, 2, {}, "parsimonius")
 
 
+def test_regression_qpbo_refuses_loops_that_couple_classes():
+    # without sum-to-one Y[0, 0] * Y[0, 1] can be 1: QPBO solved the canonical energy,
+    # which drops that term, and returned [[0, 0]] (score 0) where [[1, 1]] scores 1
+    e = Energy([[-1.0, -1.0]], [[0, 0]], [[[0.0, 3.0], [0.0, 0.0]]])
+    with pytest.raises(ValueError, match="self loops with off-diagonal scores"):
+        get_inference("qpbo")(e, multilabel=True)
+    assert get_inference("qpbo_complete")(e).labels.tolist() in ([0], [1])  # single-label: fine
+
+
+@pytest.mark.xfail(strict=True, reason="mip.solve_mip(multilabel=True) solves the canonical "
+                   "energy, which drops the off-diagonal terms of self loops")
+def test_multilabel_mip_with_coupling_loops_is_refused_or_exact():
+    e = Energy([[-1.0, -1.0]], [[0, 0]], [[[0.0, 3.0], [0.0, 0.0]]])
+    try:
+        res = get_inference("mip")(e, multilabel=True)
+    except ValueError:
+        return
+    assert e.score(res.Y) == pytest.approx(1.0)  # Y = [[1, 1]]; it returns [[0, 0]]
+
+
 @pytest.mark.xfail(strict=True, raises=IndexError,
                    reason="features._thin: the int64 cell key overflows for scenes spanning "
                           "more than ~2**21 cells of `resolution` per axis (e.g. millimetres)")

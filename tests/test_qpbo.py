@@ -273,6 +273,10 @@ def test_noncanonical_edges_map_to_canonical():
     U = rng.normal(size=(4, 3))
     edges = np.array([[2, 0], [0, 2], [1, 3], [3, 1], [1, 2], [0, 0]])
     P = rng.normal(size=(len(edges), 3, 3))
+    off = P[5] * ~np.eye(3, dtype=bool)  # the loop's off-diagonal: Y[0, l] * Y[0, k]
+    with pytest.raises(ValueError, match="self loops with off-diagonal scores"):
+        solve_qpbo(Energy(U, edges, P))  # canonical() would drop them: another problem
+    P[5] -= off
     energy = Energy(U, edges, P)
     res = solve_qpbo(energy)
     c = energy.canonical()
