@@ -272,7 +272,8 @@ class JointFeatureMap:
         """Flat joint feature vector for indicators ``Y`` (and canonical ``Z``)."""
         out = [(Y.T @ prep["X"]).ravel()]
         if self.blocks:
-            Zd = self.directed_Z(prep, Y, Z).reshape(len(prep["edges"]), -1)
+            # an explicit width: reshape(0, -1) fails for a scene without edges
+            Zd = self.directed_Z(prep, Y, Z).reshape(len(prep["edges"]), self.n_classes ** 2)
             for b, F in zip(self.blocks, prep["F"]):
                 out.append((Zd[:, b.mask.ravel()].T @ F).ravel())
         return np.concatenate(out)

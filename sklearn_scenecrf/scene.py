@@ -304,6 +304,8 @@ class Scene:
             raise ValueError("points is required")
         arrays = {"points": _array("points", points, float, (3,), finite=False)}
         n = len(arrays["points"])
+        if n == 0:
+            raise ValueError("points is empty: the scene has no points")
         for key in _PER_POINT[1:]:
             if fields.get(key) is not None:
                 v = np.asarray(fields.pop(key))

@@ -226,8 +226,9 @@ def test_predictions_do_not_depend_on_node_order(fitted, data):
 
 
 @st.composite
-def random_graphs(draw, n_features=6):
-    """Graphs of the synthetic layout with random edges (repeats, both directions)."""
+def random_graphs(draw, n_features=6, classes=None):
+    """Graphs of the synthetic layout with random edges (repeats, both directions);
+    labelled from ``classes`` when given."""
     n = draw(st.integers(1, 8))
     pair = st.tuples(st.integers(0, n - 1), st.integers(0, n - 1)).filter(lambda p: p[0] != p[1])
     edges = draw(st.lists(pair, max_size=16)) if n > 1 else []
@@ -238,7 +239,9 @@ def random_graphs(draw, n_features=6):
     return SceneGraph(draw(hnp.arrays(np.float64, (n, n_features), elements=f)),
                       np.array(edges, dtype=np.intp).reshape(-1, 2),
                       {"associative": draw(hnp.arrays(np.float64, (m, 1), elements=f)),
-                       "non_associative": draw(hnp.arrays(np.float64, (m, 2), elements=f))})
+                       "non_associative": draw(hnp.arrays(np.float64, (m, 2), elements=f))},
+                      labels=None if classes is None else draw(
+                          st.lists(st.sampled_from(classes), min_size=n, max_size=n)))
 
 
 @settings(max_examples=25, **SETTINGS)
@@ -265,6 +268,26 @@ def test_random_graphs_through_every_backend(fitted, g, data):
         assert e2.score(y) == pytest.approx(e.score(y) + extra, abs=_tol(e2))
         [pred2] = clf.predict([g2])
         assert pred2.shape == (g.n_nodes,)
+
+
+@settings(max_examples=15, **SETTINGS)
+@given(st.lists(random_graphs(n_features=3, classes=["a", "b", "c"]), min_size=1, max_size=3),
+       st.sampled_from(["parsimonious", "associative", "non_associative", "node_only"]),
+       st.sampled_from(["lp", "qpbo_complete"]), st.sampled_from(["micro", "macro"]))
+def test_fit_on_random_small_graphs(graphs, potentials, train_inference, loss):
+    n_classes = len({c for g in graphs for c in g.labels})
+    clf = ParsimoniousMRFClassifier(potentials=potentials, train_inference=train_inference,
+                                    loss=loss, max_iter=15)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # max_iter reached
+        if n_classes < 2:
+            with pytest.raises(ValueError, match="at least two classes"):
+                clf.fit(graphs)
+            return
+        clf.fit(graphs)
+    assert np.all(np.isfinite(clf.coef_))
+    for g, pred in zip(graphs, clf.predict(graphs)):
+        assert pred.shape == (g.n_nodes,) and np.isin(pred, clf.classes_).all()
 
 
 # -- the front end on random small scans --------------------------------------------------
@@ -406,6 +429,18 @@ def test_regression_binner_on_a_graph_without_edges():
                                                   "non_associative": np.ones((1, 4))})
     with pytest.raises(ValueError, match="had no edges in the training graphs"):
         SceneGraphBinner(n_bins=3).fit([g]).transform([full])
+
+
+def test_regression_fit_with_a_scene_without_edges():
+    # psi reshaped the empty pairwise indicators with reshape(0, -1), which numpy refuses
+    a = SceneGraph(np.eye(2), [[0, 1], [1, 0]], {"associative": np.ones((2, 1))},
+                   labels=["x", "y"])
+    b = SceneGraph(np.ones((1, 2)), edge_features={"associative": np.zeros((0, 1))},
+                   labels=["x"])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        clf = ParsimoniousMRFClassifier(max_iter=5).fit([a, b])
+    assert [p.shape for p in clf.predict([a, b])] == [(2,), (1,)]
 
 
 def test_regression_unknown_potentials_without_edge_types():
