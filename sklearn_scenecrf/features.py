@@ -44,6 +44,17 @@ _COPLANAR_SCALE = 0.05  # m: plane offset at which coplanarity falls to 1/e
 _MAX_BOX_PAIRS = 1 << 22  # candidate segment pairs tested at once
 
 
+def _map(fn, args, n_jobs):
+    """``fn(*a)`` for every tuple in ``args``, in parallel with joblib.
+
+    One item runs in this process: a worker pool would cost its start-up
+    and a pickled copy of a scene that may hold millions of points.
+    """
+    if len(args) < 2:
+        return [fn(*a) for a in args]
+    return Parallel(n_jobs=n_jobs)(delayed(fn)(*a) for a in args)
+
+
 def _hsv(colors):
     import cv2
 
@@ -272,8 +283,8 @@ class NodeFeaturizer(TransformerMixin, BaseEstimator):
         """
         check_is_fitted(self, "n_features_out_")
         scenes = check_scenes(X)
-        parts = Parallel(n_jobs=self.n_jobs)(
-            delayed(scene_node_features)(s, self.hog_cell_size) for s in scenes)
+        parts = _map(scene_node_features, [(s, self.hog_cell_size) for s in scenes],
+                     self.n_jobs)
         out = []
         for s, (F, labels, ids, geo) in zip(scenes, parts):
             out.append(SceneGraph(F, labels=labels, scene_id=s.name, segment_ids=ids,
@@ -510,9 +521,8 @@ class EdgeGraphBuilder(TransformerMixin, BaseEstimator):
         """
         check_is_fitted(self, "edge_feature_names_")
         graphs = check_graphs(X)
-        res = Parallel(n_jobs=self.n_jobs)(
-            delayed(scene_edges)(g, float(self.context_range), self.resolution)
-            for g in graphs)
+        res = _map(scene_edges, [(g, float(self.context_range), self.resolution)
+                                 for g in graphs], self.n_jobs)
         return [SceneGraph(g.node_features, edges=e, edge_features=f, labels=g.labels,
                            attributes=g.attributes, scene_id=g.scene_id,
                            segment_ids=g.segment_ids, metadata=g.metadata)
