@@ -20,7 +20,7 @@ from .inference import (INFERENCE_METHODS, InferenceFallbackWarning, _named, _ru
 from .metrics import UNLABELLED
 from .mip import WarmStartLP
 from .persistence import check_model_version
-from .potentials import POTENTIALS, JointFeatureMap
+from .potentials import PAIR_SETS, POTENTIALS, JointFeatureMap
 
 __all__ = ["ParsimoniousMRFClassifier"]
 
@@ -323,7 +323,9 @@ class ParsimoniousMRFClassifier(ClassifierMixin, BaseEstimator):
         "tol": [Interval(Real, 0, None, closed="left")],
         "max_iter": [Interval(Integral, 1, None, closed="left")],
         "time_limit": [Interval(Real, 0, None, closed="neither"), None],
-        "n_jobs": [Integral, None],
+        # joblib gives 0 no meaning; -1 all cores, -2 all but one, ...
+        "n_jobs": [Interval(Integral, None, -1, closed="right"),
+                   Interval(Integral, 1, None, closed="left"), None],
         "verbose": ["verbose"],
         "random_state": ["random_state"],
     }
@@ -371,6 +373,44 @@ class ParsimoniousMRFClassifier(ClassifierMixin, BaseEstimator):
         tags.classifier_tags.multi_label = True
         return tags
 
+    # -- parameters the constraints cannot describe ---------------------------------
+    def _check_structured_params(self):
+        if isinstance(self.potentials, dict):
+            for t, kind in self.potentials.items():
+                if not isinstance(t, str):
+                    raise TypeError(f"potentials: edge-feature types are strings, got the key "
+                                    f"{t!r} ({type(t).__name__})")
+                if not isinstance(kind, str) or kind not in PAIR_SETS:
+                    raise ValueError(f"potentials[{t!r}] is {kind!r}; expected one of "
+                                     f"{PAIR_SETS}")
+        if self.object_parts is not None:
+            for k, obj in enumerate(self.object_parts):
+                if isinstance(obj, (str, bytes)) or not hasattr(obj, "__iter__"):
+                    raise TypeError(
+                        f"object_parts[{k}] is {obj!r}; expected a list of the part "
+                        "classes of one object, e.g. object_parts=[['tableTop', 'tableLeg']]")
+                if len(list(obj)) == 0:
+                    raise ValueError(f"object_parts[{k}] is empty; every object needs at "
+                                     "least one part class")
+
+    @staticmethod
+    def _label_kind(v, where):
+        """``"str"`` or ``"num"`` for a label array; other contents are refused."""
+        if v.dtype.kind in "US":
+            return "str"
+        if v.dtype.kind in "biuf":
+            return "num"
+        if v.dtype.kind == "O":
+            kinds = {type(x) for x in v.ravel()}
+            if all(issubclass(k, str) for k in kinds):
+                return "str"
+            if all(issubclass(k, (int, float, np.integer, np.floating, np.bool_))
+                   and not issubclass(k, str) for k in kinds):
+                return "num"
+        raise TypeError(f"{where} holds labels of types "
+                        f"{sorted({type(x).__name__ for x in v.ravel()})}; class labels are "
+                        "strings or integers")
+
     # -- targets ------------------------------------------------------------------
     def _targets(self, graphs, y):
         if y is None:
@@ -400,6 +440,32 @@ class ParsimoniousMRFClassifier(ClassifierMixin, BaseEstimator):
                     f"y[{i}] has shape {v.shape}, expected a {kind} with n_nodes={g.n_nodes}")
             out.append(v)
         return out
+
+    def _check_known(self, y_list):
+        """Refuse true labels the classifier cannot predict (they would only score 0)."""
+        K = len(self.classes_)
+        fitted_str = self.classes_.dtype.kind in "US"
+        for i, v in enumerate(y_list):
+            if self.multilabel:
+                if v.shape[1] != K:
+                    raise ValueError(f"y[{i}] has {v.shape[1]} attributes, the classifier "
+                                     f"was fitted with {K}")
+                continue
+            if not v.size:
+                continue
+            if (self._label_kind(v, f"y[{i}]") == "str") != fitted_str:
+                raise TypeError(
+                    f"y[{i}] holds {'string' if not fitted_str else 'numeric'} labels, the "
+                    f"classifier was fitted with {'string' if fitted_str else 'numeric'} "
+                    "classes")
+            vv = v.astype(str) if fitted_str else v
+            unknown = ~np.isin(vv, self.classes_)
+            if unknown.any():
+                raise ValueError(
+                    f"y[{i}] holds labels unknown to the classifier: "
+                    f"{sorted(set(np.asarray(vv)[unknown].tolist()))[:5]}; it knows "
+                    f"{len(self.classes_)} classes: {self.classes_.tolist()[:10]}"
+                    f"{' ...' if len(self.classes_) > 10 else ''}")
 
     def _encode(self, y_list):
         """Per-scene indicator matrices from labels (fit-time classes)."""
@@ -457,14 +523,22 @@ class ParsimoniousMRFClassifier(ClassifierMixin, BaseEstimator):
         self : ParsimoniousMRFClassifier
         """
         self._validate_params()
+        self._check_structured_params()
         graphs = check_graphs(X)
         y_list = self._targets(graphs, y)
         if self.multilabel:
             A = {v.shape[1] for v in y_list}
             if len(A) != 1:
                 raise ValueError(f"attribute matrices have different widths {sorted(A)}")
+            for i, v in enumerate(y_list):
+                if v.size and not np.isin(v, (0, 1)).all():
+                    raise ValueError(f"y[{i}] is not a 0/1 attribute matrix")
             self.classes_ = np.arange(A.pop())
         else:
+            kinds = {self._label_kind(v, f"y[{i}]") for i, v in enumerate(y_list) if v.size}
+            if len(kinds) > 1:
+                raise TypeError("y mixes string and numeric class labels across scenes; "
+                                "use one kind of label")
             allv = np.concatenate(y_list)
             if allv.dtype.kind in "OUS":
                 allv = allv.astype(str)
@@ -779,8 +853,10 @@ class ParsimoniousMRFClassifier(ClassifierMixin, BaseEstimator):
         -------
         score : float
         """
+        check_is_fitted(self)
         graphs = check_graphs(X)
         y_list = self._targets(graphs, y)
+        self._check_known(y_list)
         pred = self.predict(graphs)
         if self.multilabel:
             return float(np.mean(np.concatenate([np.ravel(a == b) for a, b in zip(

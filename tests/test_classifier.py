@@ -188,3 +188,75 @@ def test_error_cases(context_graphs):
     from sklearn.exceptions import NotFittedError
     with pytest.raises(NotFittedError):
         ParsimoniousMRFClassifier().predict(graphs[:1])
+
+
+# -- every parameter, and the data at fit, predict and score time, refused clearly ----
+_BAD_PARAMS = [
+    ("C", 0), ("C", -1.0), ("C", "1"), ("C", np.inf), ("C", np.nan), ("C", None),
+    ("potentials", "bogus"), ("potentials", 3), ("potentials", {"associative": "bogus"}),
+    ("potentials", {1: "associative"}), ("potentials", {"nosuchtype": "associative"}),
+    ("object_parts", "tableTop"), ("object_parts", 5), ("object_parts", ["a", "b"]),
+    ("object_parts", [[]]), ("object_parts", [["obj0_top"], 3]),
+    ("inference", "magic"), ("inference", 3), ("inference", "pulp:NOSUCH"),
+    ("train_inference", "magic"), ("train_inference", None), ("train_inference", "mip:x"),
+    ("edge_scale", 0), ("edge_scale", -1.0), ("edge_scale", "big"), ("edge_scale", np.inf),
+    ("loss", "hamming"), ("loss", None),
+    ("multilabel", "yes"), ("multilabel", 2),
+    ("tol", -1.0), ("tol", np.inf), ("tol", "x"),
+    ("max_iter", 0), ("max_iter", 1.5), ("max_iter", "10"),
+    ("time_limit", 0), ("time_limit", -1.0), ("time_limit", "5"), ("time_limit", np.inf),
+    ("n_jobs", 0), ("n_jobs", "2"), ("n_jobs", 1.5),
+    ("verbose", -1), ("verbose", "x"),
+    ("random_state", "x"), ("random_state", 1.5),
+]
+
+
+def test_every_parameter_has_a_constraint():
+    params = ParsimoniousMRFClassifier().get_params()
+    assert set(ParsimoniousMRFClassifier._parameter_constraints) == set(params)
+    assert {p for p, _ in _BAD_PARAMS} == set(params)  # the table tries every one
+
+
+@pytest.mark.parametrize("param,value", _BAD_PARAMS,
+                         ids=[f"{p}={v!r}" for p, v in _BAD_PARAMS])
+def test_a_bad_parameter_value_is_refused_naming_it(context_graphs, param, value):
+    graphs, _ = context_graphs
+    clf = ParsimoniousMRFClassifier(**{param: value})
+    if param != "max_iter":
+        clf.set_params(max_iter=3)
+    name = "potentials" if param == "potentials" and isinstance(value, dict) else param
+    with pytest.raises((ValueError, TypeError), match=name):
+        clf.fit(graphs[:3])
+
+
+def test_bad_labels_at_fit_predict_and_score_time(context_graphs):
+    graphs, _ = context_graphs
+    g = graphs[:3]
+    n = [x.n_nodes for x in g]
+    fit_cases = [
+        ([g[0].labels.astype(str)] + [np.arange(k) for k in n[1:]], TypeError, "mixes"),
+        ([np.array([None] * k) for k in n], TypeError, "NoneType"),
+        ([np.full(k, 0.5) for k in n], ValueError, "non-integer"),
+        ([np.full(k, "same") for k in n], ValueError, "two classes"),
+        ([x.labels for x in g[:2]], ValueError, "3 graphs but y has 2"),
+        (np.zeros(sum(n)), ValueError, "flat array"),
+    ]
+    for y, exc, match in fit_cases:
+        with pytest.raises(exc, match=match):
+            ParsimoniousMRFClassifier(potentials="node_only", max_iter=3).fit(g, y)
+    clf = ParsimoniousMRFClassifier(potentials="node_only").fit(g)
+    unknown = [np.where(np.arange(k) == 0, "martian", x.labels) for k, x in zip(n, g)]
+    with pytest.raises(ValueError, match=r"y\[0\] holds labels unknown.*'martian'"):
+        clf.score(g, unknown)
+    with pytest.raises(TypeError, match="numeric labels.*string classes"):
+        clf.score(g, [np.zeros(k, int) for k in n])
+    with pytest.raises(ValueError, match="unknown inference method"):
+        clf.predict(g, inference="magic")
+    with pytest.raises(ValueError, match="single-label"):
+        ParsimoniousMRFClassifier(multilabel=True, train_inference="qpbo_complete").fit(
+            g, [np.zeros((k, 2), int) for k in n])
+    with pytest.raises(ValueError, match="0/1 attribute"):
+        ParsimoniousMRFClassifier(multilabel=True).fit(g, [np.full((k, 2), 3) for k in n])
+    from sklearn.exceptions import NotFittedError
+    with pytest.raises(NotFittedError):
+        ParsimoniousMRFClassifier().score(g)
