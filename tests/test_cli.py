@@ -281,3 +281,22 @@ def test_reproduce_quick_rows_on_the_cornell_data(cornell_dir, tmp_path):
                            env=dict(os.environ, PYTHONPATH=str(ROOT)))
     assert bench.returncode == 0, bench.stderr
     assert bench.stdout.strip() == res.stdout.strip()
+
+
+def test_a_model_file_of_another_release_or_damaged_is_one_line(work, capsys, monkeypatch,
+                                                               tmp_path):
+    import joblib
+
+    from sklearn_scenecrf import __version__
+
+    record = joblib.load(work / "office.joblib")  # the record; the model stays pickled
+    record["version"] = "9.0.0"
+    joblib.dump(record, tmp_path / "future.joblib")
+    good = (work / "office.joblib").read_bytes()
+    (tmp_path / "cut.joblib").write_bytes(good[: len(good) // 2])
+    monkeypatch.chdir(work)
+    res = call(capsys, "label", tmp_path / "future.joblib", "test_office_000.ply", "-q")
+    assert_clean_error(res, 1, "future.joblib", "sklearn-scenecrf 9.0.0",
+                       f"this is sklearn-scenecrf {__version__}")
+    res = call(capsys, "find", tmp_path / "cut.joblib", "test_office_000.ply", "wall")
+    assert_clean_error(res, 1, "cut.joblib", "not a sklearn-scenecrf model file", "truncated")
