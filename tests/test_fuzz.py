@@ -334,11 +334,17 @@ FORMATS = [("pcd", True), ("pcd", False), ("ply", True), ("ply", False)]
 
 
 @settings(max_examples=25, **SETTINGS)
-@given(point_clouds(), st.sampled_from(FORMATS))
-def test_write_read_round_trip(tmp_path, scene, fmt):
+@given(point_clouds(), st.sampled_from(FORMATS), st.booleans())
+def test_write_read_round_trip(tmp_path, scene, fmt, more):
     ext, binary = fmt
+    if more:  # normals, segments and views too
+        rng = np.random.default_rng(scene.n_points)
+        n = scene.n_points
+        scene = scene.replace(normals=rng.normal(size=(n, 3)),
+                              segments=rng.integers(-1, 5, n),
+                              camera_index=rng.integers(-1, 3, n))
     back = read_scene(write_scene(scene, tmp_path / f"r.{ext}", binary=binary))
-    for key in ("points", "colors", "labels"):
+    for key in ("points", "colors", "normals", "segments", "camera_index", "labels"):
         a, b = getattr(scene, key), getattr(back, key)
         assert (a is None) == (b is None), key
         if a is not None:

@@ -254,6 +254,8 @@ CASES = [
      "X must be a list of Scene"),
     ("scene", "drop_nonfinite all NaN", lambda t: Scene.drop_nonfinite(np.full((2, 3), np.nan)),
      ValueError, "all 2 points hold NaN or inf"),
+    ("scene", "drop_nonfinite no points", lambda t: Scene.drop_nonfinite(np.empty((0, 3))),
+     ValueError, "points is empty"),
     ("scene", "drop_nonfinite lengths", lambda t: Scene.drop_nonfinite(P5, colors=np.zeros((2, 3))),
      ValueError, r"colors has shape \(2, 3\) but points has 5 rows"),
     ("scene", "drop_nonfinite unknown field", lambda t: Scene.drop_nonfinite(P5, colours=P5),
