@@ -95,7 +95,7 @@ def point_clouds(draw):
 
 
 # -- inference backends -----------------------------------------------------------------
-@settings(max_examples=80, **SETTINGS)
+@settings(max_examples=120, **SETTINGS)
 @given(energies())
 def test_backends_label_every_segment_and_mip_scores_best(e):
     n, K = e.unary.shape
@@ -126,7 +126,7 @@ def test_backends_label_every_segment_and_mip_scores_best(e):
     assert solve_qpbo(r).objective + c >= best - tol
 
 
-@settings(max_examples=60, **SETTINGS)
+@settings(max_examples=80, **SETTINGS)
 @given(energies(max_nodes=6, max_classes=4))
 def test_mip_equals_brute_force(e):
     best = _brute_force(e)
@@ -155,7 +155,7 @@ def test_pulp_with_cbc_agrees_with_mip(e):
                                                 abs=_tol(e))
 
 
-@settings(max_examples=50, **SETTINGS)
+@settings(max_examples=60, **SETTINGS)
 @given(energies(), st.data())
 def test_edge_direction_order_and_repeats_do_not_change_the_problem(e, data):
     # reversing an edge transposes its table; splitting one into two repeated edges
@@ -291,7 +291,7 @@ def test_fit_on_random_small_graphs(graphs, potentials, train_inference, loss):
 
 
 # -- the front end on random small scans --------------------------------------------------
-@settings(max_examples=30, **SETTINGS)
+@settings(max_examples=40, **SETTINGS)
 @given(point_clouds(), st.sampled_from([0.05, 0.2]), st.sampled_from([1, 5]),
        st.sampled_from([None, 0.01]), st.sampled_from([0.1, 0.6]))
 def test_transformers_on_random_scans(scene, radius, min_size, voxel, context):
@@ -399,7 +399,7 @@ def mutations(draw, raw):
 
 @pytest.mark.parametrize("kind", ["pcd-binary", "pcd-ascii", "ply-binary", "ply-ascii",
                                   "svm_struct"])
-@settings(max_examples=100, **SETTINGS)
+@settings(max_examples=150, **SETTINGS)
 @given(data=st.data())
 def test_corrupted_files_give_clean_errors(tmp_path, valid_files, kind, data):
     ext, raw = valid_files[kind]
