@@ -442,9 +442,15 @@ class ParsimoniousMRFClassifier(ClassifierMixin, BaseEstimator):
         return out
 
     def _check_known(self, y_list):
-        """Refuse true labels the classifier cannot predict (they would only score 0)."""
+        """True labels against the classes: the wrong kind, or none known, is an error.
+
+        Classes that the training scenes lacked (a small CV fold) count as
+        errors of the classifier, as they should, with a warning naming them;
+        labels of which not one is known point at a wrong label map instead.
+        """
         K = len(self.classes_)
         fitted_str = self.classes_.dtype.kind in "US"
+        unknown, n_unknown, n_all = set(), 0, 0
         for i, v in enumerate(y_list):
             if self.multilabel:
                 if v.shape[1] != K:
@@ -459,13 +465,20 @@ class ParsimoniousMRFClassifier(ClassifierMixin, BaseEstimator):
                     f"classifier was fitted with {'string' if fitted_str else 'numeric'} "
                     "classes")
             vv = v.astype(str) if fitted_str else v
-            unknown = ~np.isin(vv, self.classes_)
-            if unknown.any():
-                raise ValueError(
-                    f"y[{i}] holds labels unknown to the classifier: "
-                    f"{sorted(set(np.asarray(vv)[unknown].tolist()))[:5]}; it knows "
-                    f"{len(self.classes_)} classes: {self.classes_.tolist()[:10]}"
-                    f"{' ...' if len(self.classes_) > 10 else ''}")
+            bad = ~np.isin(vv, self.classes_)
+            unknown.update(np.asarray(vv)[bad].tolist())
+            n_unknown += int(bad.sum())
+            n_all += len(vv)
+        if not unknown:
+            return
+        known = f"it knows {K} classes: {self.classes_.tolist()[:10]}" \
+            f"{' ...' if K > 10 else ''}"
+        if n_unknown == n_all:
+            raise ValueError(f"y holds no label the classifier knows ({sorted(unknown)[:5]} "
+                             f"...); {known}")
+        warnings.warn(f"y holds classes the classifier was not trained on: "
+                      f"{sorted(unknown)[:10]} ({n_unknown} of {n_all} segments); they count "
+                      "as errors", UserWarning, stacklevel=3)
 
     def _encode(self, y_list):
         """Per-scene indicator matrices from labels (fit-time classes)."""

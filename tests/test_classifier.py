@@ -245,9 +245,14 @@ def test_bad_labels_at_fit_predict_and_score_time(context_graphs):
         with pytest.raises(exc, match=match):
             ParsimoniousMRFClassifier(potentials="node_only", max_iter=3).fit(g, y)
     clf = ParsimoniousMRFClassifier(potentials="node_only").fit(g)
-    unknown = [np.where(np.arange(k) == 0, "martian", x.labels) for k, x in zip(n, g)]
-    with pytest.raises(ValueError, match=r"y\[0\] holds labels unknown.*'martian'"):
-        clf.score(g, unknown)
+    # classes unseen in training (a small CV fold) count as errors, with a warning ...
+    some = [np.where(np.arange(k) == 0, "martian", x.labels) for k, x in zip(n, g)]
+    with pytest.warns(UserWarning, match=r"not trained on: \['martian'\] \(3 of"):
+        acc = clf.score(g, some)
+    assert acc == np.mean(np.concatenate(some) == np.concatenate(clf.predict(g)))
+    # ... but labels of which none is known are a wrong label map
+    with pytest.raises(ValueError, match="no label the classifier knows.*'martian'"):
+        clf.score(g, [np.full(k, "martian") for k in n])
     with pytest.raises(TypeError, match="numeric labels.*string classes"):
         clf.score(g, [np.zeros(k, int) for k in n])
     with pytest.raises(ValueError, match="unknown inference method"):
