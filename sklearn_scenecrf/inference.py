@@ -16,8 +16,9 @@ InferenceResult``.  Names:
     every single-label labelling, see
     :func:`~sklearn_scenecrf.qpbo.sum_to_one_reparametrization`), which lets
     QPBO label far more segments than on the raw energy.  Its ``objective``
-    is the roof-dual bound on that re-parametrised energy (an upper bound of
-    the single-label optimum, which both energies share).
+    is the roof-dual bound on that re-parametrised energy plus the constant
+    of the re-parametrisation: an upper bound of the single-label optimum of
+    the energy asked about.
 ``"qpbo_complete"``
     QPBO's unique labels kept, small remainders enumerated exactly, then
     alpha-expansion with QPBO moves and ICM; a second run of expansion moves
@@ -104,9 +105,13 @@ class InferenceFallbackWarning(UserWarning):
 def _qpbo(energy, *, multilabel=False, time_limit=None):
     from .qpbo import solve_qpbo, sum_to_one_reparametrization
 
-    if not multilabel:
-        energy = sum_to_one_reparametrization(energy)
-    return solve_qpbo(energy, multilabel=multilabel)
+    if multilabel:
+        return solve_qpbo(energy, multilabel=True)
+    shifted, constant = sum_to_one_reparametrization(energy, return_constant=True)
+    res = solve_qpbo(shifted)
+    # the shifts' constant back: a bound of the energy asked about, not of the shifted one
+    res.objective = float(res.objective) + constant
+    return res
 
 
 # a second start for the expansion moves, from MPLP's beliefs (see solve_qpbo_complete)

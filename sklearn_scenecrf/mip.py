@@ -136,6 +136,21 @@ def build_program(energy, multilabel=False, node_mask=None, pair_mask=None):
     return c, A, lo, hi, ny, (np.nonzero(np.ones((n, K), bool)), (e, l, k))
 
 
+def _canonical(energy, multilabel):
+    """The canonical energy; in multi-label mode, self loops that couple classes are refused.
+
+    :meth:`Energy.canonical` folds a loop's diagonal into the unary terms and
+    drops its off-diagonal scores, exact only under sum-to-one: without it
+    ``Y[i, l] * Y[i, k]`` can be 1 and the program would answer another
+    problem than ``score`` evaluates (the same rule as QPBO's).
+    """
+    if multilabel:
+        from .qpbo import _check_no_coupling_loops
+
+        _check_no_coupling_loops(energy)
+    return energy.canonical()
+
+
 def _unpack(energy, x, ny, index):
     """``Y`` and ``Z`` from a solution vector; variables left out are 0."""
     n, K = energy.unary.shape
@@ -315,6 +330,9 @@ def solve_mip(energy, *, multilabel=False, time_limit=None, relax=False,
 
     Raises
     ------
+    ValueError
+        Multi-label mode with self loops whose off-diagonal scores couple two
+        classes of one node (the program cannot hold them).
     ImportError
         Single-label mode without a working highspy.
     RuntimeError
@@ -343,7 +361,7 @@ def solve_mip(energy, *, multilabel=False, time_limit=None, relax=False,
     ([0, 1], 3.5, True)
     """
     t0 = time.perf_counter()
-    energy = energy.canonical()
+    energy = _canonical(energy, multilabel)
     if not multilabel and not relax and energy.n_classes:
         labels, optimal, message, gap, info = _seeded_mip(
             energy, time_limit, mip_rel_gap, prune)
@@ -372,7 +390,7 @@ def _solve_milp(energy, *, multilabel=False, time_limit=None, relax=False,
     it the fallback of ``"mip"`` (see :mod:`~sklearn_scenecrf.inference`).
     """
     t0 = time.perf_counter() if t0 is None else t0
-    energy = energy.canonical()
+    energy = _canonical(energy, multilabel)
     c, A, lo, hi, ny, index = build_program(energy, multilabel)
     integrality = np.zeros(len(c), dtype=np.uint8)
     if not relax:
@@ -523,7 +541,7 @@ def solve_pulp(energy, *, multilabel=False, time_limit=None, solver=None, relax=
     import pulp
 
     t0 = time.perf_counter()
-    energy = energy.canonical()
+    energy = _canonical(energy, multilabel)
     solver = _pulp_solver(pulp, solver, time_limit)
     c, A, lo, hi, ny, index = build_program(energy, multilabel)
     prob = pulp.LpProblem("scene_labelling", pulp.LpMinimize)

@@ -114,3 +114,25 @@ def test_every_backend_on_an_easy_problem(name):
     e = Energy(unary, edges, 0.01 * rng.normal(size=(3, 3, 3)))
     res = get_inference(name)(e)
     np.testing.assert_array_equal(res.labels, truth)
+
+
+def test_multilabel_programs_refuse_self_loops_that_couple_classes():
+    # Y = [[1, 1]] scores 1 here; the canonical energy drops the coupling term
+    e = Energy([[-1.0, -1.0]], [[0, 0]], [[[0.0, 3.0], [0.0, 0.0]]])
+    for solve in (solve_mip, solve_lp):
+        with pytest.raises(ValueError, match="self loops"):
+            solve(e, multilabel=True)
+    with pytest.raises(ValueError, match="self loops"):
+        get_inference("mip")(e, multilabel=True)  # a bad argument: no fallback
+    # a loop's diagonal is a unary term in either mode
+    d = Energy([[-1.0, -1.0]], [[0, 0]], [[[3.0, 0.0], [0.0, 0.0]]])
+    assert solve_mip(d, multilabel=True).Y.tolist() == [[1.0, 0.0]]
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_qpbo_objective_bounds_the_single_label_optimum(seed):
+    rng = np.random.default_rng(40 + seed)
+    e = random_energy(rng, n=4, K=3, scale=2.0)
+    assert get_inference("qpbo")(e).objective >= brute_single(e) - 1e-9
+    one = Energy([[5.0, 3.0]], np.empty((0, 2), dtype=np.intp), np.zeros((0, 2, 2)))
+    assert get_inference("qpbo")(one).objective >= 5.0
