@@ -31,7 +31,7 @@ MODULES = [
     "sklearn_scenecrf.datasets.cornell", "sklearn_scenecrf.datasets.synthetic",
     "sklearn_scenecrf.classifier", "sklearn_scenecrf.inference", "sklearn_scenecrf.mip",
     "sklearn_scenecrf.message_passing", "sklearn_scenecrf.qpbo",
-    "sklearn_scenecrf.plotting", "sklearn_scenecrf.search",
+    "sklearn_scenecrf.plotting", "sklearn_scenecrf.search", "sklearn_scenecrf.persistence",
 ]
 
 

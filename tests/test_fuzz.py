@@ -121,7 +121,7 @@ def test_backends_label_every_segment_and_mip_scores_best(e):
     if q.optimal and (q.labels >= 0).all():
         assert e.score(q.labels) == pytest.approx(best, abs=tol)
     # the roof dual of the re-parametrised energy, plus its constant, bounds the optimum
-    # (the "qpbo" backend leaves the constant out of its objective: see the xfail below)
+    # (the "qpbo" backend adds it back: test_qpbo_backend_objective_bounds_the_optimum)
     r, c = sum_to_one_reparametrization(e, return_constant=True)
     assert solve_qpbo(r).objective + c >= best - tol
 
@@ -465,15 +465,13 @@ def test_regression_qpbo_refuses_loops_that_couple_classes():
     assert get_inference("qpbo_complete")(e).labels.tolist() in ([0], [1])  # single-label: fine
 
 
-@pytest.mark.xfail(strict=True, reason="mip.solve_mip(multilabel=True) solves the canonical "
-                   "energy, which drops the off-diagonal terms of self loops")
 def test_multilabel_mip_with_coupling_loops_is_refused_or_exact():
     e = Energy([[-1.0, -1.0]], [[0, 0]], [[[0.0, 3.0], [0.0, 0.0]]])
     try:
         res = get_inference("mip")(e, multilabel=True)
     except ValueError:
         return
-    assert e.score(res.Y) == pytest.approx(1.0)  # Y = [[1, 1]]; it returns [[0, 0]]
+    assert e.score(res.Y) == pytest.approx(1.0)  # Y = [[1, 1]]; it used to return [[0, 0]]
 
 
 @pytest.mark.xfail(strict=True, raises=IndexError,
@@ -487,8 +485,6 @@ def test_edge_builder_on_a_scan_in_millimetres():
     EdgeGraphBuilder(context_range=600).fit_transform(graphs)
 
 
-@pytest.mark.xfail(strict=True, reason="inference._qpbo reports the roof dual of the "
-                   "re-parametrised energy without the constant of the per-node shifts")
 def test_qpbo_backend_objective_bounds_the_optimum():
     e = Energy([[5.0, 3.0]], np.empty((0, 2), dtype=np.intp), np.zeros((0, 2, 2)))
     res = get_inference("qpbo")(e)

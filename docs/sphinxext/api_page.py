@@ -32,6 +32,10 @@ API_SECTIONS = [
     ("Finding objects", "Search a labelled scan for an object, as the paper's robot does.",
      ["search"]),
     ("Pictures", "Ground truth beside prediction, confusion matrices.", ["plotting"]),
+    ("Saving models",
+     "Model files that record the package version, classes and feature names, and refuse "
+     "an incompatible release.",
+     ["persistence"]),
     ("Data sets", "Synthetic scene graphs and the readers of the authors' Cornell features.",
      ["datasets"]),
 ]
