@@ -553,7 +553,10 @@ def solve_pulp(energy, *, multilabel=False, time_limit=None, solver=None, relax=
     x = [new(f"y{i}", cat) for i in range(ny)]
     x += [new(f"z{i}", pulp.LpContinuous) for i in range(len(c) - ny)]
     nzc = np.flatnonzero(c)
-    prob += pulp.LpAffineExpression([(x[i], c[i]) for i in nzc])
+    # solvers' optimality tolerances are absolute: on scores of size 1e-6 CBC
+    # called a poor labelling optimal, so it sees the costs scaled to max |c| = 1
+    scale = 1.0 / np.abs(c).max() if len(nzc) else 1.0
+    prob += pulp.LpAffineExpression([(x[i], c[i] * scale) for i in nzc])
     A = A.tocsr()
     for r in range(A.shape[0]):
         s, e = A.indptr[r], A.indptr[r + 1]

@@ -136,3 +136,13 @@ def test_qpbo_objective_bounds_the_single_label_optimum(seed):
     assert get_inference("qpbo")(e).objective >= brute_single(e) - 1e-9
     one = Energy([[5.0, 3.0]], np.empty((0, 2), dtype=np.intp), np.zeros((0, 2, 2)))
     assert get_inference("qpbo")(one).objective >= 5.0
+
+
+def test_pulp_is_exact_on_tiny_scores():
+    # CBC's tolerances are absolute: unscaled, scores of size 1e-6 gave a poor
+    # labelling flagged optimal (fuzzing found it on this 4-cycle)
+    rng = np.random.default_rng(38)
+    edges = np.array([[0, 1], [1, 2], [2, 3], [3, 0]])
+    e = Energy(1e-6 * rng.normal(size=(4, 3)), edges, 1e-6 * rng.normal(size=(4, 3, 3)))
+    best = max(e.score(np.array(lab)) for lab in itertools.product(range(3), repeat=4))
+    assert e.score(solve_pulp(e).labels) == pytest.approx(best, rel=1e-9, abs=0)
