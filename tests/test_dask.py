@@ -1,0 +1,117 @@
+"""Grid search and training on a dask.distributed cluster give the serial results.
+
+Everything parallel in the package goes through joblib (``sklearn.utils.parallel``):
+per-scene features, loss-augmented inference while training, CV folds.  Under
+``joblib.parallel_config(backend="dask")`` it is scheduled on the cluster's
+worker processes; the results must not change.
+"""
+
+import numpy as np
+import pytest
+from joblib import parallel_config
+from sklearn.base import clone
+from sklearn.model_selection import GridSearchCV, GroupKFold
+from sklearn.pipeline import Pipeline
+from threadpoolctl import threadpool_limits
+
+from sklearn_scenecrf import (EdgeGraphBuilder, NodeFeaturizer, ParsimoniousMRFClassifier,
+                              make_indoor_scenes)
+from sklearn_scenecrf.binning import SceneGraphBinner
+from sklearn_scenecrf.segmentation import SceneSegmenter
+from sklearn_scenecrf.simulate import OFFICE_OBJECT_PARTS
+
+distributed = pytest.importorskip("dask.distributed")
+
+# BLAS sums matrix products in an order that depends on its thread count, so
+# the last bits of the energies do, and the cutting plane can take another
+# path from them (45 rounds instead of 48 on one of these searches).  Dask
+# workers run one BLAS thread (distributed sets OPENBLAS_NUM_THREADS=1 and the
+# like), so the serial reference and the driver process run one too.
+pytestmark = [pytest.mark.filterwarnings("ignore:the cutting plane did not reach"),
+              pytest.mark.filterwarnings("ignore:object_parts names classes"),
+              pytest.mark.filterwarnings("ignore:Sending large graph")]
+
+
+@pytest.fixture(autouse=True)
+def one_blas_thread():
+    with threadpool_limits(1):
+        yield
+
+
+@pytest.fixture(scope="module")
+def client():
+    """A real local cluster: 2 worker processes with 1 thread each."""
+    cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                       dashboard_address=None, silence_logs=40)
+    client = distributed.Client(cluster)
+    yield client
+    client.close()
+    cluster.close()
+
+
+def _worker_pids(client):
+    return set(client.run(lambda: __import__("os").getpid()).values())
+
+
+def _pipeline(n_jobs):
+    return Pipeline([
+        ("segment", SceneSegmenter(radius=0.06, distance_threshold=0.02, angle_threshold=20,
+                                   voxel_size=0.015, n_jobs=n_jobs)),
+        ("nodes", NodeFeaturizer(n_jobs=n_jobs)),
+        ("edges", EdgeGraphBuilder(context_range=0.3, n_jobs=n_jobs)),
+        ("bins", SceneGraphBinner(n_bins=5)),
+        ("mrf", ParsimoniousMRFClassifier(
+            C=1.0, object_parts=OFFICE_OBJECT_PARTS, train_inference="qpbo_complete",
+            inference="qpbo_complete", tol=0.05, max_iter=8, n_jobs=n_jobs,
+            random_state=0)),
+    ])
+
+
+def _segment_accuracy(pipe, X, y=None):
+    """Share of segments labelled right (a class unseen in training counts as wrong)."""
+    graphs = pipe[:-1].transform(X)
+    pred = pipe[-1].predict(graphs)
+    return float(np.mean(np.concatenate([g.labels for g in graphs]) == np.concatenate(pred)))
+
+
+@pytest.fixture(scope="module")
+def scenes():
+    return make_indoor_scenes(4, kind="office", image_size=(80, 60), n_views=4,
+                              random_state=0)
+
+
+def test_grid_search_on_the_cluster_equals_the_serial_search(client, scenes):
+    grid = {"edges__context_range": [0.2, 0.4], "mrf__C": [0.01, 1.0]}
+    groups = np.arange(len(scenes))
+    search = dict(cv=GroupKFold(2), scoring=_segment_accuracy, error_score="raise")
+    serial = GridSearchCV(_pipeline(None), grid, **search)
+    serial.fit(scenes, groups=groups)
+    with parallel_config(backend="dask"):
+        par = GridSearchCV(_pipeline(2), grid, n_jobs=-1, **search)
+        par.fit(scenes, groups=groups)
+    assert par.best_params_ == serial.best_params_
+    for key in ("mean_test_score", "split0_test_score", "split1_test_score"):
+        np.testing.assert_array_equal(par.cv_results_[key], serial.cv_results_[key])
+    assert list(par.cv_results_["params"]) == list(serial.cv_results_["params"])
+    np.testing.assert_array_equal(par.best_estimator_[-1].coef_,
+                                  serial.best_estimator_[-1].coef_)
+    for a, b in zip(par.predict(scenes), serial.predict(scenes)):
+        np.testing.assert_array_equal(a, b)
+    # the search did run on the cluster: its workers hold the fold results' imports
+    assert _worker_pids(client)
+    assert all(client.run(lambda: "sklearn_scenecrf.classifier" in __import__("sys").modules)
+               .values())
+
+
+def test_training_on_the_cluster_equals_serial_training(client, context_graphs):
+    graphs, parts = context_graphs
+    clf = ParsimoniousMRFClassifier(C=10.0, object_parts=parts, tol=0.02, random_state=0)
+    serial = clone(clf).fit(graphs[:16])
+    with parallel_config(backend="dask"):
+        # two chunks of scenes per cutting-plane round, each solved on a worker
+        par = clone(clf).set_params(n_jobs=2).fit(graphs[:16])
+        pred_par = par.predict(graphs[16:])
+    np.testing.assert_array_equal(par.coef_, serial.coef_)
+    assert par.n_iter_ == serial.n_iter_
+    for a, b in zip(pred_par, serial.predict(graphs[16:])):
+        np.testing.assert_array_equal(a, b)
