@@ -115,8 +115,10 @@ def scene_node_features(scene, hog_cell_size="auto"):
     valid = scene.segments >= 0
     if not valid.any():
         raise ValueError(f"scene {scene.name!r}: no point belongs to a segment")
-    ids, inv = np.unique(scene.segments[valid], return_inverse=True)
-    inv = inv.ravel()
+    seg = scene.segments[valid]
+    present = np.bincount(seg) > 0  # ids are small ints: no sort needed
+    ids = np.flatnonzero(present)
+    inv = (np.cumsum(present) - 1)[seg]
     S = len(ids)
     P = scene.points[valid]
     n = np.bincount(inv, minlength=S).astype(float)

@@ -466,9 +466,20 @@ class SceneSegmenter(TransformerMixin, BaseEstimator):
         estimates the normals when a scene has none.  Fewer make normals
         noisier: 20 is too few for 5 mm noise at 20,000 points per square
         metre.
+    chunk_size : int or None, default=100_000
+        Points (voxels, with ``voxel_size``) per block of the neighbour
+        search.  The radius graph is enumerated one block of consecutive
+        points in k-d tree order at a time, and each pair is used up as soon
+        as both its ends are classified, so the pairs within ``radius`` are
+        never all held (see Notes).  A block's working memory is about
+        ``50 * chunk_size * k`` bytes for ``k`` neighbours within ``radius``
+        per point.  ``None``: one block, the whole graph at once (about 45
+        bytes per pair).  The segments do not depend on it.
     n_jobs : int, default=None
-        Threads of the k-d tree neighbour queries (``None``: 1, ``-1``: all
-        cores); the result does not depend on it.
+        Several scenes are segmented in parallel (joblib processes, one
+        thread each); a single scene uses that many threads for the k-d
+        tree's nearest-neighbour queries (``None``: 1, ``-1``: all cores).
+        The result does not depend on it.
 
     Attributes
     ----------
@@ -484,7 +495,28 @@ class SceneSegmenter(TransformerMixin, BaseEstimator):
     -----
     Everything is vectorised over points and pairs (k-d tree queries,
     sparse connected components, one multi-source Dijkstra); the time grows
-    with the number of pairs within ``radius``.  With the defaults, creases
+    with the number of pairs within ``radius``.
+
+    Memory.  The pairs within ``radius`` are many: about 25 per point for
+    the defaults on a Kinect scan, 60 per voxel for the README's settings,
+    and 225 per point (1.1 billion on 5M points, some 50 GB as index
+    arrays) for ``radius=0.06`` without voxels.  They are never held
+    together: per block, only the pairs into later blocks wait (those
+    across the blocks' boundaries), links between core points are merged
+    into connected components whenever ``4 * n`` of them are buffered, and
+    only the linked pairs next to points that no core point claims are kept
+    for the last step.  What remains grows linearly with the points: about
+    600 bytes per point without ``voxel_size`` and about 350 bytes per point
+    of the scan with ``voxel_size=0.015`` (the per-point arrays of the
+    input and output scenes included).  Measured peak RSS of the process,
+    input scan included, on a 5M-point scan (four simulated office rooms
+    of 1.25M points side by side, ``benchmarks/scale.py``): 2.5 GB with the
+    README's settings and 3.7 GB with the defaults (4.4 GB and 9.5 GB
+    before the search was chunked).  The knobs: ``voxel_size`` bounds the
+    density, hence the pairs per point (about ``1.6 * (radius /
+    voxel_size) ** 2`` on a surface) and the points searched;
+    ``chunk_size`` bounds the block's working memory; a smaller ``radius``
+    has fewer pairs.  With the defaults, creases
     where the normal turns by 60 degrees or more (walls, box faces, table
     tops) are cut reliably and by 45 degrees nearly always; gentler creases
     (30 degrees) are bridged by the normals PCA blurs along them, and
@@ -643,11 +675,19 @@ def _segment_label_counts(scene):
     seg = scene.segments
     n_seg = int(seg.max()) + 1 if len(seg) else 0
     mask = scene.labelled & (seg >= 0)
-    classes, code = np.unique(scene.labels[mask], return_inverse=True)
-    code = code.reshape(-1)
-    pair = seg[mask] * max(len(classes), 1) + code
-    upair, count = np.unique(pair, return_counts=True)
-    pseg, pcode = np.divmod(upair, max(len(classes), 1))
+    labels = scene.labels[mask]
+    # unique without return_inverse hashes; sorting millions of strings is slow
+    classes = np.unique(labels)
+    code = np.searchsorted(classes, labels)
+    K = max(len(classes), 1)
+    pair = seg[mask] * K + code
+    if n_seg * K <= 4 * len(pair) + 1024:  # a dense table is cheaper than a sort
+        count = np.bincount(pair, minlength=n_seg * K)
+        upair = np.flatnonzero(count)
+        count = count[upair]
+    else:
+        upair, count = np.unique(pair, return_counts=True)
+    pseg, pcode = np.divmod(upair, K)
     # majority per segment: largest count, ties to the first class in sort order
     order = np.lexsort((pcode, -count, pseg))
     first = np.ones(len(order), bool)
