@@ -10,19 +10,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ._checks import numeric_float_array
+
 __all__ = ["Energy", "InferenceResult", "canonical_edges"]
 
 
 def _float_array(name, value):
-    try:
-        arr = np.asarray(value)
-        if arr.dtype.kind == "O":
-            arr = arr.astype(float)
-    except (TypeError, ValueError) as exc:
-        raise TypeError(f"{name} must be a numeric array: {exc}") from None
-    if arr.dtype.kind not in "iuf":
-        raise TypeError(f"{name} must be a numeric array, got dtype {arr.dtype}")
-    arr = arr.astype(float, copy=False)
+    arr = numeric_float_array(name, value)
     # a NaN score makes every backend's answer meaningless (HiGHS errors, max-flow wraps)
     if not np.all(np.isfinite(arr)):
         raise ValueError(f"{name} holds NaN or inf (non-finite scores)")

@@ -4,20 +4,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ._checks import numeric_float_array
+
 __all__ = ["SceneGraph"]
 
 
 def _as_float_matrix(name, value, n_rows=None):
-    try:
-        arr = np.asarray(value)
-        if arr.dtype.kind == "O":
-            arr = arr.astype(float)
-    except (TypeError, ValueError) as exc:
-        raise TypeError(f"{name} must be a numeric array: {exc}") from None
-    # numpy would parse strings, and cast booleans and complex numbers
-    if arr.dtype.kind not in "iuf":
-        raise TypeError(f"{name} must be a numeric array, got dtype {arr.dtype}")
-    arr = arr.astype(float, copy=False)
+    arr = numeric_float_array(name, value)
     if arr.ndim == 1 and n_rows is not None and arr.size == 0 and n_rows == 0:
         arr = arr.reshape(0, 0)
     if arr.ndim != 2:

@@ -1,0 +1,20 @@
+"""Input checks shared by the data classes."""
+
+import numpy as np
+
+
+def numeric_float_array(name, value):
+    """``value`` as a float array; TypeError for anything numpy would only coerce.
+
+    numpy parses strings and casts booleans and complex numbers without a
+    word; a user who passes them has made a mistake we should name.
+    """
+    try:
+        arr = np.asarray(value)
+        if arr.dtype.kind == "O":
+            arr = arr.astype(float)
+    except (TypeError, ValueError) as exc:
+        raise TypeError(f"{name} must be a numeric array: {exc}") from None
+    if arr.dtype.kind not in "iuf":
+        raise TypeError(f"{name} must be a numeric array, got dtype {arr.dtype}")
+    return arr.astype(float, copy=False)
