@@ -10,6 +10,7 @@ plane.  :func:`segment_labels` and :func:`segment_purity` measure how well
 segments agree with ground-truth point labels.
 """
 
+from concurrent.futures import ThreadPoolExecutor
 from numbers import Integral, Real
 
 import numpy as np
@@ -90,10 +91,10 @@ def _pca_normals(points, tree, k, radius, workers):
     p32 = points.astype(np.float32)
     normals = np.empty((n, 3))
     centroids = np.empty((n, 3))
-    for start in range(0, n, _CHUNK):
+
+    def chunk(start):
         stop = min(start + _CHUNK, n)
-        dist, idx = tree.query(points[start:stop], k=k, distance_upper_bound=radius,
-                               workers=workers)
+        dist, idx = tree.query(points[start:stop], k=k, distance_upper_bound=radius)
         # a missing neighbour (index n) is replaced by the point itself and
         # given weight 0; offsets from the query point keep float32 precise
         found = np.isfinite(dist)
@@ -108,6 +109,15 @@ def _pca_normals(points, tree, k, radius, workers):
         normals[start:stop] = _smallest_eigenvector(
             cov[:, 0, 0], cov[:, 0, 1], cov[:, 0, 2], cov[:, 1, 1], cov[:, 1, 2], cov[:, 2, 2])
         centroids[start:stop] = points[start:stop] + mean
+
+    # chunks in threads (the queries and numpy release the GIL), each its own rows
+    starts = range(0, n, _CHUNK)
+    if workers > 1 and n > _CHUNK:
+        with ThreadPoolExecutor(workers) as pool:
+            list(pool.map(chunk, starts))
+    else:
+        for start in starts:
+            chunk(start)
     return normals, centroids
 
 
@@ -254,7 +264,7 @@ def _blocks(points, tree, chunk_size):
 
 
 def _components(points, normals, anchors, tree, radius, cos_threshold,
-                distance_threshold, chunk_size=None):
+                distance_threshold, chunk_size=None, workers=1):
     """Segment id (arbitrary order) of every point.
 
     Pairs closer than ``radius`` are *linked* when their normals differ by
@@ -298,8 +308,12 @@ def _components(points, normals, anchors, tree, radius, cos_threshold,
     waiting = [[] for _ in range(n_blocks)]
 
     def count(pairs, ok, end, b):
+        """Pairs and linked pairs per point of block ``b`` (ends ``end`` there)."""
         s, e = bounds[b], bounds[b + 1]
-        both = np.bincount(2 * (pairs[:, end] - s) + ok, minlength=2 * (e - s)).reshape(-1, 2)
+        return np.bincount(2 * (pairs[:, end] - s) + ok, minlength=2 * (e - s)).reshape(-1, 2)
+
+    def add_counts(b, both):
+        s, e = bounds[b], bounds[b + 1]
         n_all[s:e] += both[:, 0] + both[:, 1]
         n_ok[s:e] += both[:, 1]
 
@@ -322,38 +336,59 @@ def _components(points, normals, anchors, tree, radius, cos_threshold,
             n_rest = len(rest[0])
             rest_limit = max(budget, 2 * n_rest)
 
-    for a in range(n_blocks):
-        s, e = bounds[a], bounds[a + 1]
+    def pairs_of(a):
+        """Block a's pairs (own, then with each later block within reach), tested."""
+        s = bounds[a]
         own = trees[a].query_pairs(radius, output_type="ndarray").astype(idx) + idx(s)
-        own_ok = _link_test(feat, own, cos_threshold, distance_threshold)
-        count(own, own_ok, 0, a)
-        count(own, own_ok, 1, a)
+        ok = _link_test(feat, own, cos_threshold, distance_threshold)
+        found = [(a, own, ok, count(own, ok, 0, a) + count(own, ok, 1, a))]
         # later blocks whose boxes come within radius (a hair more, for rounding)
         gap = np.maximum(0.0, np.maximum(lo[a + 1:] - hi[a], lo[a] - hi[a + 1:]))
-        later = a + 1 + np.flatnonzero(np.linalg.norm(gap, axis=1) <= radius * (1 + 1e-9))
-        across = []
-        for b in later:
+        for b in a + 1 + np.flatnonzero(np.linalg.norm(gap, axis=1) <= radius * (1 + 1e-9)):
             m = trees[a].sparse_distance_matrix(trees[b], radius, output_type="ndarray")
-            if not len(m):
-                continue
-            pairs = np.empty((len(m), 2), idx)
-            pairs[:, 0] = m["i"] + s
-            pairs[:, 1] = m["j"] + bounds[b]
-            del m
-            ok = _link_test(feat, pairs, cos_threshold, distance_threshold)
-            count(pairs, ok, 0, a)
-            count(pairs, ok, 1, b)
-            across.append((b, pairs, ok))
-        # block a has met all its pairs: its core points are known
-        core[s:e] = (n_all[s:e] > 0) & (n_ok[s:e] >= CORE_FRACTION * n_all[s:e])
-        consume(own, own_ok)
-        del own, own_ok
-        for pairs, ok in waiting[a]:
-            consume(pairs, ok)
-        waiting[a] = None
-        for b, pairs, ok in across:
-            waiting[b].append((pairs, ok))
-        del across
+            if len(m):
+                pairs = np.empty((len(m), 2), idx)
+                pairs[:, 0] = m["i"] + s
+                pairs[:, 1] = m["j"] + bounds[b]
+                ok = _link_test(feat, pairs, cos_threshold, distance_threshold)
+                found.append((b, pairs, ok, (count(pairs, ok, 0, a), count(pairs, ok, 1, b))))
+        return found
+
+    # the k-d tree queries and numpy release the GIL: threads find the pairs
+    # of the next blocks while this one is used up (in block order, so the
+    # result does not depend on the threads)
+    pool = ThreadPoolExecutor(workers) if workers > 1 and n_blocks > 1 else None
+    ahead = {}
+
+    def block(a):
+        if pool is None:
+            return pairs_of(a)
+        for b in range(a, min(a + workers + 1, n_blocks)):
+            if b not in ahead:
+                ahead[b] = pool.submit(pairs_of, b)
+        return ahead.pop(a).result()
+
+    try:
+        for a in range(n_blocks):
+            s, e = bounds[a], bounds[a + 1]
+            (_, own, own_ok, own_counts), *across = block(a)
+            add_counts(a, own_counts)
+            for b, _, _, (at_a, at_b) in across:
+                add_counts(a, at_a)
+                add_counts(b, at_b)
+            # block a has met all its pairs: its core points are known
+            core[s:e] = (n_all[s:e] > 0) & (n_ok[s:e] >= CORE_FRACTION * n_all[s:e])
+            consume(own, own_ok)
+            del own, own_ok
+            for pairs, ok in waiting[a]:
+                consume(pairs, ok)
+            waiting[a] = None
+            for b, pairs, ok, _ in across:
+                waiting[b].append((pairs, ok))
+            del across
+    finally:
+        if pool is not None:
+            pool.shutdown(cancel_futures=True)
 
     comp = forest.components()
     seg = np.where(core, comp, -1)
@@ -473,12 +508,13 @@ class SceneSegmenter(TransformerMixin, BaseEstimator):
         as both its ends are classified, so the pairs within ``radius`` are
         never all held (see Notes).  A block's working memory is about
         ``50 * chunk_size * k`` bytes for ``k`` neighbours within ``radius``
-        per point.  ``None``: one block, the whole graph at once (about 45
-        bytes per pair).  The segments do not depend on it.
+        per point, and ``n_jobs + 1`` blocks are in flight.  ``None``: one
+        block, the whole graph at once (about 45 bytes per pair).  The
+        segments do not depend on it.
     n_jobs : int, default=None
-        Several scenes are segmented in parallel (joblib processes, one
-        thread each); a single scene uses that many threads for the k-d
-        tree's nearest-neighbour queries (``None``: 1, ``-1``: all cores).
+        Several scenes are segmented in parallel (joblib, one thread each);
+        a single scene uses that many threads for the normals and for the
+        blocks of the neighbour search (``None``: 1, ``-1``: all cores).
         The result does not depend on it.
 
     Attributes
@@ -650,7 +686,7 @@ class SceneSegmenter(TransformerMixin, BaseEstimator):
             nrm_s = _orient(nrm_s, vview[order])
         cos_t = float(np.cos(np.deg2rad(self.angle_threshold)))
         seg_s = _components(pts_s, nrm_s, anchors, tree, float(self.radius), cos_t,
-                            float(self.distance_threshold), self.chunk_size)
+                            float(self.distance_threshold), self.chunk_size, workers)
         seg = np.empty_like(seg_s)
         seg[order] = seg_s
         seg = _relabel(seg, weights, self.min_size)

@@ -37,8 +37,10 @@ def test_chunked_radius_graph_gives_identical_segments_and_features(scenes, sett
     # tiny buffers too: the link forest is merged and the Dijkstra pairs are
     # pruned many times over
     monkeypatch.setattr(segmentation, "_buffer_budget", lambda n: 200)
-    for chunk_size in (3000, 500, 97):
-        out = SceneSegmenter(chunk_size=chunk_size, **settings).fit_transform([scene])[0]
+    # with n_jobs=2 threads find the pairs of the next blocks and the normals
+    for chunk_size, n_jobs in ((3000, 1), (500, 2), (97, 2)):
+        out = SceneSegmenter(chunk_size=chunk_size, n_jobs=n_jobs,
+                             **settings).fit_transform([scene])[0]
         _same_partition(ref.segments, out.segments)
         assert np.array_equal(ref.normals, out.normals)
         g, = EdgeGraphBuilder(context_range=0.3).fit_transform(
