@@ -264,7 +264,8 @@ def _blocks(points, tree, chunk_size):
 
 
 def _components(points, normals, anchors, tree, radius, cos_threshold,
-                distance_threshold, chunk_size=None, workers=1):
+                distance_threshold, chunk_size=None, workers=1, colors=None,
+                color_threshold=None):
     """Segment id (arbitrary order) of every point.
 
     Pairs closer than ``radius`` are *linked* when their normals differ by
@@ -288,6 +289,11 @@ def _components(points, normals, anchors, tree, radius, cos_threshold,
     point, and only the linked pairs that touch a non-core point are kept
     (for the Dijkstra step).  Pairs into later blocks wait in those blocks'
     queues.  The result does not depend on ``chunk_size`` (None: one block).
+
+    With ``colors``, pairs whose colours differ by more than
+    ``color_threshold`` (Euclidean RGB distance) are no neighbours at all:
+    a dark keyboard on a light desk is its own surface even where it is too
+    thin for the plane test to see it.
     """
     n = len(points)
     idx = np.int32 if n < 2 ** 31 else np.int64
@@ -336,10 +342,16 @@ def _components(points, normals, anchors, tree, radius, cos_threshold,
             n_rest = len(rest[0])
             rest_limit = max(budget, 2 * n_rest)
 
+    def alike(pairs):
+        if colors is None:
+            return pairs
+        d = colors[pairs[:, 0]] - colors[pairs[:, 1]]
+        return pairs[np.einsum("ij,ij->i", d, d) <= color_threshold ** 2]
+
     def pairs_of(a):
         """Block a's pairs (own, then with each later block within reach), tested."""
         s = bounds[a]
-        own = trees[a].query_pairs(radius, output_type="ndarray").astype(idx) + idx(s)
+        own = alike(trees[a].query_pairs(radius, output_type="ndarray").astype(idx) + idx(s))
         ok = _link_test(feat, own, cos_threshold, distance_threshold)
         found = [(a, own, ok, count(own, ok, 0, a) + count(own, ok, 1, a))]
         # later blocks whose boxes come within radius (a hair more, for rounding)
@@ -350,6 +362,7 @@ def _components(points, normals, anchors, tree, radius, cos_threshold,
                 pairs = np.empty((len(m), 2), idx)
                 pairs[:, 0] = m["i"] + s
                 pairs[:, 1] = m["j"] + bounds[b]
+                pairs = alike(pairs)
                 ok = _link_test(feat, pairs, cos_threshold, distance_threshold)
                 found.append((b, pairs, ok, (count(pairs, ok, 0, a), count(pairs, ok, 1, b))))
         return found
@@ -501,6 +514,14 @@ class SceneSegmenter(TransformerMixin, BaseEstimator):
         estimates the normals when a scene has none.  Fewer make normals
         noisier: 20 is too few for 5 mm noise at 20,000 points per square
         metre.
+    color_threshold : float, default=None
+        If set, neighbours whose colours (RGB in [0, 1]; voxel means with
+        ``voxel_size``) lie farther apart than this Euclidean distance are
+        not linked, as in PCL's colour-based region growing.  Thin objects
+        lying on a surface of another colour (a keyboard on a desk, paper
+        on a table) then become segments of their own, where the plane test
+        alone cannot tell them from the surface; 0.15 suits the simulated
+        scans.  Ignored for scans without colour.  ``None``: geometry only.
     chunk_size : int or None, default=100_000
         Points (voxels, with ``voxel_size``) per block of the neighbour
         search.  The radius graph is enumerated one block of consecutive
@@ -590,19 +611,21 @@ class SceneSegmenter(TransformerMixin, BaseEstimator):
         "min_size": [Interval(Integral, 1, None, closed="left")],
         "voxel_size": [Interval(Real, 0, None, closed="neither"), None],
         "normal_neighbors": [Interval(Integral, MIN_POINTS, None, closed="left")],
+        "color_threshold": [Interval(Real, 0, None, closed="neither"), None],
         "chunk_size": [Interval(Integral, 1, None, closed="left"), None],
         "n_jobs": [Integral, None],
     }
 
     def __init__(self, *, radius=0.03, angle_threshold=15, distance_threshold=0.01,
-                 min_size=50, voxel_size=None, normal_neighbors=30, chunk_size=100_000,
-                 n_jobs=None):
+                 min_size=50, voxel_size=None, normal_neighbors=30, color_threshold=None,
+                 chunk_size=100_000, n_jobs=None):
         self.radius = radius
         self.angle_threshold = angle_threshold
         self.distance_threshold = distance_threshold
         self.min_size = min_size
         self.voxel_size = voxel_size
         self.normal_neighbors = normal_neighbors
+        self.color_threshold = color_threshold
         self.chunk_size = chunk_size
         self.n_jobs = n_jobs
 
@@ -685,8 +708,15 @@ class SceneSegmenter(TransformerMixin, BaseEstimator):
                                           float(self.radius), workers)
             nrm_s = _orient(nrm_s, vview[order])
         cos_t = float(np.cos(np.deg2rad(self.angle_threshold)))
+        colors = None
+        if self.color_threshold is not None and scene.has_colors:
+            colors = scene.colors if inverse is None else (
+                _per_voxel_sum(inverse, scene.colors, len(pts))
+                / np.bincount(inverse, minlength=len(pts))[:, None])
+            colors = colors[order].astype(np.float32)
         seg_s = _components(pts_s, nrm_s, anchors, tree, float(self.radius), cos_t,
-                            float(self.distance_threshold), self.chunk_size, workers)
+                            float(self.distance_threshold), self.chunk_size, workers,
+                            colors, self.color_threshold)
         seg = np.empty_like(seg_s)
         seg[order] = seg_s
         seg = _relabel(seg, weights, self.min_size)

@@ -317,3 +317,23 @@ def test_segment_labels_edge_cases():
         segment_purity(Scene(np.zeros((3, 3)), segments=[0, 0, 1]))
     with pytest.raises(TypeError):
         segment_labels([none])
+
+
+def test_color_threshold_splits_a_coplanar_two_colour_plane():
+    # a dark mat on a light desk, flush with it: the plane test sees one surface
+    rng = np.random.default_rng(0)
+    xy = rng.random((6000, 2))
+    pts = np.column_stack([xy, 0.001 * rng.standard_normal(6000)])
+    dark = xy[:, 0] < 0.4
+    colors = np.where(dark[:, None], 0.1, 0.8) + 0.01 * rng.standard_normal((6000, 3))
+    scene = Scene(pts, np.clip(colors, 0, 1))
+    kw = dict(radius=0.05, distance_threshold=0.01, min_size=100)
+    [plain] = SceneSegmenter(**kw).fit_transform([scene])
+    [split] = SceneSegmenter(color_threshold=0.15, **kw).fit_transform([scene])
+    assert plain.segments.max() == 0
+    assert split.segments.max() == 1
+    for part in (dark, ~dark):  # each colour is one segment
+        assert len(np.unique(split.segments[part])) == 1
+    # a colourless scan ignores the threshold
+    [grey] = SceneSegmenter(color_threshold=0.15, **kw).fit_transform([Scene(pts)])
+    assert np.array_equal(grey.segments, plain.segments)
