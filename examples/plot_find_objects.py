@@ -10,14 +10,15 @@ seat, back rest and back posts) and that touch, and returns every object
 with its centroid, bounding box and a confidence score.
 
 This example simulates a few office scans, trains a small pipeline with fast
-settings, and looks for objects in a scan it has not seen.
+settings, and looks for objects in a scan it has not seen: chairs, monitors,
+and the keyboard the paper's robot was sent to find.
 """
 
 # %%
 # Simulated office scans
 # ----------------------
-# Eight rooms, each ray-cast from six Kinect-like views; seven to train on,
-# the first one (two chairs, two monitors) held out.
+# Twelve rooms, each ray-cast from six Kinect-like views; eleven to train on,
+# the first one (two chairs, two monitors, a keyboard) held out.
 import time
 
 import numpy as np
@@ -30,15 +31,18 @@ from sklearn_scenecrf.search import find_objects, predict_segments
 from sklearn_scenecrf.simulate import OFFICE_OBJECT_PARTS
 
 t_start = time.perf_counter()
-scenes = make_indoor_scenes(8, kind="office", n_views=6, random_state=2)
+scenes = make_indoor_scenes(12, kind="office", n_views=6, random_state=2)
 held_out, train = scenes[0], scenes[1:]
 print(f"{len(scenes)} scans, {held_out.n_points} points in the held-out one")
 
 # %%
 # A small pipeline, trained quickly
 # ---------------------------------
-# The demo's segmentation, the paper's features and context edges (0.3 m for
-# offices), and the parsimonious MRF.  Graph-cut inference (``qpbo_complete``)
+# The demo's segmentation, plus a colour test (``color_threshold``:
+# neighbours whose colours differ by more than 0.15 in RGB are not joined),
+# which keeps a keyboard apart from the desk it lies on: at 1.5-3.5 cm it is
+# too thin for the plane test alone.  Then the paper's features and context
+# edges (0.3 m for offices), and the parsimonious MRF.  Graph-cut inference (``qpbo_complete``)
 # for learning and prediction and a loose tolerance keep the fit short.  The
 # training scans are separable, so every ``C`` above some value gives the
 # same model; a small one converges in fewer rounds.
@@ -46,13 +50,14 @@ import warnings
 
 pipe = Pipeline([
     ("segment", SceneSegmenter(radius=0.06, distance_threshold=0.02, angle_threshold=20,
-                               voxel_size=0.015, min_size=200, n_jobs=2)),
+                               voxel_size=0.015, min_size=200, color_threshold=0.15,
+                               n_jobs=2)),
     ("nodes", NodeFeaturizer(n_jobs=2)),
     ("edges", EdgeGraphBuilder(context_range=0.3, n_jobs=2)),
     ("bins", SceneGraphBinner()),
     ("mrf", ParsimoniousMRFClassifier(C=0.1, object_parts=OFFICE_OBJECT_PARTS,
                                       train_inference="qpbo_complete",
-                                      inference="qpbo_complete", tol=0.05, max_iter=50,
+                                      inference="qpbo_complete", tol=0.05, max_iter=100,
                                       n_jobs=2)),
 ])
 with warnings.catch_warnings():
@@ -125,32 +130,35 @@ show(monitors)
 plot_objects(pred.scene, monitors, title="monitors")
 
 # %%
-# What about the keyboard?
-# ------------------------
-# Only classes the model has learned can be searched.  A simulated keyboard
-# is a box 1.5-3.5 cm high lying on the desk; the segmenter joins surfaces
-# that stay within ``distance_threshold`` (2 cm) of each other's planes, so
-# its top merges with the table top and no training segment is mostly
-# keyboard.  The model never saw the class, and ``find_objects`` says so:
-keyboard = held_out.labels == "keyboard"
-print(f"keyboard points in the held-out scan: {keyboard.sum()}")
-try:
-    find_objects(None, pred, "keyboard")
-except ValueError as exc:
-    print(f"ValueError: {str(exc)[:60]}...")
+# The robot's errand: find the keyboard
+# --------------------------------------
+# A keyboard has one part.  The model learned it from the keyboards of the
+# training scans, where the colour test made them segments of their own;
+# context helps it tell a keyboard from a book or paper (in front of a
+# monitor, on a table top).
+keyboards = find_objects(None, pred, "keyboard")
+show(keyboards)
 
 # %%
-# Where did the keyboard's points go?  Into the segment of the desk it lies
-# on (true majority label, then the predicted one):
-seg = pred.scene.segments[keyboard]
-for i in np.unique(seg[seg >= 0]):
-    k = np.flatnonzero(pred.segment_ids == i)[0]
-    print(f"segment {i}: {np.sum(seg == i)} keyboard points of {pred.n_points[k]}, "
-          f"mostly {pred.graph.labels[k]}, predicted {pred.labels[k]}")
+# Against the truth: the keyboards really there (segments whose points are
+# mostly keyboard), and how many of each found object's points are keyboard.
+is_keyboard = held_out.labels == "keyboard"
+show(find_objects(None, truth, "keyboard"))
+for rank, o in enumerate(keyboards, 1):
+    print(f"{rank}. score {o.score:.3f}: {100 * is_keyboard[o.point_indices].mean():3.0f} % "
+          f"keyboard points, {100 * is_keyboard[o.point_indices].sum() / is_keyboard.sum():3.0f} "
+          "% of the scan's keyboard points")
+if keyboards:
+    plot_objects(pred.scene, keyboards[:1], title="the keyboard found")
 
 # %%
-# A finer segmentation (``distance_threshold=0.004``, ``radius=0.03``)
-# separates most keyboards, at the price of more, smaller segments and a
-# model that needs many more training scans to learn so rare a class than
-# this example's minute allows.
+# Without the colour test (``color_threshold=None``, geometry only) the
+# keyboards of these scans merge into the desk tops: no segment is mostly
+# keyboard, so the class cannot even be learned.
+[plain] = SceneSegmenter(radius=0.06, distance_threshold=0.02, angle_threshold=20,
+                         voxel_size=0.015, min_size=200).fit_transform([held_out])
+ids = plain.segments[is_keyboard]
+print(f"geometry only: the keyboard's {is_keyboard.sum()} points lie in segments "
+      f"{sorted(set(ids[ids >= 0].tolist()))}, of sizes "
+      f"{[int(np.sum(plain.segments == i)) for i in sorted(set(ids[ids >= 0].tolist()))]}")
 print(f"example ran in {time.perf_counter() - t_start:.0f} s")
