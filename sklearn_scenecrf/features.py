@@ -223,7 +223,18 @@ class NodeFeaturizer(TransformerMixin, BaseEstimator):
         Cell size in pixels; ``"auto"`` is 8 pixels at 640 columns, scaled to
         the image width (at least 4).
     n_jobs : int, default=None
-        Scenes featurised in parallel (joblib).
+        Scenes featurised in parallel (joblib); a single scene is featurised
+        in this process (a worker would get a pickled copy of it).
+
+    Notes
+    -----
+    Time and memory grow linearly with the segmented points: one pass of
+    bincounts over them (about 300 bytes of working memory per point), plus
+    the HOG of every view.  The graphs keep the segments' points, sorted by
+    segment, in ``metadata["points"]`` (24 bytes per point) for
+    :class:`EdgeGraphBuilder`.  On a 5M-point scan (``benchmarks/scale.py``)
+    this step takes about 6 s and peaks at 2.2 GB RSS, the segmented scan
+    included.
 
     Examples
     --------
@@ -461,6 +472,20 @@ class EdgeGraphBuilder(TransformerMixin, BaseEstimator):
         distance found exceeds the exact one by less than the voxel diagonal
         (``sqrt(3) * resolution``).  None: all points, exact.
     n_jobs : int, default=None
+        Graphs processed in parallel (joblib); a single graph is processed
+        in this process.
+
+    Notes
+    -----
+    Memory does not grow with the square of the number of segments:
+    candidate pairs of segments come from a sweep over their bounding boxes
+    along x and are tested in batches of at most 4M pairs, and each
+    closest-point search holds one segment's KD-tree and the partners'
+    points inside its grown box.  Working memory is then about the thinned
+    points (``resolution`` is the knob: 2 cm voxels keep about a quarter of
+    the points of a 5M-point simulated Kinect scan) and the edges.  On that
+    scan (430 segments, ``benchmarks/scale.py``) this step takes about 3 s
+    and peaks at 0.74 GB RSS, the graphs it reads included.
 
     Examples
     --------

@@ -552,28 +552,7 @@ class SceneSegmenter(TransformerMixin, BaseEstimator):
     -----
     Everything is vectorised over points and pairs (k-d tree queries,
     sparse connected components, one multi-source Dijkstra); the time grows
-    with the number of pairs within ``radius``.
-
-    Memory.  The pairs within ``radius`` are many: about 25 per point for
-    the defaults on a Kinect scan, 60 per voxel for the README's settings,
-    and 225 per point (1.1 billion on 5M points, some 50 GB as index
-    arrays) for ``radius=0.06`` without voxels.  They are never held
-    together: per block, only the pairs into later blocks wait (those
-    across the blocks' boundaries), links between core points are merged
-    into connected components whenever ``4 * n`` of them are buffered, and
-    only the linked pairs next to points that no core point claims are kept
-    for the last step.  What remains grows linearly with the points: about
-    600 bytes per point without ``voxel_size`` and about 350 bytes per point
-    of the scan with ``voxel_size=0.015`` (the per-point arrays of the
-    input and output scenes included).  Measured peak RSS of the process,
-    input scan included, on a 5M-point scan (four simulated office rooms
-    of 1.25M points side by side, ``benchmarks/scale.py``): 2.5 GB with the
-    README's settings and 3.7 GB with the defaults (4.4 GB and 9.5 GB
-    before the search was chunked).  The knobs: ``voxel_size`` bounds the
-    density, hence the pairs per point (about ``1.6 * (radius /
-    voxel_size) ** 2`` on a surface) and the points searched;
-    ``chunk_size`` bounds the block's working memory; a smaller ``radius``
-    has fewer pairs.  With the defaults, creases
+    with the number of pairs within ``radius``.  With the defaults, creases
     where the normal turns by 60 degrees or more (walls, box faces, table
     tops) are cut reliably and by 45 degrees nearly always; gentler creases
     (30 degrees) are bridged by the normals PCA blurs along them, and
@@ -584,11 +563,33 @@ class SceneSegmenter(TransformerMixin, BaseEstimator):
     ``camera_index``), or towards a point 1 m above the top of the scene
     over its centroid for points without a camera; the scenes returned get
     these normals.  With ``voxel_size`` every point gets the normal of its
-    voxel, oriented towards the mean view direction of the voxel's points.  Normals already in a scene are used as they are
-    (and averaged within voxels).  The defaults suit indoor scans with
-    1-5 mm depth noise and 5,000-20,000 points per square metre; for noisier
-    scans raise ``distance_threshold``, ``angle_threshold`` and
+    voxel, oriented towards the mean view direction of the voxel's points.
+    Normals already in a scene are used as they are (and averaged within
+    voxels).  The defaults suit indoor scans with 1-5 mm depth noise and
+    5,000-20,000 points per square metre; for noisier scans raise ``distance_threshold``, ``angle_threshold`` and
     ``normal_neighbors`` together.
+
+    Memory.  The pairs within ``radius`` are many: 25-50 per point for the
+    defaults on simulated Kinect scans (1M-1.25M points a room), 60 per
+    voxel for the README's settings (``radius=0.06, voxel_size=0.015``),
+    and 225 per point for ``radius=0.06`` without voxels (1.1 billion on
+    5M points: 18 GB as index pairs alone, about 45 bytes a pair when the
+    whole graph is processed at once).  They are never held together:
+    per block, only the pairs into later blocks wait (those across block
+    boundaries), links between core points are merged into connected
+    components whenever ``4 * n`` of them are buffered, and of the rest
+    only the linked pairs next to points that no core point claims are
+    kept.  What remains grows linearly with the points: about 650 bytes per
+    point without ``voxel_size`` and about 350 bytes per point of the scan
+    with ``voxel_size=0.015``, on top of the input scene.  Measured with
+    ``benchmarks/scale.py`` on a 5M-point scan (four simulated office rooms
+    of 1.25M points side by side), ``n_jobs=2``: peak RSS 2.6 GB in 27 s
+    with the README's settings and 4.0 GB in 93 s with the defaults, the
+    input scan (0.76 GB) included; before the search was chunked, 4.4 GB
+    and 9.5 GB.  The knobs: ``voxel_size`` bounds the density, hence the
+    points searched and the pairs per point (they grow as ``(radius /
+    voxel_size) ** 2``); ``chunk_size`` bounds a block's working memory; a
+    smaller ``radius`` has fewer pairs.
 
     Examples
     --------

@@ -49,10 +49,6 @@ def client():
     cluster.close()
 
 
-def _worker_pids(client):
-    return set(client.run(lambda: __import__("os").getpid()).values())
-
-
 def _pipeline(n_jobs):
     return Pipeline([
         ("segment", SceneSegmenter(radius=0.06, distance_threshold=0.02, angle_threshold=20,
@@ -86,9 +82,10 @@ def test_grid_search_on_the_cluster_equals_the_serial_search(client, scenes):
     search = dict(cv=GroupKFold(2), scoring=_segment_accuracy, error_score="raise")
     serial = GridSearchCV(_pipeline(None), grid, **search)
     serial.fit(scenes, groups=groups)
-    with parallel_config(backend="dask"):
+    with parallel_config(backend="dask"), distributed.get_task_stream(client) as tasks:
         par = GridSearchCV(_pipeline(2), grid, n_jobs=-1, **search)
         par.fit(scenes, groups=groups)
+    assert len({t["worker"] for t in tasks.data}) == 2  # both workers fitted folds
     assert par.best_params_ == serial.best_params_
     for key in ("mean_test_score", "split0_test_score", "split1_test_score"):
         np.testing.assert_array_equal(par.cv_results_[key], serial.cv_results_[key])
@@ -97,20 +94,17 @@ def test_grid_search_on_the_cluster_equals_the_serial_search(client, scenes):
                                   serial.best_estimator_[-1].coef_)
     for a, b in zip(par.predict(scenes), serial.predict(scenes)):
         np.testing.assert_array_equal(a, b)
-    # the search did run on the cluster: its workers hold the fold results' imports
-    assert _worker_pids(client)
-    assert all(client.run(lambda: "sklearn_scenecrf.classifier" in __import__("sys").modules)
-               .values())
 
 
 def test_training_on_the_cluster_equals_serial_training(client, context_graphs):
     graphs, parts = context_graphs
     clf = ParsimoniousMRFClassifier(C=10.0, object_parts=parts, tol=0.02, random_state=0)
     serial = clone(clf).fit(graphs[:16])
-    with parallel_config(backend="dask"):
+    with parallel_config(backend="dask"), distributed.get_task_stream(client) as tasks:
         # two chunks of scenes per cutting-plane round, each solved on a worker
         par = clone(clf).set_params(n_jobs=2).fit(graphs[:16])
         pred_par = par.predict(graphs[16:])
+    assert len(tasks.data) >= 2 * par.n_iter_ and len({t["worker"] for t in tasks.data}) == 2
     np.testing.assert_array_equal(par.coef_, serial.coef_)
     assert par.n_iter_ == serial.n_iter_
     for a, b in zip(pred_par, serial.predict(graphs[16:])):
