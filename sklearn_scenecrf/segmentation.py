@@ -566,8 +566,9 @@ class SceneSegmenter(TransformerMixin, BaseEstimator):
     voxel, oriented towards the mean view direction of the voxel's points.
     Normals already in a scene are used as they are (and averaged within
     voxels).  The defaults suit indoor scans with 1-5 mm depth noise and
-    5,000-20,000 points per square metre; for noisier scans raise ``distance_threshold``, ``angle_threshold`` and
-    ``normal_neighbors`` together.
+    5,000-20,000 points per square metre; for noisier scans raise
+    ``distance_threshold``, ``angle_threshold`` and ``normal_neighbors``
+    together.
 
     Memory.  The pairs within ``radius`` are many: 25-50 per point for the
     defaults on simulated Kinect scans (1M-1.25M points a room), 60 per
