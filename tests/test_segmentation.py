@@ -265,7 +265,8 @@ def test_sklearn_api(corner):
 @pytest.mark.parametrize("params", [dict(radius=0), dict(angle_threshold=120),
                                     dict(distance_threshold=-1), dict(min_size=0),
                                     dict(min_size=2.5), dict(voxel_size=0),
-                                    dict(normal_neighbors=2), dict(radius="big")])
+                                    dict(normal_neighbors=2), dict(radius="big"),
+                                    dict(chunk_size=0), dict(chunk_size=1.5)])
 def test_invalid_parameters(corner, params):
     with pytest.raises(InvalidParameterError):
         SceneSegmenter(**params).fit([corner])
