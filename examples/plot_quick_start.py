@@ -49,7 +49,7 @@ print(f"{len(scenes)} scenes of {scenes[0].n_points} to {max(s.n_points for s in
 # used between those pairs only, the geometric ones between all pairs.
 pipe = Pipeline([
     ("segment", SceneSegmenter(radius=0.06, distance_threshold=0.02, angle_threshold=20,
-                               voxel_size=0.015, min_size=200)),
+                               voxel_size=0.015, min_size=200, color_threshold=0.15)),
     ("nodes", NodeFeaturizer()),
     ("edges", EdgeGraphBuilder(context_range=0.3)),  # the paper's best range for offices
     ("bins", SceneGraphBinner()),

@@ -181,8 +181,10 @@ def _segmenter(n_jobs):
     # the simulated views are 160 x 120, so points are sparser than in a
     # full-resolution Kinect scan: a wider neighbourhood keeps surfaces whole;
     # min_size gives about 35 segments a scene, as in the paper's scans
+    # the colour test keeps thin objects (keyboards, paper) off the surfaces they lie on
     return SceneSegmenter(radius=0.06, distance_threshold=0.02, angle_threshold=20,
-                          voxel_size=0.015, min_size=200, n_jobs=n_jobs)
+                          voxel_size=0.015, min_size=200, color_threshold=0.15,
+                          n_jobs=n_jobs)
 
 
 def _features(context_range, n_jobs):
