@@ -26,7 +26,8 @@ def _same_partition(a, b):
     assert np.array_equal(a, b), f"{np.sum(a != b)} of {len(a)} points differ"
 
 
-@pytest.mark.parametrize("settings", [{}, DEMO], ids=["defaults", "demo"])
+@pytest.mark.parametrize("settings", [{}, DEMO, dict(DEMO, color_threshold=0.15)],
+                         ids=["defaults", "demo", "demo-colour"])
 def test_chunked_radius_graph_gives_identical_segments_and_features(scenes, settings,
                                                                     monkeypatch):
     scene = scenes[0]
