@@ -584,7 +584,7 @@ class SceneSegmenter(TransformerMixin, BaseEstimator):
     point without ``voxel_size`` and about 350 bytes per point of the scan
     with ``voxel_size=0.015``, on top of the input scene.  Measured with
     ``benchmarks/scale.py`` on a 5M-point scan (four simulated office rooms
-    of 1.25M points side by side), ``n_jobs=2``: peak RSS 2.6 GB in 27 s
+    of 1.25M points side by side), ``n_jobs=2``: peak RSS 2.5 GB in 30 s
     with the README's settings and 4.0 GB in 93 s with the defaults, the
     input scan (0.76 GB) included; before the search was chunked, 4.4 GB
     and 9.5 GB.  The knobs: ``voxel_size`` bounds the density, hence the
