@@ -393,9 +393,12 @@ def _thin(points, offsets, resolution):
     seg = np.repeat(np.arange(S), np.diff(offsets))
     cell = np.floor((points - points.min(axis=0)) / resolution).astype(np.int64)
     dims = cell.max(axis=0) + 1
-    key = (seg * dims[0] + cell[:, 0]) * dims[1] + cell[:, 1]
-    key = key * dims[2] + cell[:, 2]
-    _, first = np.unique(key, return_index=True)  # sorted by segment first
+    if max(S, 1) * int(np.prod(dims, dtype=object)) < 2 ** 63:
+        key = (seg * dims[0] + cell[:, 0]) * dims[1] + cell[:, 1]
+        key = key * dims[2] + cell[:, 2]
+        _, first = np.unique(key, return_index=True)  # sorted by segment first
+    else:  # the packed key would overflow (a scan in millimetres): same order, by rows
+        _, first = np.unique(np.column_stack([seg, cell]), axis=0, return_index=True)
     kept = points[first]
     return kept, np.searchsorted(seg[first], np.arange(S + 1))
 

@@ -474,9 +474,6 @@ def test_multilabel_mip_with_coupling_loops_is_refused_or_exact():
     assert e.score(res.Y) == pytest.approx(1.0)  # Y = [[1, 1]]; it used to return [[0, 0]]
 
 
-@pytest.mark.xfail(strict=True, raises=IndexError,
-                   reason="features._thin: the int64 cell key overflows for scenes spanning "
-                          "more than ~2**21 cells of `resolution` per axis (e.g. millimetres)")
 def test_edge_builder_on_a_scan_in_millimetres():
     rng = np.random.default_rng(0)
     scene = Scene(rng.random((2000, 3)) * 1e4)  # a 10 m room in millimetres
