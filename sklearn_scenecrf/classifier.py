@@ -644,7 +644,9 @@ class ParsimoniousMRFClassifier(ClassifierMixin, BaseEstimator):
             # one persistent LP per scene, built on its first energy: only the
             # costs change between rounds
             warm = [None] * len(preps)
-            threads = Parallel(n_jobs=self.n_jobs, prefer="threads")
+            # sharedmem, not prefer: a configured backend (dask) ignores a
+            # preference and would lose the persistent LPs in worker processes
+            threads = Parallel(n_jobs=self.n_jobs, require="sharedmem")
 
             def warm_one(i, w):
                 energy = jfm.energy(preps[i], w, unary_extra=loss_unary[i])
