@@ -14,6 +14,8 @@ home scenes that is often a few per cent of the variables.
 
 from dataclasses import dataclass
 
+import time
+
 import numpy as np
 
 __all__ = ["MPLPResult", "edge_matchings", "mplp", "prune_labels"]
@@ -83,7 +85,7 @@ def edge_matchings(edges, n_nodes):
     return groups
 
 
-def mplp(energy, *, max_iter=100, tol=1e-7, target=None, check_every=5):
+def mplp(energy, *, max_iter=100, tol=1e-7, target=None, check_every=5, deadline=None):
     """MPLP block-coordinate ascent on the dual of the local-polytope LP.
 
     Parameters
@@ -99,6 +101,9 @@ def mplp(energy, *, max_iter=100, tol=1e-7, target=None, check_every=5):
         Stop as soon as the bound is within ``tol * max(1, |target|)`` of
         this score (the score of a known labelling, which is then optimal).
     check_every : int, default=5
+    deadline : float, optional
+        A :func:`time.perf_counter` value: stop at the first check after it
+        (the bound is valid whenever the sweeps stop; it is only looser).
 
     Returns
     -------
@@ -152,7 +157,8 @@ def mplp(energy, *, max_iter=100, tol=1e-7, target=None, check_every=5):
             reached = target is not None and b <= target + tol * max(1.0, abs(target))
             stalled = last - b < tol * max(1.0, abs(b))
             last = b
-            if reached or stalled:
+            late = deadline is not None and time.perf_counter() >= deadline
+            if reached or stalled or late:
                 break
     return MPLPResult(bound=last, node_beliefs=belief, edge_tables=tables, edges=E,
                       labels=np.argmax(belief, axis=1) if K else np.zeros(n, dtype=np.intp),

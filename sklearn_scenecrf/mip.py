@@ -236,7 +236,9 @@ def _seeded_mip(energy, time_limit, mip_rel_gap, prune):
     info = {"n_variables": n * K + len(energy.edges) * K * K}
     node_mask = pair_mask = None
     if prune and len(energy.edges):
-        dual = mplp(energy, target=value, max_iter=_MPLP_ITER)
+        # under a time limit the bound may take half of it; HiGHS gets the rest
+        deadline = None if time_limit is None else t0 + 0.5 * float(time_limit)
+        dual = mplp(energy, target=value, max_iter=_MPLP_ITER, deadline=deadline)
         guess = expansion(energy, icm(energy, dual.labels))
         guess_value = energy.score(guess)
         if guess_value > value:

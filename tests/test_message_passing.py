@@ -84,3 +84,16 @@ def test_an_energy_without_edges_is_solved_by_its_unary_terms():
     assert res.bound == 1.5 and res.labels.tolist() == [0, 1]
     node, pair = prune_labels(res, 1.5)
     assert node.tolist() == [[True, False], [False, True]] and pair.shape == (0, 2, 2)
+
+
+def test_mplp_deadline_stops_early_with_a_valid_bound():
+    import time
+
+    rng = np.random.default_rng(0)
+    n, K = 30, 5
+    edges = np.array([(i, j) for i in range(n) for j in range(i + 1, n) if rng.random() < 0.2])
+    e = Energy(rng.normal(size=(n, K)), edges, 2 * rng.normal(size=(len(edges), K, K)))
+    full = mplp(e, max_iter=200, tol=0)
+    cut = mplp(e, max_iter=200, tol=0, deadline=time.perf_counter())  # already past
+    assert cut.n_iter == 5 < full.n_iter  # stopped at the first check
+    assert cut.bound >= full.bound - 1e-9  # looser, still a bound
