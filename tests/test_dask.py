@@ -104,7 +104,10 @@ def test_training_on_the_cluster_equals_serial_training(client, context_graphs):
         # two chunks of scenes per cutting-plane round, each solved on a worker
         par = clone(clf).set_params(n_jobs=2).fit(graphs[:16])
         pred_par = par.predict(graphs[16:])
-    assert len(tasks.data) >= 2 * par.n_iter_ and len({t["worker"] for t in tasks.data}) == 2
+    # the graph-cut rounds' chunks ran on both workers (the LP rounds keep their
+    # persistent LPs in shared memory, so they run in threads here)
+    chunks = [t for t in tasks.data if "_loss_augmented_chunk" in t["key"]]
+    assert len(chunks) >= 4 and len({t["worker"] for t in chunks}) == 2
     np.testing.assert_array_equal(par.coef_, serial.coef_)
     assert par.n_iter_ == serial.n_iter_
     for a, b in zip(pred_par, serial.predict(graphs[16:])):
