@@ -153,7 +153,9 @@ def _pipeline(cfg):
     from sklearn_scenecrf.simulate import OFFICE_OBJECT_PARTS
 
     n_jobs = cfg["n_jobs"]
-    seg = _segmenter(n_jobs) if cfg["settings"] == "demo" else SceneSegmenter(n_jobs=n_jobs)
+    # the README's settings: the demo's, with the colour test
+    seg = (_segmenter(n_jobs, 0.15) if cfg["settings"] == "demo"
+           else SceneSegmenter(n_jobs=n_jobs))
     if cfg["chunk_size"] is not None:
         seg.set_params(chunk_size=cfg["chunk_size"] or None)
     steps = [("segment", seg), ("nodes", NodeFeaturizer(n_jobs=n_jobs)),

@@ -1,7 +1,7 @@
 """Does context help on simulated scans?  Node-only against the parsimonious MRF.
 
     python benchmarks/simulated_context.py [--kind office] [--n-scenes 16] [--C 1] [--tol 0.003]
-        [--random-state 100] [--json out.json]
+        [--random-state 100] [--color-threshold 0.15] [--json out.json]
 
 Simulates scenes, runs the demo's front end (segmentation, node features,
 context edges), then 4-fold ``GroupKFold`` by scene with the binning fitted
@@ -37,11 +37,13 @@ def main(argv=None):
     p.add_argument("--inference", default="qpbo_complete")
     p.add_argument("--n-jobs", type=int, default=2)
     p.add_argument("--random-state", type=int, default=100)
+    p.add_argument("--color-threshold", type=float, default=0.15,
+                   help="SceneSegmenter's colour test (0 for geometry only, as the demo)")
     p.add_argument("--json", default=None)
     args = p.parse_args(argv)
     t = time.perf_counter()
     scenes = make_indoor_scenes(args.n_scenes, kind=args.kind, random_state=args.random_state)
-    scenes = _segmenter(args.n_jobs).fit_transform(scenes)
+    scenes = _segmenter(args.n_jobs, args.color_threshold or None).fit_transform(scenes)
     graphs = _features(0.3 if args.kind == "office" else 0.6, args.n_jobs).fit_transform(scenes)
     print(f"{args.kind}: {len(graphs)} scenes, {sum(g.n_nodes for g in graphs)} segments "
           f"({time.perf_counter() - t:.0f}s)", file=sys.stderr)

@@ -175,15 +175,17 @@ def _table(title, rows):
               f"{100 * s['macro_precision']:8.2f} {100 * s['macro_recall']:8.2f}")
 
 
-def _segmenter(n_jobs):
+def _segmenter(n_jobs, color_threshold=None):
     from .segmentation import SceneSegmenter
 
     # the simulated views are 160 x 120, so points are sparser than in a
     # full-resolution Kinect scan: a wider neighbourhood keeps surfaces whole;
     # min_size gives about 35 segments a scene, as in the paper's scans
-    # the colour test keeps thin objects (keyboards, paper) off the surfaces they lie on
+    # color_threshold=0.15 keeps thin objects (keyboards, paper) off the surfaces
+    # they lie on; the demo goes without it, which made it 6 min 10 s instead of
+    # under 5 (more, smaller segments to learn)
     return SceneSegmenter(radius=0.06, distance_threshold=0.02, angle_threshold=20,
-                          voxel_size=0.015, min_size=200, color_threshold=0.15,
+                          voxel_size=0.015, min_size=200, color_threshold=color_threshold,
                           n_jobs=n_jobs)
 
 
