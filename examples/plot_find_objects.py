@@ -17,7 +17,7 @@ and the keyboard the paper's robot was sent to find.
 # %%
 # Simulated office scans
 # ----------------------
-# Twelve rooms, each ray-cast from six Kinect-like views; eleven to train on,
+# Eleven rooms, each ray-cast from six Kinect-like views; ten to train on,
 # the first one (two chairs, two monitors, a keyboard) held out.
 import time
 
@@ -31,7 +31,7 @@ from sklearn_scenecrf.search import find_objects, predict_segments
 from sklearn_scenecrf.simulate import OFFICE_OBJECT_PARTS
 
 t_start = time.perf_counter()
-scenes = make_indoor_scenes(12, kind="office", n_views=6, random_state=2)
+scenes = make_indoor_scenes(11, kind="office", n_views=6, random_state=2)
 held_out, train = scenes[0], scenes[1:]
 print(f"{len(scenes)} scans, {held_out.n_points} points in the held-out one")
 
