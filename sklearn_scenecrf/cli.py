@@ -317,7 +317,6 @@ def load_model(path):
         If the file is missing, damaged, not a model file of this package,
         or written by an incompatible release of it (the message says which).
     """
-    from .persistence import ModelVersionError
     from .persistence import load_model as _load
 
     try:
@@ -327,9 +326,7 @@ def load_model(path):
             record = _load(path)
     except FileNotFoundError:
         raise CLIError(f"no such model file: {path}") from None
-    except ModelVersionError as exc:
-        raise CLIError(str(exc)) from None
-    except ValueError as exc:
+    except ValueError as exc:  # ModelVersionError too: it is a ValueError
         raise CLIError(str(exc)) from None
     record["pipeline"] = record["estimator"]
     return record
