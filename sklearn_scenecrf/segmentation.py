@@ -713,8 +713,7 @@ class SceneSegmenter(TransformerMixin, BaseEstimator):
         colors = None
         if self.color_threshold is not None and scene.has_colors:
             colors = scene.colors if inverse is None else (
-                _per_voxel_sum(inverse, scene.colors, len(pts))
-                / np.bincount(inverse, minlength=len(pts))[:, None])
+                _per_voxel_sum(inverse, scene.colors, len(pts)) / weights[:, None])
             colors = colors[order].astype(np.float32)
         seg_s = _components(pts_s, nrm_s, anchors, tree, float(self.radius), cos_t,
                             float(self.distance_threshold), self.chunk_size, workers,
