@@ -238,9 +238,16 @@ def one_slack_cutting_plane(psi_true, oracle, C, *, tol=1e-3, max_iter=500,
         idle = np.where(alpha > 1e-12, 0, idle + 1)
         keep = idle < inactive_window
         if not keep.all():
+            # the last kept rows fill the holes: a few row copies instead of
+            # shifting the whole buffer (rows of ~1e5 weights); the order of
+            # the working set does not matter
             kept = np.flatnonzero(keep)
-            gbuf[:len(kept)] = gbuf[kept]
-            gs = gbuf[:len(kept)]
-            bs, idle = bs[keep], idle[keep]
-            G = G[np.ix_(keep, keep)]
+            m_new = len(kept)
+            order = np.arange(m_new)
+            holes = np.flatnonzero(~keep[:m_new])
+            order[holes] = kept[kept >= m_new]
+            gbuf[holes] = gbuf[order[holes]]
+            gs = gbuf[:m_new]
+            bs, idle = bs[order], idle[order]
+            G = G[np.ix_(order, order)]
     return OneSlackResult(w, n_iter, converged, history, len(bs))
