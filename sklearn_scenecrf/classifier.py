@@ -219,7 +219,12 @@ class ParsimoniousMRFClassifier(ClassifierMixin, BaseEstimator):
     train_inference : str or callable, default="lp"
         Backend for loss-augmented inference while learning.  Relaxations
         (``"lp"``, ``"qpbo"``) return fractional labellings, which the
-        learner uses as they are (Finley & Joachims 2008).  With ``"lp"`` or
+        learner uses as they are (Finley & Joachims 2008).  ``"qpbo"`` is
+        the authors' choice: the roof dual of the loss-augmented energy,
+        i.e. the exact optimum of the paper's relaxation without the
+        sum-to-one constraint (half-integral, milliseconds a scene); the
+        margin is then enforced against every indicator switched on or off
+        on its own, not only against other labellings.  With ``"lp"`` or
         ``"mip"`` the rounds start with the fast ``"qpbo_complete"`` oracle (QPBO,
         then expansion moves) and switch to the named backend
         once it finds no violated constraint, so that the named backend
@@ -675,6 +680,11 @@ class ParsimoniousMRFClassifier(ClassifierMixin, BaseEstimator):
             # HiGHS releases the GIL, so threads share the persistent models
             oracle = timed(solve_warm)
         else:
+            if isinstance(method, str) and method == "qpbo" and not self.multilabel:
+                # the authors' oracle: the roof dual of the loss-augmented energy
+                # itself (prediction's "qpbo" re-parametrises, which changes
+                # the relaxed optimum)
+                method = "qpbo (roof dual)"
             oracle = chunked(method, self.multilabel, self.time_limit)
         oracles = [oracle]
         if method in ("lp", "mip", "qpbo_complete") and not self.multilabel and jfm.blocks:

@@ -114,6 +114,20 @@ def _qpbo(energy, *, multilabel=False, time_limit=None):
     return res
 
 
+def _roof_dual(energy, *, multilabel=False, time_limit=None):
+    """The roof dual of the energy as it is, without the re-parametrisation.
+
+    The exact optimum of the paper's LP relaxation (sum-to-one dropped): what
+    the learner maximises with ``train_inference="qpbo"``, as the authors did.
+    The re-parametrised energy of ``"qpbo"`` has the same scores on
+    single-label labellings only, so its relaxed optimum is not that of the
+    energy asked about.
+    """
+    from .qpbo import solve_qpbo
+
+    return solve_qpbo(energy, multilabel=multilabel)
+
+
 # a second start for the expansion moves, from MPLP's beliefs (see solve_qpbo_complete)
 _MPLP_ITER = 30
 
@@ -152,9 +166,10 @@ _BACKENDS = {
     "qpbo_complete": _qpbo_complete,
     "pulp": _pulp,
 }
-# not names users pick: the program in SciPy's own HiGHS (a fallback), and the
-# learner's first, cheapest oracle
+# not names users pick: the program in SciPy's own HiGHS (a fallback), the
+# learner's first, cheapest oracle, and its relaxed oracle for train_inference="qpbo"
 _FALLBACK_BACKENDS = {"scipy-milp": _scipy_milp,
+                      "qpbo (roof dual)": _roof_dual,
                       "qpbo_complete (no MPLP start)": functools.partial(_qpbo_complete,
                                                                          mplp_iter=0)}
 
@@ -163,7 +178,8 @@ _FALLBACK_CHAIN = {
     False: {"mip": ("scipy-milp", "qpbo_complete"), "lp": ("qpbo", "mip"),
             "qpbo": ("mip",), "qpbo_complete": ("mip",), "pulp": ("mip",),
             "scipy-milp": ("qpbo_complete",),
-            "qpbo_complete (no MPLP start)": ("qpbo_complete",)},
+            "qpbo_complete (no MPLP start)": ("qpbo_complete",),
+            "qpbo (roof dual)": ("lp",)},
     True: {"mip": ("qpbo",), "lp": ("qpbo",), "qpbo": ("mip",), "pulp": ("mip",),
            "scipy-milp": ("qpbo",), "qpbo_complete": ()},
 }

@@ -265,3 +265,31 @@ def test_bad_labels_at_fit_predict_and_score_time(context_graphs):
     from sklearn.exceptions import NotFittedError
     with pytest.raises(NotFittedError):
         ParsimoniousMRFClassifier().score(g)
+
+
+def test_qpbo_training_maximises_the_roof_dual_of_the_energy_itself(context_graphs,
+                                                                  monkeypatch):
+    # the authors' oracle: the relaxation of the loss-augmented energy as it is;
+    # prediction's "qpbo" re-parametrises first, which changes the relaxed optimum
+    from sklearn_scenecrf import inference
+    from sklearn_scenecrf.qpbo import solve_qpbo
+
+    graphs, parts = context_graphs
+    seen = []
+    roof = inference._FALLBACK_BACKENDS["qpbo (roof dual)"]
+
+    def spy(energy, **kw):
+        res = roof(energy, **kw)
+        seen.append((energy, res))
+        return res
+
+    monkeypatch.setitem(inference._FALLBACK_BACKENDS, "qpbo (roof dual)", spy)
+    monkeypatch.setitem(inference._BACKENDS, "qpbo", None)  # never the prediction backend
+    clf = ParsimoniousMRFClassifier(C=10.0, object_parts=parts, train_inference="qpbo",
+                                    inference="qpbo_complete").fit(graphs[:16])
+    assert clf.converged_ and len(seen) == clf.n_iter_ * 16
+    energy, res = seen[-1]
+    ref = solve_qpbo(energy, multilabel=True)
+    np.testing.assert_array_equal(res.Y, ref.Y)
+    assert np.isin(res.Y, [0.0, 0.5, 1.0]).all()
+    assert clf.score(graphs[16:]) > 0.9

@@ -121,6 +121,9 @@ def test_fallback_chains():
     assert fallback_chain("mip") == ["scipy-milp", "qpbo_complete"]
     assert fallback_chain("lp") == ["qpbo", "mip", "scipy-milp", "qpbo_complete"]
     assert fallback_chain("qpbo_complete") == ["mip", "scipy-milp"]
+    # the learner's relaxed oracle of train_inference="qpbo": another relaxation first
+    assert fallback_chain("qpbo (roof dual)") == ["lp", "qpbo", "mip", "scipy-milp",
+                                                  "qpbo_complete"]
     assert fallback_chain("pulp:GUROBI_CMD") == ["mip", "scipy-milp", "qpbo_complete"]
     assert fallback_chain("mip", multilabel=True) == ["qpbo"]
     assert fallback_chain(FailOn(3)) == []
