@@ -258,7 +258,9 @@ class ParsimoniousMRFClassifier(ClassifierMixin, BaseEstimator):
         is issued (see :mod:`~sklearn_scenecrf.inference`).  The warm-started LP of learning runs
         without a limit, since only an optimal LP certifies convergence.
     n_jobs : int, default=None
-        Scenes solved in parallel, through ``sklearn.utils.parallel``.
+        Scenes solved in parallel, through ``sklearn.utils.parallel``.  The
+        rounds of ``train_inference="qpbo"`` run in one process: a max-flow
+        takes milliseconds, less than shipping a scene to a worker.
     verbose : int, default=0
         Progress of learning.
     random_state : int, RandomState instance or None, default=None
@@ -630,11 +632,13 @@ class ParsimoniousMRFClassifier(ClassifierMixin, BaseEstimator):
 
             return oracle
 
-        def chunked(infer, multilabel, time_limit):
+        def chunked(infer, multilabel, time_limit, serial=False):
+            parts = [np.arange(len(graphs))] if serial else chunks
+
             def solve(w):
                 args = [(jfm, [preps[i] for i in c], [loss_unary[i] for i in c],
                          [loss_const[i] for i in c], w, infer, multilabel, time_limit,
-                         c.tolist()) for c in chunks]
+                         c.tolist()) for c in parts]
                 f = _loss_augmented_chunk
                 # one chunk: no worker pool to start
                 res = parallel(delayed(f)(*a) for a in args) if len(args) > 1 \
@@ -685,7 +689,12 @@ class ParsimoniousMRFClassifier(ClassifierMixin, BaseEstimator):
                 # itself (prediction's "qpbo" re-parametrises, which changes
                 # the relaxed optimum)
                 method = "qpbo (roof dual)"
-            oracle = chunked(method, self.multilabel, self.time_limit)
+            # a max-flow takes milliseconds: shipping the scenes to worker
+            # processes every round costs more (measured on the Cornell home
+            # scenes: 1.1 s a round with n_jobs=2, 0.43 s in one process)
+            oracle = chunked(method, self.multilabel, self.time_limit,
+                             serial=isinstance(method, str)
+                             and method in ("qpbo (roof dual)", "qpbo"))
         oracles = [oracle]
         if method in ("lp", "mip", "qpbo_complete") and not self.multilabel and jfm.blocks:
             # cheaper rounds first, the named oracle certifies the end: graph
