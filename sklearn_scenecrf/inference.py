@@ -123,9 +123,9 @@ def _roof_dual(energy, *, multilabel=False, time_limit=None):
     single-label labellings only, so its relaxed optimum is not that of the
     energy asked about.
     """
-    from .qpbo import solve_qpbo
+    from .qpbo import solve_roof_dual
 
-    return solve_qpbo(energy, multilabel=multilabel)
+    return solve_roof_dual(energy, multilabel=multilabel)
 
 
 # a second start for the expansion moves, from MPLP's beliefs (see solve_qpbo_complete)

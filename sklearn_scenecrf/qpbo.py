@@ -53,7 +53,7 @@ from scipy.sparse.csgraph import (
 from .energy import Energy, InferenceResult
 
 __all__ = ["solve_qpbo", "solve_qpbo_complete", "condition", "icm", "expansion",
-           "sum_to_one_reparametrization"]
+           "sum_to_one_reparametrization", "fix_dominated", "solve_roof_dual"]
 
 #: Largest capacity :func:`scipy.sparse.csgraph.maximum_flow` can hold (int32).
 INT_CAPACITY_MAX = int(np.iinfo(np.int32).max)
@@ -349,6 +349,108 @@ def sum_to_one_reparametrization(energy, *, return_constant=False):
         U = U - shift
     out = Energy(U, e.edges, P)
     return (out, float(shift.sum())) if return_constant else out
+
+
+def fix_dominated(energy, max_rounds=10):
+    """Indicators the relaxation without sum-to-one can switch off for free.
+
+    ``Y[i, l]`` adds at most ``U[i, l]`` plus the positive pairwise scores it
+    touches to the objective of the LP relaxation (a pairwise variable lies
+    below both of its indicators when it is scored positively, and may be 0
+    when negatively).  When that sum is <= 0, setting ``Y[i, l] = 0`` loses
+    nothing, so some optimum of the relaxation (the roof dual) has it at 0;
+    its pairwise terms then vanish, which may switch off more indicators.
+    On loss-augmented Cornell energies this fixes more than half of the
+    indicators before any max-flow.
+
+    Parameters
+    ----------
+    energy : Energy
+    max_rounds : int, default=10
+        Passes of the test; each pass uses the pairwise terms left.
+
+    Returns
+    -------
+    reduced : Energy
+        The canonical energy with every pairwise score of a fixed indicator
+        set to 0 (the same relaxed optimum, with the fixed indicators at 0).
+    fixed : ndarray of shape (n_nodes, n_classes), bool
+
+    Examples
+    --------
+    >>> from sklearn_scenecrf import Energy
+    >>> from sklearn_scenecrf.qpbo import fix_dominated
+    >>> e = Energy([[1.0, -2.0], [0.5, -4.0]], [[0, 1]], [[[0.0, 0.5], [0.0, 3.0]]])
+    >>> # Y[1, 1] gains at most -4 + 0.5 + 3 < 0; then Y[0, 1] at most -2
+    >>> fix_dominated(e)[1].tolist()
+    [[False, True], [False, True]]
+    """
+    e = energy.canonical()
+    U, E = e.unary, e.edges
+    P = e.pairwise.copy()
+    n, K = U.shape
+    fixed = np.zeros(n * K, dtype=bool)
+    kk = np.arange(K)
+    first = (E[:, 0, None] * K + kk).ravel()
+    second = (E[:, 1, None] * K + kk).ravel()
+    for _ in range(max_rounds):
+        Pp = np.maximum(P, 0.0)
+        gain = (U.ravel() + np.bincount(first, Pp.sum(axis=2).ravel(), n * K)
+                + np.bincount(second, Pp.sum(axis=1).ravel(), n * K))
+        new = (gain <= 0) & ~fixed
+        if not new.any():
+            break
+        fixed |= new
+        P[fixed[first].reshape(-1, K)[:, :, None] | fixed[second].reshape(-1, K)[:, None, :]] = 0.0
+    return Energy(U, E, P), fixed.reshape(n, K)
+
+
+def solve_roof_dual(energy, *, multilabel=True):
+    """The exact optimum of the LP relaxation without sum-to-one, reduced first.
+
+    :func:`fix_dominated` switches off the indicators that cannot gain, then
+    :func:`solve_qpbo` solves what is left on a far smaller graph.  ``Y`` is
+    an optimum of the same relaxation as ``solve_qpbo(energy)`` (where the
+    optimum is not unique, possibly another one); ``Z`` and ``objective``
+    are computed on the energy as given (canonical).  This is the learner's
+    oracle for ``train_inference="qpbo"``.
+
+    Parameters
+    ----------
+    energy : Energy
+    multilabel : bool, default=True
+        As in :func:`solve_qpbo`: only whether ``labels`` is all -1.
+
+    Returns
+    -------
+    InferenceResult
+        As :func:`solve_qpbo`; ``info["n_fixed_dominated"]`` counts the
+        indicators fixed before the max-flow.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from sklearn_scenecrf import Energy
+    >>> from sklearn_scenecrf.qpbo import solve_qpbo, solve_roof_dual
+    >>> e = Energy([[1.0, -2.0], [0.5, -1.0]], [[0, 1]], [[[0.0, 0.5], [0.0, 3.0]]])
+    >>> bool(np.isclose(solve_roof_dual(e).objective, solve_qpbo(e).objective))
+    True
+    """
+    t0 = time.perf_counter()
+    _check_no_coupling_loops(energy)
+    canon = energy.canonical()
+    reduced, fixed = fix_dominated(canon)
+    res = solve_qpbo(reduced, multilabel=multilabel)
+    Y = res.Y.copy()
+    Y[fixed] = 0.0  # isolated with a score <= 0: 0 is optimal (ties included)
+    Z, value = _lp_value(canon, Y)
+    unl = Y == 0.5
+    info = dict(res.info, n_fixed_dominated=int(fixed.sum()),
+                n_unlabelled_variables=int(unl.sum()),
+                n_unlabelled_nodes=int(unl.any(axis=1).sum()), edges=canon.edges)
+    info["seconds"] = time.perf_counter() - t0
+    return InferenceResult(Y=Y, labels=np.full(len(Y), -1) if multilabel else _labels_from_Y(Y),
+                           objective=value, Z=Z, optimal=not unl.any(), info=info)
 
 
 def solve_qpbo(energy, *, multilabel=False, resolve_weak=True, scale=None):

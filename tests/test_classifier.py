@@ -289,7 +289,8 @@ def test_qpbo_training_maximises_the_roof_dual_of_the_energy_itself(context_grap
                                     inference="qpbo_complete").fit(graphs[:16])
     assert clf.converged_ and len(seen) == clf.n_iter_ * 16
     energy, res = seen[-1]
-    ref = solve_qpbo(energy, multilabel=True)
-    np.testing.assert_array_equal(res.Y, ref.Y)
+    # the relaxed optimum of the energy itself (the oracle may pick another
+    # optimum where there are ties)
+    assert res.objective == pytest.approx(solve_qpbo(energy, multilabel=True).objective)
     assert np.isin(res.Y, [0.0, 0.5, 1.0]).all()
     assert clf.score(graphs[16:]) > 0.9

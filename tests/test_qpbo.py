@@ -213,6 +213,35 @@ def test_objective_is_the_lp_optimum():
             assert res.objective == pytest.approx(_lp_optimum(energy), abs=1e-6)
 
 
+def test_roof_dual_after_fixing_dominated_indicators_is_the_lp_optimum():
+    # the learner's oracle for train_inference="qpbo": the same relaxed
+    # optimum as solve_qpbo, with the dominated indicators at 0
+    rng = np.random.default_rng(5)
+    n_fixed = 0
+    for t in range(60):
+        n, K = int(rng.integers(2, 7)), int(rng.integers(1, 5))
+        energy = random_energy(rng, n, K, ["mixed", "frustrated", "submodular"][t % 3])
+        # negative unaries, as in loss-augmented energies, leave indicators to fix
+        energy = Energy(energy.unary - rng.uniform(0, 3) * np.abs(energy.unary).mean(),
+                        energy.edges, energy.pairwise)
+        reduced, fixed = qpbo.fix_dominated(energy)
+        n_fixed += int(fixed.sum())
+        res = qpbo.solve_roof_dual(energy)
+        assert res.objective == pytest.approx(_lp_optimum(energy), abs=1e-6)
+        assert res.objective == pytest.approx(solve_qpbo(energy).objective, abs=1e-6)
+        assert np.isin(res.Y, [0.0, 0.5, 1.0]).all() and not res.Y[fixed].any()
+        assert res.info["n_fixed_dominated"] == fixed.sum()
+        # the objective is that of the energy as given: Z fits its pairwise scores
+        c = energy.canonical()
+        assert res.objective == pytest.approx(
+            float(np.sum(c.unary * res.Y) + np.sum(c.pairwise * res.Z)))
+        # a fixed indicator has no pairwise score left
+        e = reduced.edges
+        assert not reduced.pairwise[fixed[e[:, 0]]].any()
+        assert not reduced.pairwise.transpose(0, 2, 1)[fixed[e[:, 1]]].any()
+    assert n_fixed > 20  # the test exercised the fixing
+
+
 def test_submodular_energies_are_solved_exactly():
     rng = np.random.default_rng(3)
     for t in range(150):
