@@ -385,7 +385,7 @@ def fix_dominated(energy, max_rounds=10):
     >>> fix_dominated(e)[1].tolist()
     [[False, True], [False, True]]
     """
-    e = energy.canonical()
+    e = _canonical(energy)  # at once when it already is canonical
     U, E = e.unary, e.edges
     P = e.pairwise.copy()
     n, K = U.shape
@@ -438,7 +438,7 @@ def solve_roof_dual(energy, *, multilabel=True):
     """
     t0 = time.perf_counter()
     _check_no_coupling_loops(energy)
-    canon = energy.canonical()
+    canon = _canonical(energy)
     reduced, fixed = fix_dominated(canon)
     res = solve_qpbo(reduced, multilabel=multilabel)
     Y = res.Y.copy()
