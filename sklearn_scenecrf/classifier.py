@@ -684,7 +684,8 @@ class ParsimoniousMRFClassifier(ClassifierMixin, BaseEstimator):
             # HiGHS releases the GIL, so threads share the persistent models
             oracle = timed(solve_warm)
         else:
-            if isinstance(method, str) and method == "qpbo" and not self.multilabel:
+            roof = isinstance(method, str) and method == "qpbo"
+            if roof and not self.multilabel:
                 # the authors' oracle: the roof dual of the loss-augmented energy
                 # itself (prediction's "qpbo" re-parametrises, which changes
                 # the relaxed optimum)
@@ -692,9 +693,7 @@ class ParsimoniousMRFClassifier(ClassifierMixin, BaseEstimator):
             # a max-flow takes milliseconds: shipping the scenes to worker
             # processes every round costs more (measured on the Cornell home
             # scenes: 1.1 s a round with n_jobs=2, 0.43 s in one process)
-            oracle = chunked(method, self.multilabel, self.time_limit,
-                             serial=isinstance(method, str)
-                             and method in ("qpbo (roof dual)", "qpbo"))
+            oracle = chunked(method, self.multilabel, self.time_limit, serial=roof)
         oracles = [oracle]
         if method in ("lp", "mip", "qpbo_complete") and not self.multilabel and jfm.blocks:
             # cheaper rounds first, the named oracle certifies the end: graph
