@@ -47,7 +47,12 @@ def canonical_edges(edges):
     keep = edges[:, 0] != edges[:, 1]
     e = edges[keep]
     swap = e[:, 0] > e[:, 1]
-    uniq, inv = np.unique(np.sort(e, axis=1), axis=0, return_inverse=True)
+    lo, hi = np.where(swap, e[:, 1], e[:, 0]), np.where(swap, e[:, 0], e[:, 1])
+    # one int64 key per pair sorts as (lo, hi) does: np.unique(axis=0) sorts
+    # rows through a structured view, many times slower
+    m = int(hi.max()) + 1 if len(hi) else 1
+    key, inv = np.unique(lo.astype(np.int64) * m + hi, return_inverse=True)
+    uniq = np.stack([key // m, key % m], axis=1).astype(np.intp)
     return uniq.reshape(-1, 2), inv.ravel(), swap, keep
 
 
@@ -157,8 +162,13 @@ class Energy:
         uniq, inv, swap, keep = canonical_edges(e)
         p = p[keep]
         p = np.where(swap[:, None, None], p.transpose(0, 2, 1), p)
-        merged = np.zeros((len(uniq),) + p.shape[1:])
-        np.add.at(merged, inv, p)
+        if len(inv):
+            # sums of runs of one pair (np.add.at is many times slower)
+            order = np.argsort(inv, kind="stable")
+            starts = np.flatnonzero(np.r_[True, inv[order][1:] != inv[order][:-1]])
+            merged = np.add.reduceat(p[order], starts, axis=0)
+        else:
+            merged = np.zeros((0,) + p.shape[1:])
         return Energy(unary, uniq, merged)
 
     def score(self, Y):
