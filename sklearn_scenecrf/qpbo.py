@@ -386,22 +386,35 @@ def fix_dominated(energy, max_rounds=10):
     [[False, True], [False, True]]
     """
     e = _canonical(energy)  # at once when it already is canonical
-    U, E = e.unary, e.edges
-    P = e.pairwise.copy()
+    U, E, P = e.unary, e.edges, e.pairwise
     n, K = U.shape
-    fixed = np.zeros(n * K, dtype=bool)
+    alive = np.ones(n * K, dtype=bool)
     kk = np.arange(K)
     first = (E[:, 0, None] * K + kk).ravel()
     second = (E[:, 1, None] * K + kk).ravel()
+    # one pass over the (n_edges, K, K) scores for the positive parts; each
+    # test then weighs them by the partners still alive (a fixed partner's
+    # term is gone) instead of zeroing and re-summing the scores every pass
+    Pp = np.maximum(P, 0.0)
+    a0 = a1 = None
     for _ in range(max_rounds):
-        Pp = np.maximum(P, 0.0)
-        gain = (U.ravel() + np.bincount(first, Pp.sum(axis=2).ravel(), n * K)
-                + np.bincount(second, Pp.sum(axis=1).ravel(), n * K))
-        new = (gain <= 0) & ~fixed
+        a0 = alive[first].reshape(-1, K).astype(float)
+        a1 = alive[second].reshape(-1, K).astype(float)
+        gain = (U.ravel()
+                + np.bincount(first, np.matmul(Pp, a1[:, :, None]).ravel(), n * K)
+                + np.bincount(second, np.matmul(a0[:, None, :], Pp).ravel(), n * K))
+        new = (gain <= 0) & alive
         if not new.any():
             break
-        fixed |= new
-        P[fixed[first].reshape(-1, K)[:, :, None] | fixed[second].reshape(-1, K)[:, None, :]] = 0.0
+        alive &= ~new
+    else:
+        a0 = a1 = None  # the last pass fixed more: weights from the final state
+    if a0 is None:
+        a0 = alive[first].reshape(-1, K).astype(float)
+        a1 = alive[second].reshape(-1, K).astype(float)
+    fixed = ~alive
+    if fixed.any():
+        P = P * (a0[:, :, None] * a1[:, None, :])
     return Energy(U, E, P), fixed.reshape(n, K)
 
 
