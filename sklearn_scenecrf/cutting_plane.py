@@ -163,12 +163,15 @@ def one_slack_cutting_plane(psi_true, oracle, C, *, tol=1e-3, max_iter=500,
     bs = np.zeros(0)
     idle = np.zeros(0, dtype=int)
     G = np.zeros((0, 0))
+    alpha = np.zeros(0)
     history = []
     converged = False
     t0 = time.perf_counter()
     n_iter = n_cached = streak = 0
     while True:
-        xi = max(0.0, float(np.max(bs - gs @ w))) if len(bs) else 0.0
+        # gs @ w through the Gram matrix (w = alpha @ gs): no pass over the
+        # ~1e5-wide working set
+        xi = max(0.0, float(np.max(bs - G @ alpha))) if len(bs) else 0.0
         from_cache = False
         if len(bs) and cache_fill:
             # the most violated constraint the caches can make; y_i itself
@@ -248,6 +251,6 @@ def one_slack_cutting_plane(psi_true, oracle, C, *, tol=1e-3, max_iter=500,
             order[holes] = kept[kept >= m_new]
             gbuf[holes] = gbuf[order[holes]]
             gs = gbuf[:m_new]
-            bs, idle = bs[order], idle[order]
+            bs, idle, alpha = bs[order], idle[order], alpha[order]
             G = G[np.ix_(order, order)]
     return OneSlackResult(w, n_iter, converged, history, len(bs))
