@@ -10,6 +10,7 @@ potential has an offset (class priors, and label co-occurrence terms).
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.sparse as sp
 
 from .energy import Energy, canonical_edges
 
@@ -268,12 +269,46 @@ class JointFeatureMap:
             out[loops] = Y[edges[loops, 0], :, None] * np.eye(K)
         return out
 
+    def _directed_nonzeros(self, prep, Y, Z):
+        """Nonzero pairwise indicators per directed edge: ``(edge, l, k, value)``.
+
+        The sparse form of :meth:`directed_Z`: a labelling switches on one
+        class pair per edge, a relaxed one of the learner (most indicators
+        fixed at 0) well under one per cent of them.  Scene graphs have no
+        self loops, so every edge is one of the canonical pairs.
+        """
+        edges = prep["edges"]
+        if Z is None:
+            Zd = self.directed_Z(prep, Y)
+            d, l_, k_ = np.nonzero(Zd)
+            return d, l_, k_, Zd[d, l_, k_]
+        kept = np.flatnonzero(prep["keep"])
+        c, zl, zk = np.nonzero(Z)
+        val = Z[c, zl, zk]
+        # the directed edges of every canonical pair (one or both directions)
+        order = np.argsort(prep["inv"], kind="stable")
+        cnt = np.bincount(prep["inv"], minlength=len(Z))
+        ptr = np.cumsum(cnt) - cnt
+        reps = cnt[c]
+        offs = np.arange(reps.sum()) - np.repeat(np.cumsum(reps) - reps, reps)
+        di = order[np.repeat(ptr[c], reps) + offs]  # index among the kept edges
+        l_, k_, v = np.repeat(zl, reps), np.repeat(zk, reps), np.repeat(val, reps)
+        sw = prep["swap"][di]
+        l_, k_ = np.where(sw, k_, l_), np.where(sw, l_, k_)
+        d = kept[di]
+        return d, l_, k_, v
+
     def psi(self, prep, Y, Z=None):
         """Flat joint feature vector for indicators ``Y`` (and canonical ``Z``)."""
         out = [(Y.T @ prep["X"]).ravel()]
         if self.blocks:
-            # an explicit width: reshape(0, -1) fails for a scene without edges
-            Zd = self.directed_Z(prep, Y, Z).reshape(len(prep["edges"]), self.n_classes ** 2)
+            d, l_, k_, v = self._directed_nonzeros(prep, Y, Z)
+            n_edges = len(prep["edges"])
             for b, F in zip(self.blocks, prep["F"]):
-                out.append((Zd[:, b.mask.ravel()].T @ F).ravel())
+                # sum over edges of Z_e[pair] * F_e, through the few nonzeros
+                col = np.cumsum(b.mask.ravel()) - 1
+                sel = b.mask[l_, k_]
+                S = sp.csr_matrix((v[sel], (col[l_[sel] * self.n_classes + k_[sel]], d[sel])),
+                                  shape=(b.n_pairs, n_edges))
+                out.append(np.asarray(S @ F).ravel())
         return np.concatenate(out)

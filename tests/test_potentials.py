@@ -75,6 +75,30 @@ def test_fractional_Z_on_reversed_edges(rng):
     np.testing.assert_allclose(pair, [0.0, 0.3, 0.7, 0.0])
 
 
+@pytest.mark.parametrize("potentials", ["parsimonious", "non_associative"])
+def test_sparse_psi_equals_the_dense_products(rng, potentials):
+    # psi sums Z_e F_e over the nonzero pairwise indicators only; the dense
+    # reference is directed_Z's full (n_edges, K, K) array.  Repeated and
+    # reversed edges, fractional Y and a mostly zero Z.
+    K, n = 4, 7
+    i, j = np.nonzero(~np.eye(n, dtype=bool))
+    keep = rng.random(len(i)) < 0.5
+    edges = np.vstack([np.column_stack([i[keep], j[keep]]), [[0, 1]]])
+    feats = {"associative": rng.normal(size=(len(edges), 2)),
+             "non_associative": rng.normal(size=(len(edges), 3))}
+    g = SceneGraph(rng.normal(size=(n, 3)), edges, feats)
+    jfm = JointFeatureMap(K, 3, {"associative": 2, "non_associative": 3}, potentials,
+                          object_parts=[[0, 1]])
+    prep = jfm.prepare(g)
+    Y = rng.choice([0.0, 0.5, 1.0], p=[0.7, 0.15, 0.15], size=(n, K))
+    for Z in (None, rng.choice([0.0, 0.5, 1.0], p=[0.9, 0.05, 0.05],
+                               size=(len(prep["canon"]), K, K))):
+        Zd = jfm.directed_Z(prep, Y, Z).reshape(len(edges), K * K)
+        ref = [(Y.T @ prep["X"]).ravel()]
+        ref += [(Zd[:, b.mask.ravel()].T @ F).ravel() for b, F in zip(jfm.blocks, prep["F"])]
+        np.testing.assert_allclose(jfm.psi(prep, Y, Z), np.concatenate(ref), atol=1e-12)
+
+
 def test_unknown_potentials():
     with pytest.raises(ValueError, match="unknown potentials"):
         JointFeatureMap(2, 1, {"a": 1}, "bogus")
