@@ -191,14 +191,17 @@ def _build_graph(energy, w, c, scale):
     N = n * K
     M = 2 * N + 2
     e = energy.edges
-    kk = np.arange(K)
-    a = ((e[:, 0] * K)[:, None, None] + kk[None, :, None]).repeat(K, axis=2).ravel()
-    b = ((e[:, 1] * K)[:, None, None] + kk[None, None, :]).repeat(K, axis=1).ravel()
+    # only the nonzero terms (after fix_dominated most are 0), in the order
+    # of w.ravel(): edge, then l, then k
     w = w.ravel()
-    cap = _capacities(w, scale)
+    nz = np.flatnonzero(w)
+    cap = _capacities(w[nz], scale)
     keep = cap > 0
-    if not keep.all():
-        a, b, w, cap = a[keep], b[keep], w[keep], cap[keep]
+    nz, cap = nz[keep], cap[keep]
+    w = w[nz]
+    ei, lk = np.divmod(nz, K * K)
+    a = e[ei, 0] * K + lk // K
+    b = e[ei, 1] * K + lk % K
     pos = w > 0
     cap_c = _capacities(c, scale)
     v = np.flatnonzero(cap_c)
