@@ -86,8 +86,10 @@ def _loss_augmented_chunk(jfm, preps, loss_unary, loss_const, w, method, multila
     """
     def run():
         psis, losses, failures = [], [], []
+        # the roof dual canonicalises first: merged here at less cost
+        canonical = method == "qpbo (roof dual)"
         for prep, lu, lc, i in zip(preps, loss_unary, loss_const, scenes):
-            energy = jfm.energy(prep, w, unary_extra=lu)
+            energy = jfm.energy(prep, w, unary_extra=lu, canonical=canonical)
             res, failed = _infer_scene(method, energy, multilabel, time_limit, i,
                                        GROUND_TRUTH)
             failures += failed

@@ -225,9 +225,16 @@ class JointFeatureMap:
         X = np.hstack([graph.node_features, np.ones((graph.n_nodes, 1))])
         blocks = [_edge_block(graph, b.feature_types, self.edge_scale) for b in self.blocks]
         uniq, inv, swap, keep = canonical_edges(graph.edges)
+        kept = np.flatnonzero(keep)
+        fwd, bwd = kept[~swap], kept[swap]
+        # the common case, every pair given at most once each way: the
+        # canonical scores are two scatters (see energy(canonical=True))
+        once = (len(np.unique(inv[~swap])) == len(fwd)
+                and len(np.unique(inv[swap])) == len(bwd))
         return {
             "X": X, "F": blocks, "edges": graph.edges, "canon": uniq,
             "inv": inv, "swap": swap, "keep": keep,
+            "merge": (fwd, inv[~swap], bwd, inv[swap]) if once else None,
         }
 
     def split(self, w):
@@ -240,8 +247,13 @@ class JointFeatureMap:
             start += b.size
         return parts
 
-    def energy(self, prep, w, unary_extra=None):
-        """The scene's :class:`Energy` under weights ``w`` (directed edges)."""
+    def energy(self, prep, w, unary_extra=None, canonical=False):
+        """The scene's :class:`Energy` under weights ``w``.
+
+        On the graph's directed edges, or with ``canonical=True`` the same
+        as ``energy(...).canonical()``, merged through index arrays kept
+        from :meth:`prepare` (the learner's rounds need it every time).
+        """
         K = self.n_classes
         parts = self.split(w)
         unary = prep["X"] @ parts[0].T
@@ -253,7 +265,16 @@ class JointFeatureMap:
         pair = np.zeros((n_edges, K * K))
         for b, F, W in zip(self.blocks, prep["F"], parts[1:]):
             pair[:, b.mask.ravel()] += F @ W.T
-        return Energy(unary, prep["edges"], pair.reshape(n_edges, K, K))
+        pair = pair.reshape(n_edges, K, K)
+        if not canonical:
+            return Energy(unary, prep["edges"], pair)
+        if prep.get("merge") is None:
+            return Energy(unary, prep["edges"], pair).canonical()
+        fwd, to_f, bwd, to_b = prep["merge"]
+        merged = np.zeros((len(prep["canon"]), K, K))
+        merged[to_f] = pair[fwd]
+        merged[to_b] += pair[bwd].transpose(0, 2, 1)
+        return Energy(unary, prep["canon"], merged)
 
     def directed_Z(self, prep, Y, Z=None):
         """Pairwise indicators per directed edge, from canonical Z or from Y."""
@@ -306,9 +327,14 @@ class JointFeatureMap:
             n_edges = len(prep["edges"])
             for b, F in zip(self.blocks, prep["F"]):
                 # sum over edges of Z_e[pair] * F_e, through the few nonzeros
-                col = np.cumsum(b.mask.ravel()) - 1
-                sel = b.mask[l_, k_]
-                S = sp.csr_matrix((v[sel], (col[l_[sel] * self.n_classes + k_[sel]], d[sel])),
-                                  shape=(b.n_pairs, n_edges))
+                sel = np.flatnonzero(b.mask[l_, k_])
+                row = (np.cumsum(b.mask.ravel()) - 1)[l_[sel] * self.n_classes + k_[sel]]
+                # CSR straight from the row counts: scipy's COO route costs
+                # more than the product at these sizes
+                order = np.argsort(row, kind="stable")
+                indptr = np.zeros(b.n_pairs + 1, dtype=np.intp)
+                np.cumsum(np.bincount(row, minlength=b.n_pairs), out=indptr[1:])
+                S = sp.csr_array((v[sel][order], d[sel][order], indptr),
+                                 shape=(b.n_pairs, n_edges))
                 out.append(np.asarray(S @ F).ravel())
         return np.concatenate(out)

@@ -99,6 +99,29 @@ def test_sparse_psi_equals_the_dense_products(rng, potentials):
         np.testing.assert_allclose(jfm.psi(prep, Y, Z), np.concatenate(ref), atol=1e-12)
 
 
+def test_canonical_energy_equals_canonicalising_the_directed_one(rng):
+    K, n = 3, 6
+    i, j = np.nonzero(~np.eye(n, dtype=bool))
+    keep = rng.random(len(i)) < 0.5
+    one_way = np.column_stack([i[keep], j[keep]])
+    # pairs at most once each way (index merge) and a pair given twice (fallback)
+    for edges in (one_way, np.vstack([one_way, one_way[:1]])):
+        g = SceneGraph(rng.normal(size=(n, 2)), edges,
+                       {"associative": rng.normal(size=(len(edges), 2)),
+                        "non_associative": rng.normal(size=(len(edges), 3))})
+        jfm = JointFeatureMap(K, 2, {"associative": 2, "non_associative": 3},
+                              object_parts=[[0, 1]])
+        prep = jfm.prepare(g)
+        w = rng.normal(size=jfm.size)
+        extra = rng.normal(size=(n, K))
+        ref = jfm.energy(prep, w, unary_extra=extra).canonical()
+        got = jfm.energy(prep, w, unary_extra=extra, canonical=True)
+        np.testing.assert_array_equal(got.edges, ref.edges)
+        np.testing.assert_allclose(got.unary, ref.unary)
+        np.testing.assert_allclose(got.pairwise, ref.pairwise, atol=1e-12)
+    assert prep["merge"] is None  # the repeated pair took the fallback
+
+
 def test_unknown_potentials():
     with pytest.raises(ValueError, match="unknown potentials"):
         JointFeatureMap(2, 1, {"a": 1}, "bogus")
