@@ -173,7 +173,9 @@ def one_slack_cutting_plane(psi_true, oracle, C, *, tol=1e-3, max_iter=500,
         # ~1e5-wide working set
         xi = max(0.0, float(np.max(bs - G @ alpha))) if len(bs) else 0.0
         from_cache = False
-        if len(bs) and cache_fill:
+        # a few cheap rounds between inference calls (more cost more in QP
+        # solves than they save)
+        if len(bs) and cache_fill and streak < max_cache_rounds:
             # the most violated constraint the caches can make; y_i itself
             # (violation 0) is always a candidate
             filled = min(cache_fill, cache_size)
@@ -182,11 +184,11 @@ def one_slack_cutting_plane(psi_true, oracle, C, *, tol=1e-3, max_iter=500,
             use = viol[np.arange(n), k] > 0
             g = cache_dpsi[np.flatnonzero(use), k[use]].sum(axis=0) / n
             b = float(cache_loss[np.flatnonzero(use), k[use]].sum()) / n
-            # a few cheap rounds between inference calls; more cost more in
-            # QP solves than they save
-            from_cache = b - g @ w > xi + tol and streak < max_cache_rounds
+            from_cache = b - g @ w > xi + tol
             n_cached += from_cache
             streak = streak + 1 if from_cache else 0
+        else:
+            streak = 0
         if not from_cache:
             if n_iter >= max_iter:
                 break
@@ -237,7 +239,9 @@ def one_slack_cutting_plane(psi_true, oracle, C, *, tol=1e-3, max_iter=500,
         bs = np.append(bs, b)
         idle = np.append(idle, 0)
         alpha = solve_dual_qp(G, bs, C)
-        w = alpha @ gs
+        # the support only: most of the working set has alpha = 0
+        act = np.flatnonzero(alpha)
+        w = alpha[act] @ gs[act]
         idle = np.where(alpha > 1e-12, 0, idle + 1)
         keep = idle < inactive_window
         if not keep.all():
