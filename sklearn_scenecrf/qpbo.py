@@ -183,13 +183,21 @@ def _build_graph(energy, w, c, scale):
     Arcs whose capacity rounds to 0 are left out.  (This node order makes
     scipy's Dinic ~1.5x faster than interleaving ``x_a`` and ``1 - x_a``.)
 
+    A variable in no pairwise term with a nonzero unary is left out: its
+    optimum is the sign of its unary, a strong persistency (its only arcs
+    would join a terminal to a dead end).  Dropping them shrinks the graph
+    the max flow and the searches walk; after :func:`fix_dominated` most
+    variables are such.
+
     Returns
     -------
-    graph : csr_array of int32, shape (2N + 2, 2N + 2), sorted indices
+    graph : csr_array of int32, shape (2N' + 2, 2N' + 2), sorted indices
+        Over the ``N'`` variables ``var``, renumbered in their order.
+    var : ndarray of int
+        The variables in the graph; every other one is 1 where ``c < 0``
+        and 0 where ``c > 0``.
     """
     n, K = energy.unary.shape
-    N = n * K
-    M = 2 * N + 2
     e = energy.edges
     # only the nonzero terms (after fix_dominated most are 0), in the order
     # of w.ravel(): edge, then l, then k
@@ -204,6 +212,16 @@ def _build_graph(energy, w, c, scale):
     b = e[ei, 1] * K + lk % K
     pos = w > 0
     cap_c = _capacities(c, scale)
+    inside = cap_c == 0  # no arc at all: left to the strongly connected components
+    inside[a] = True
+    inside[b] = True
+    var = np.flatnonzero(inside)
+    N = len(var)
+    M = 2 * N + 2
+    if N < n * K:
+        new = np.cumsum(inside) - 1  # order-preserving renumbering
+        a, b = new[a], new[b]
+        c, cap_c = c[var], cap_c[var]
     v = np.flatnonzero(cap_c)
     cneg = c[v] < 0
     cap_c = cap_c[v]
@@ -224,12 +242,12 @@ def _build_graph(energy, w, c, scale):
         np.cumsum(np.bincount(packed, minlength=M), out=indptr[1:])
         graph = sp.csr_array((caps, indices, indptr), shape=(M, M))
         graph.has_sorted_indices = True
-        return graph
+        return graph, var
     graph = sp.coo_array(
         (caps, (tails.astype(np.int32), heads.astype(np.int32))), shape=(M, M)
     ).tocsr()
     graph.sort_indices()
-    return graph
+    return graph, var
 
 
 def _residual(graph, flow):
@@ -534,7 +552,8 @@ def solve_qpbo(energy, *, multilabel=False, resolve_weak=True, scale=None):
     elif not scale > 0:
         raise ValueError("scale must be positive")
     scale = float(scale)
-    graph = _build_graph(canon, w, c, scale)
+    graph, var = _build_graph(canon, w, c, scale)
+    N_all, N = N, len(var)
     s, t = 2 * N, 2 * N + 1
     # Constant of the posiform (c x = c + |c| (1 - x) for c < 0), in the
     # rounded integer units of the graph.
@@ -588,6 +607,12 @@ def solve_qpbo(energy, *, multilabel=False, resolve_weak=True, scale=None):
         y[r_pos > r_neg] = 1.0
     y[strong0] = 0.0
     y[strong1] = 1.0
+    n_strong = int(np.count_nonzero(strong0 | strong1)) + N_all - N
+    if N < N_all:
+        y_all = (c < 0).astype(float)  # the variables left out of the graph
+        y_all[var] = y
+        y = y_all
+    N = N_all
     t4 = time.perf_counter()
     timings["scc"] = t4 - t3
 
@@ -596,7 +621,7 @@ def solve_qpbo(energy, *, multilabel=False, resolve_weak=True, scale=None):
     labels = np.full(n, -1) if multilabel else _labels_from_Y(Y)
     unl = Y == 0.5
     n_unl = int(unl.sum())
-    strong = int(np.count_nonzero(strong0 | strong1))
+    strong = n_strong
     info = {
         "n_unlabelled_variables": n_unl,
         "n_unlabelled_nodes": int(unl.any(axis=1).sum()),

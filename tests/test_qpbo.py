@@ -170,6 +170,32 @@ def test_bound_lp_value_and_persistency(resolve_weak):
     assert n_partial > 10
 
 
+def test_variables_in_no_pairwise_term_are_set_by_their_unary():
+    # such variables stay out of the max-flow graph; the result must be
+    # that of the whole problem
+    n_out = 0
+    for energy in tiny_cases(3, 120):
+        if not len(energy.edges) or energy.n_classes < 2:
+            continue
+        p = energy.pairwise.copy()
+        p[:, 0, :] = 0.0
+        p[:, :, 0] = 0.0
+        energy = Energy(energy.unary, energy.edges, p)
+        res = solve_qpbo(energy)
+        X, v = brute_binary(energy)
+        best = v.max()
+        assert res.objective >= best - TOL
+        assert res.objective == pytest.approx(res.info["flow_bound"], abs=1e-6)
+        lab = res.Y != 0.5
+        agree = np.all(X[:, lab] == res.Y[lab], axis=1)
+        assert v[agree].max() == pytest.approx(best, abs=1e-9)
+        u = energy.canonical().unary[:, 0]
+        # class 0 is in no pairwise term: 1 exactly where it scores > 0
+        np.testing.assert_array_equal(res.Y[u != 0, 0], (u[u != 0] > 0).astype(float))
+        n_out += int(np.count_nonzero(u))
+    assert n_out > 50
+
+
 def test_weak_labels_at_least_as_many_as_strong():
     for energy in tiny_cases(1, 150):
         weak = solve_qpbo(energy).Y
@@ -384,16 +410,27 @@ def test_scaling():
 def _dense_graph(energy, scale=2.0**10):
     c = energy.canonical()
     w, cvec = qpbo._posiform(c)
-    return qpbo._build_graph(c, w, cvec, scale), w, cvec, c
+    G, var = qpbo._build_graph(c, w, cvec, scale)
+    return G, var, w, cvec, c
 
 
 def test_graph_is_mirror_symmetric_and_encodes_twice_the_energy():
     rng = np.random.default_rng(8)
+    n_left_out = 0
     for t in range(30):
         n, K = int(rng.integers(2, 5)), int(rng.integers(1, 4))
         energy = random_energy(rng, n, K, "mixed", integer=True)
-        G, w, cvec, c = _dense_graph(energy, scale=1.0)
-        N = n * K
+        if t % 3 == 0:
+            # some variables in no pairwise term: left out of the graph
+            p = energy.pairwise.copy()
+            p[:, 0, :] = 0.0
+            p[:, :, 0] = 0.0
+            energy = Energy(energy.unary, energy.edges, p)
+        G, var, w, cvec, c = _dense_graph(energy, scale=1.0)
+        N = len(var)
+        out = np.setdiff1d(np.arange(n * K), var)
+        n_left_out += len(out)
+        assert np.all(cvec[out] != 0)  # only decided variables are left out
         A = G.toarray().astype(np.int64)
         mirror = np.concatenate([np.arange(N, 2 * N), np.arange(N), [2 * N + 1, 2 * N]])
         # u -> v has the capacity of not(v) -> not(u).
@@ -401,13 +438,17 @@ def test_graph_is_mirror_symmetric_and_encodes_twice_the_energy():
         # No node pair has arcs both ways (needed for the int32 bound).
         assert not np.any((A > 0) & (A.T > 0))
         assert G.has_sorted_indices
-        # Consistent cuts cost 2 * (-score - constant).
+        # Consistent cuts cost 2 * (-score - constant), less the terms of the
+        # variables left out (2 |c| when they take their worse value).
         const = cvec[cvec < 0].sum()
-        for x in all_binary(n, K)[:: max(1, 2 ** (N - 6))]:
+        for x in all_binary(n, K)[:: max(1, 2 ** (n * K - 6))]:
             xs = x.ravel()
-            sink_side = np.concatenate([xs, 1 - xs, [0, 1]]).astype(bool)
+            xv = xs[var]
+            sink_side = np.concatenate([xv, 1 - xv, [0, 1]]).astype(bool)
             cut = A[np.ix_(~sink_side, sink_side)].sum()
-            assert cut == pytest.approx(2 * (-c.score(x) - const))
+            rest = 2 * np.sum(cvec[out] * xs[out] - np.minimum(cvec[out], 0))
+            assert cut + rest == pytest.approx(2 * (-c.score(x) - const))
+    assert n_left_out > 0
 
 
 def test_packed_and_coo_graph_builders_agree(monkeypatch):
