@@ -239,9 +239,7 @@ def one_slack_cutting_plane(psi_true, oracle, C, *, tol=1e-3, max_iter=500,
         bs = np.append(bs, b)
         idle = np.append(idle, 0)
         alpha = solve_dual_qp(G, bs, C)
-        # the support only: most of the working set has alpha = 0
-        act = np.flatnonzero(alpha)
-        w = alpha[act] @ gs[act]
+        w = alpha @ gs
         idle = np.where(alpha > 1e-12, 0, idle + 1)
         keep = idle < inactive_window
         if not keep.all():
