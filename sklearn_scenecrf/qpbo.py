@@ -417,10 +417,13 @@ def fix_dominated(energy, max_rounds=10):
     # test then weighs them by the partners still alive (a fixed partner's
     # term is gone) instead of zeroing and re-summing the scores every pass
     Pp = np.maximum(P, 0.0)
-    a0 = a1 = None
+
+    def partners_alive():
+        return (alive[first].reshape(-1, K).astype(float),
+                alive[second].reshape(-1, K).astype(float))
+
     for _ in range(max_rounds):
-        a0 = alive[first].reshape(-1, K).astype(float)
-        a1 = alive[second].reshape(-1, K).astype(float)
+        a0, a1 = partners_alive()
         gain = (U.ravel()
                 + np.bincount(first, np.matmul(Pp, a1[:, :, None]).ravel(), n * K)
                 + np.bincount(second, np.matmul(a0[:, None, :], Pp).ravel(), n * K))
@@ -428,13 +431,9 @@ def fix_dominated(energy, max_rounds=10):
         if not new.any():
             break
         alive &= ~new
-    else:
-        a0 = a1 = None  # the last pass fixed more: weights from the final state
-    if a0 is None:
-        a0 = alive[first].reshape(-1, K).astype(float)
-        a1 = alive[second].reshape(-1, K).astype(float)
     fixed = ~alive
     if fixed.any():
+        a0, a1 = partners_alive()
         P = P * (a0[:, :, None] * a1[:, None, :])
     return Energy(U, E, P), fixed.reshape(n, K)
 
@@ -607,7 +606,8 @@ def solve_qpbo(energy, *, multilabel=False, resolve_weak=True, scale=None):
         y[r_pos > r_neg] = 1.0
     y[strong0] = 0.0
     y[strong1] = 1.0
-    n_strong = int(np.count_nonzero(strong0 | strong1)) + N_all - N
+    # the variables left out of the graph are strong persistencies too
+    strong = int(np.count_nonzero(strong0 | strong1)) + N_all - N
     if N < N_all:
         y_all = (c < 0).astype(float)  # the variables left out of the graph
         y_all[var] = y
@@ -621,7 +621,6 @@ def solve_qpbo(energy, *, multilabel=False, resolve_weak=True, scale=None):
     labels = np.full(n, -1) if multilabel else _labels_from_Y(Y)
     unl = Y == 0.5
     n_unl = int(unl.sum())
-    strong = n_strong
     info = {
         "n_unlabelled_variables": n_unl,
         "n_unlabelled_nodes": int(unl.any(axis=1).sum()),
