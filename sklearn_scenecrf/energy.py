@@ -165,7 +165,8 @@ class Energy:
         if len(inv):
             # sums of runs of one pair (np.add.at is many times slower)
             order = np.argsort(inv, kind="stable")
-            starts = np.flatnonzero(np.r_[True, inv[order][1:] != inv[order][:-1]])
+            runs = inv[order]
+            starts = np.flatnonzero(np.r_[True, runs[1:] != runs[:-1]])
             merged = np.add.reduceat(p[order], starts, axis=0)
         else:
             merged = np.zeros((0,) + p.shape[1:])
