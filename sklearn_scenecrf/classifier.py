@@ -253,6 +253,16 @@ class ParsimoniousMRFClassifier(ClassifierMixin, BaseEstimator):
         much (in units of the loss, a share of segments).
     max_iter : int, default=300
         Maximum number of rounds of loss-augmented inference.
+    stabilization : float in (0, 1], default=1.0
+        Where the certifying oracle is asked: at ``(1 - stabilization)`` times
+        the best weights found so far plus ``stabilization`` times the working
+        set's optimum (in-out separation, as OCAS does for linear SVMs).  The
+        working set's optimum jumps about while it is small; asking nearer the
+        best point so far needs several times fewer rounds (``0.3``: 3 to 5
+        times fewer on the Cornell home scenes).  Below 1 the learner stops
+        when the objective of the best weights is within ``C * tol`` of the
+        working set's dual, and keeps those weights.  ``1`` asks at the
+        optimum and stops on its violation, as Joachims et al. do.
     time_limit : float, default=None
         Seconds allowed per scene for inference in :meth:`predict` (and for
         MIP loss-augmented inference); when hit, the best solution found is
@@ -331,6 +341,7 @@ class ParsimoniousMRFClassifier(ClassifierMixin, BaseEstimator):
         "multilabel": ["boolean"],
         "tol": [Interval(Real, 0, None, closed="left")],
         "max_iter": [Interval(Integral, 1, None, closed="left")],
+        "stabilization": [Interval(Real, 0, 1, closed="right")],
         "time_limit": [Interval(Real, 0, None, closed="neither"), None],
         # joblib gives 0 no meaning; -1 all cores, -2 all but one, ...
         "n_jobs": [Interval(Integral, None, -1, closed="right"),
@@ -341,8 +352,8 @@ class ParsimoniousMRFClassifier(ClassifierMixin, BaseEstimator):
 
     def __init__(self, *, C=1.0, potentials="parsimonious", object_parts=None,
                  inference="mip", train_inference="lp", edge_scale="auto", loss="micro",
-                 multilabel=False, tol=1e-3, max_iter=300, time_limit=None,
-                 n_jobs=None, verbose=0, random_state=None):
+                 multilabel=False, tol=1e-3, max_iter=300, stabilization=1.0,
+                 time_limit=None, n_jobs=None, verbose=0, random_state=None):
         self.C = C
         self.potentials = potentials
         self.object_parts = object_parts
@@ -353,6 +364,7 @@ class ParsimoniousMRFClassifier(ClassifierMixin, BaseEstimator):
         self.multilabel = multilabel
         self.tol = tol
         self.max_iter = max_iter
+        self.stabilization = stabilization
         self.time_limit = time_limit
         self.n_jobs = n_jobs
         self.verbose = verbose
@@ -708,6 +720,7 @@ class ParsimoniousMRFClassifier(ClassifierMixin, BaseEstimator):
         t0 = time.perf_counter()
         result = one_slack_cutting_plane(
             psi_true, oracles, self.C, tol=self.tol, max_iter=self.max_iter,
+            stabilization=self.stabilization,
             verbose=self.verbose)
         self.fit_seconds_ = time.perf_counter() - t0
         self.inference_seconds_ = float(np.sum(timings))

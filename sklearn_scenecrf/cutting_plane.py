@@ -112,7 +112,7 @@ class OneSlackResult:
 
 def one_slack_cutting_plane(psi_true, oracle, C, *, tol=1e-3, max_iter=500,
                             cache_size=5, inactive_window=50, max_cache_rounds=5,
-                            cycle=True, verbose=0):
+                            cycle=True, stabilization=1.0, verbose=0):
     """Train by the 1-slack cutting-plane algorithm with constraint caching.
 
     Parameters
@@ -145,6 +145,15 @@ def one_slack_cutting_plane(psi_true, oracle, C, *, tol=1e-3, max_iter=500,
         With several oracles, go back to the first after every round in which
         a later one found a violated constraint (its cheap rounds then follow
         the new ``w``); convergence is still certified by the last oracle.
+    stabilization : float in (0, 1]
+        Where the last oracle is asked (in-out separation, as OCAS does for
+        linear SVMs, Franc & Sonnenburg 2009): at ``(1 - mu) w_best + mu w``
+        between the best weights found so far and the working set's
+        optimum, instead of at the optimum itself, which jumps about while
+        the working set is small.  Then the loop stops when the primal
+        objective of ``w_best`` is within ``C * tol`` of the working set's
+        dual, and ``w_best`` is returned.  ``1`` asks at the optimum and
+        stops on the violation alone, as Joachims et al. do.
 
     Returns
     -------
@@ -168,6 +177,7 @@ def one_slack_cutting_plane(psi_true, oracle, C, *, tol=1e-3, max_iter=500,
     converged = False
     t0 = time.perf_counter()
     n_iter = n_cached = streak = 0
+    w_best, primal_best = None, np.inf
     while True:
         # gs @ w through the Gram matrix (w = alpha @ gs): no pass over the
         # ~1e5-wide working set
@@ -193,7 +203,10 @@ def one_slack_cutting_plane(psi_true, oracle, C, *, tol=1e-3, max_iter=500,
             if n_iter >= max_iter:
                 break
             n_iter += 1
-            psi_hat, loss = oracles[stage](w)
+            last = stage == len(oracles) - 1
+            stable = last and stabilization < 1.0 and w_best is not None
+            w_query = (1.0 - stabilization) * w_best + stabilization * w if stable else w
+            psi_hat, loss = oracles[stage](w_query)
             dpsi = psi_true - psi_hat
             slot = cache_fill % cache_size
             cache_dpsi[:, slot] = dpsi
@@ -202,16 +215,25 @@ def one_slack_cutting_plane(psi_true, oracle, C, *, tol=1e-3, max_iter=500,
             g = dpsi.mean(axis=0)
             b = float(np.mean(loss))
             violation = b - g @ w - xi
-            primal = 0.5 * w @ w + C * max(xi, b - g @ w)
+            # the objective at the query point (exact: the oracle maximises
+            # there), and the working set's optimum, a lower bound
+            primal = 0.5 * w_query @ w_query + C * max(0.0 if stable else xi, b - g @ w_query)
+            dual = 0.5 * w @ w + C * xi
+            if last and primal < primal_best:
+                w_best, primal_best = w_query, primal
+            gap = primal_best - dual
             history.append({"iter": n_iter, "oracle": stage, "violation": violation, "xi": xi,
-                            "loss": b, "primal": primal,
+                            "loss": b, "primal": primal, "gap": gap,
                             "seconds": time.perf_counter() - t0,
                             "n_constraints": len(bs), "n_cached": n_cached})
             if verbose:
                 print(f"[cutting-plane] iter {n_iter:4d}  violation {violation:.5f}  "
                       f"xi {xi:.5f}  loss {b:.4f}  primal {primal:.5f}  "
                       f"constraints {len(bs)}  {time.perf_counter() - t0:.1f}s")
-            if violation <= tol:
+            if last and stabilization < 1.0 and gap <= C * tol:
+                converged = True
+                break
+            if violation <= tol and not (last and stabilization < 1.0):
                 if stage == len(oracles) - 1:
                     converged = True
                     break
@@ -255,4 +277,6 @@ def one_slack_cutting_plane(psi_true, oracle, C, *, tol=1e-3, max_iter=500,
             gs = gbuf[:m_new]
             bs, idle, alpha = bs[order], idle[order], alpha[order]
             G = G[np.ix_(order, order)]
+    if stabilization < 1.0 and w_best is not None:
+        w = w_best
     return OneSlackResult(w, n_iter, converged, history, len(bs))

@@ -139,7 +139,7 @@ def _silent(msg):
 
 def run_table1(data, kind="home", rows=None, *, C=None, C_grid=(0.01, 1.0, 100.0),
                edge_scale="auto", train_inference="lp", max_iter=300, tol=1e-3,
-               time_limit=10.0, n_jobs=None, log=None):
+               stabilization=1.0, time_limit=10.0, n_jobs=None, log=None):
     """Cross-validate the rows of Table 1 on the Cornell features.
 
     Parameters
@@ -162,6 +162,9 @@ def run_table1(data, kind="home", rows=None, *, C=None, C_grid=(0.01, 1.0, 100.0
     max_iter : int, default=300
     tol : float, default=1e-3
         Cutting-plane tolerance of the MRF rows (a share of segments).
+    stabilization : float, default=1.0
+        Where the MRF rows' learner asks its oracle (see
+        :class:`~sklearn_scenecrf.ParsimoniousMRFClassifier`).
     time_limit : float, default=10.0
         Seconds per scene for inference in prediction.
     n_jobs : int, default=None
@@ -273,7 +276,8 @@ def run_table1(data, kind="home", rows=None, *, C=None, C_grid=(0.01, 1.0, 100.0
             make = lambda C, pot=pot: ParsimoniousMRFClassifier(  # noqa: E731
                 C=C, potentials=pot, object_parts=object_parts, edge_scale=edge_scale,
                 train_inference=train_inference, max_iter=max_iter,
-                tol=tol, time_limit=time_limit, n_jobs=n_jobs)
+                tol=tol, stabilization=stabilization, time_limit=time_limit,
+                n_jobs=n_jobs)
             infs = ["mip", "lp", "qpbo", "qpbo_complete"] if want_inf else ["mip"]
             for inf, avg, sec, chosen in run_row(row, make, bunch.graphs, folds, grid, log, infs):
                 if inf == "mip" and row in rows:
@@ -325,6 +329,10 @@ def add_arguments(parser, data_required=True):
     parser.add_argument("--max-iter", type=int, default=300)
     parser.add_argument("--tol", type=float, default=1e-3,
                         help="cutting-plane tolerance of the MRF rows (a share of segments)")
+    parser.add_argument("--stabilization", type=float, default=1.0,
+                        help="where the MRF rows' learner asks its oracle, in (0, 1]: "
+                             "1 at the working set's optimum, below 1 nearer the best "
+                             "weights so far (default 1)")
     parser.add_argument("--time-limit", type=float, default=10.0,
                         help="seconds per scene for inference in prediction")
     parser.add_argument("--n-jobs", type=int, default=None)
@@ -366,8 +374,8 @@ def run_from_args(args, log):
     table = run_table1(
         args.data, args.kind, args.rows, C=args.C, C_grid=_parse_grid(args.C_grid),
         edge_scale=_parse_edge_scale(args.edge_scale), train_inference=args.train_inference,
-        max_iter=args.max_iter, tol=args.tol, time_limit=args.time_limit, n_jobs=args.n_jobs,
-        log=log)
+        max_iter=args.max_iter, tol=args.tol, stabilization=args.stabilization,
+        time_limit=args.time_limit, n_jobs=args.n_jobs, log=log)
     print(format_table(table))
     if args.json:
         with open(args.json, "w") as fh:

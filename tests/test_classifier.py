@@ -61,6 +61,17 @@ def test_qpbo_training_and_macro_loss(context_graphs):
     assert clf.score(graphs[16:]) > 0.9
 
 
+def test_stabilised_roof_dual_training_learns_context(context_graphs):
+    graphs, parts = context_graphs
+    kw = dict(C=10.0, object_parts=parts, train_inference="qpbo", tol=0.01)
+    plain = ParsimoniousMRFClassifier(**kw).fit(graphs[:16])
+    stab = ParsimoniousMRFClassifier(stabilization=0.3, **kw).fit(graphs[:16])
+    assert stab.converged_
+    assert stab.training_history_[-1]["gap"] <= 10.0 * 0.01
+    assert stab.score(graphs[16:]) > 0.9
+    assert plain.score(graphs[16:]) > 0.9
+
+
 def test_clone_pickle_and_same_predictions(context_graphs, fitted):
     graphs, _ = context_graphs
     clf = fitted["parsimonious"]
@@ -204,6 +215,7 @@ _BAD_PARAMS = [
     ("multilabel", "yes"), ("multilabel", 2),
     ("tol", -1.0), ("tol", np.inf), ("tol", "x"),
     ("max_iter", 0), ("max_iter", 1.5), ("max_iter", "10"),
+    ("stabilization", 0), ("stabilization", 1.5), ("stabilization", "x"),
     ("time_limit", 0), ("time_limit", -1.0), ("time_limit", "5"), ("time_limit", np.inf),
     ("n_jobs", 0), ("n_jobs", "2"), ("n_jobs", 1.5),
     ("verbose", -1), ("verbose", "x"),

@@ -63,3 +63,38 @@ def test_a_weak_oracle_hands_over_to_the_certifying_one():
     assert [h["oracle"] for h in res.history][:1] == [0]
     assert res.history[-1]["oracle"] == 1
     assert np.mean(np.argmax(X @ res.w.reshape(3, 4).T, axis=1) == y) > 0.95
+
+
+def _noisy_multiclass(seed):
+    rng = np.random.default_rng(seed)
+    W = rng.normal(size=(4, 5))
+    X = rng.normal(size=(80, 5))
+    y = np.argmax(X @ W.T + rng.normal(scale=1.0, size=(80, 4)), axis=1)  # not separable
+    eye = np.eye(4)
+    psi = lambda k: (eye[k][:, :, None] * X[:, None, :]).reshape(len(X), -1)  # noqa: E731
+
+    def oracle(w):
+        k = np.argmax(X @ w.reshape(4, 5).T + (np.arange(4)[None] != y[:, None]), axis=1)
+        return psi(k), (k != y).astype(float)
+
+    def objective(w, C):
+        psi_hat, loss = oracle(w)
+        return 0.5 * w @ w + C * max(0.0, np.mean(loss) - np.mean(psi(y) - psi_hat, 0) @ w)
+
+    return psi(y), oracle, objective
+
+
+@pytest.mark.parametrize("mu", [0.2, 0.5])
+def test_stabilised_queries_certify_the_objective(mu):
+    psi_true, oracle, objective = _noisy_multiclass(3)
+    C, tol = 10.0, 1e-3
+    ref = one_slack_cutting_plane(psi_true, oracle, C, tol=1e-7, max_iter=2000)
+    assert ref.converged
+    res = one_slack_cutting_plane(psi_true, oracle, C, tol=tol, stabilization=mu)
+    assert res.converged
+    opt = objective(ref.w, C)
+    # the returned weights are the best queried ones: their objective is
+    # certified by the last working set's dual
+    assert objective(res.w, C) <= opt + C * tol + 1e-9
+    assert res.history[-1]["gap"] <= C * tol
+    assert min(h["primal"] for h in res.history) == pytest.approx(objective(res.w, C))
