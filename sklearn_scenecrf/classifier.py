@@ -258,11 +258,13 @@ class ParsimoniousMRFClassifier(ClassifierMixin, BaseEstimator):
         the best weights found so far plus ``stabilization`` times the working
         set's optimum (in-out separation, as OCAS does for linear SVMs).  The
         working set's optimum jumps about while it is small; asking nearer the
-        best point so far needs several times fewer rounds (``0.3``: 3 to 5
-        times fewer on the Cornell home scenes).  Below 1 the learner stops
-        when the objective of the best weights is within ``C * tol`` of the
-        working set's dual, and keeps those weights.  ``1`` asks at the
-        optimum and stops on its violation, as Joachims et al. do.
+        best point so far needs fewer rounds (on the Cornell home scenes,
+        ``0.3`` reaches ``tol=0.005`` in 240-311 rounds, where ``1`` took
+        385-751 for ``tol=0.05``).  Below 1 the learner stops when the
+        objective of the best weights is within ``C * tol`` of the working
+        set's dual, and keeps those weights; that gap is absolute, so a small
+        objective needs a small ``tol``.  ``1`` asks at the optimum and stops
+        on its violation, as Joachims et al. do.
     time_limit : float, default=None
         Seconds allowed per scene for inference in :meth:`predict` (and for
         MIP loss-augmented inference); when hit, the best solution found is
