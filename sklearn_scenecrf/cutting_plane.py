@@ -204,7 +204,9 @@ def one_slack_cutting_plane(psi_true, oracle, C, *, tol=1e-3, max_iter=500,
                 break
             n_iter += 1
             last = stage == len(oracles) - 1
-            stable = last and stabilization < 1.0 and w_best is not None
+            # below 1 the last oracle's rounds stop on the certified gap
+            gap_stop = last and stabilization < 1.0
+            stable = gap_stop and w_best is not None
             w_query = (1.0 - stabilization) * w_best + stabilization * w if stable else w
             psi_hat, loss = oracles[stage](w_query)
             dpsi = psi_true - psi_hat
@@ -230,11 +232,8 @@ def one_slack_cutting_plane(psi_true, oracle, C, *, tol=1e-3, max_iter=500,
                 print(f"[cutting-plane] iter {n_iter:4d}  violation {violation:.5f}  "
                       f"xi {xi:.5f}  loss {b:.4f}  primal {primal:.5f}  "
                       f"constraints {len(bs)}  {time.perf_counter() - t0:.1f}s")
-            if last and stabilization < 1.0 and gap <= C * tol:
-                converged = True
-                break
-            if violation <= tol and not (last and stabilization < 1.0):
-                if stage == len(oracles) - 1:
+            if (gap <= C * tol) if gap_stop else (violation <= tol):
+                if last:
                     converged = True
                     break
                 if verbose:
