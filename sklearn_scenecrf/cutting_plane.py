@@ -189,11 +189,18 @@ def one_slack_cutting_plane(psi_true, oracle, C, *, tol=1e-3, max_iter=500,
             # the most violated constraint the caches can make; y_i itself
             # (violation 0) is always a candidate
             filled = min(cache_fill, cache_size)
-            viol = cache_loss[:, :filled] - cache_dpsi[:, :filled] @ w
+            if filled == cache_size:  # one matrix-vector product: twice as fast as stacked
+                viol = cache_loss - (cache_dpsi.reshape(n * cache_size, D) @ w).reshape(
+                    n, cache_size)
+            else:
+                viol = cache_loss[:, :filled] - cache_dpsi[:, :filled] @ w
             k = np.argmax(viol, axis=1)
-            use = viol[np.arange(n), k] > 0
-            g = cache_dpsi[np.flatnonzero(use), k[use]].sum(axis=0) / n
-            b = float(cache_loss[np.flatnonzero(use), k[use]].sum()) / n
+            use = np.flatnonzero(viol[np.arange(n), k] > 0)
+            g = np.zeros(D)
+            for i in use:  # in place: a fancy-indexed sum copies every row first
+                g += cache_dpsi[i, k[i]]
+            g /= n
+            b = float(cache_loss[use, k[use]].sum()) / n
             from_cache = b - g @ w > xi + tol
             n_cached += from_cache
             streak = streak + 1 if from_cache else 0

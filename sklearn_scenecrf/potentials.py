@@ -231,10 +231,13 @@ class JointFeatureMap:
         # canonical scores are two scatters (see energy(canonical=True))
         once = (len(np.unique(inv[~swap])) == len(fwd)
                 and len(np.unique(inv[swap])) == len(bwd))
+        # the directed edges of each canonical pair, grouped (for psi)
+        count = np.bincount(inv, minlength=len(uniq))
         return {
             "X": X, "F": blocks, "edges": graph.edges, "canon": uniq,
             "inv": inv, "swap": swap, "keep": keep,
             "merge": (fwd, inv[~swap], bwd, inv[swap]) if once else None,
+            "by_pair": (np.argsort(inv, kind="stable"), np.cumsum(count) - count, count),
         }
 
     def split(self, w):
@@ -262,8 +265,16 @@ class JointFeatureMap:
         if not self.blocks:
             return Energy(unary, np.empty((0, 2), dtype=np.intp), np.empty((0, K, K)))
         n_edges = len(prep["edges"])
-        pair = np.zeros((n_edges, K * K))
-        for b, F, W in zip(self.blocks, prep["F"], parts[1:]):
+        terms = list(zip(self.blocks, prep["F"], parts[1:]))
+        # a block on every class pair (non-associative) is the start: no
+        # zeros and scatter of the (n_edges, K^2) scores
+        full = [j for j, (b, _, _) in enumerate(terms) if b.mask.all()]
+        if full:
+            _, F, W = terms.pop(full[0])
+            pair = F @ W.T
+        else:
+            pair = np.zeros((n_edges, K * K))
+        for b, F, W in terms:
             pair[:, b.mask.ravel()] += F @ W.T
         pair = pair.reshape(n_edges, K, K)
         if not canonical:
@@ -304,12 +315,13 @@ class JointFeatureMap:
             d, l_, k_ = np.nonzero(Zd)
             return d, l_, k_, Zd[d, l_, k_]
         kept = np.flatnonzero(prep["keep"])
-        c, zl, zk = np.nonzero(Z)
-        val = Z[c, zl, zk]
+        K = self.n_classes
+        flat = np.flatnonzero(Z)  # several times faster than a 3-D nonzero
+        val = Z.ravel()[flat]
+        c, lk = np.divmod(flat, K * K)
+        zl, zk = np.divmod(lk, K)
         # the directed edges of every canonical pair (one or both directions)
-        order = np.argsort(prep["inv"], kind="stable")
-        cnt = np.bincount(prep["inv"], minlength=len(Z))
-        ptr = np.cumsum(cnt) - cnt
+        order, ptr, cnt = prep["by_pair"]
         reps = cnt[c]
         offs = np.arange(reps.sum()) - np.repeat(np.cumsum(reps) - reps, reps)
         di = order[np.repeat(ptr[c], reps) + offs]  # index among the kept edges

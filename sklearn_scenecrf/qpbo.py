@@ -473,14 +473,16 @@ def solve_roof_dual(energy, *, multilabel=True):
     _check_no_coupling_loops(energy)
     canon = _canonical(energy)
     reduced, fixed = fix_dominated(canon)
-    res = solve_qpbo(reduced, multilabel=multilabel)
-    Y = res.Y.copy()
+    # the pairwise variables once, on the energy as given, not also on the reduced one
+    Y, info, timings = _roof_duality(reduced)
     Y[fixed] = 0.0  # isolated with a score <= 0: 0 is optimal (ties included)
+    t4 = time.perf_counter()
     Z, value = _lp_value(canon, Y)
     unl = Y == 0.5
-    info = dict(res.info, n_fixed_dominated=int(fixed.sum()),
-                n_unlabelled_variables=int(unl.sum()),
-                n_unlabelled_nodes=int(unl.any(axis=1).sum()), edges=canon.edges)
+    timings["finish"] = time.perf_counter() - t4
+    info.update(n_fixed_dominated=int(fixed.sum()), n_unlabelled_variables=int(unl.sum()),
+                n_unlabelled_nodes=int(unl.any(axis=1).sum()), edges=canon.edges,
+                multilabel=bool(multilabel), timings=timings)
     info["seconds"] = time.perf_counter() - t0
     return InferenceResult(Y=Y, labels=np.full(len(Y), -1) if multilabel else _labels_from_Y(Y),
                            objective=value, Z=Z, optimal=not unl.any(), info=info)
@@ -536,6 +538,29 @@ def solve_qpbo(energy, *, multilabel=False, resolve_weak=True, scale=None):
     t0 = time.perf_counter()
     _check_no_coupling_loops(energy)
     canon = _canonical(energy)
+    Y, info, timings = _roof_duality(canon, resolve_weak, scale)
+    t4 = time.perf_counter()
+    Z, value = _lp_value(canon, Y)
+    n = len(Y)
+    labels = np.full(n, -1) if multilabel else _labels_from_Y(Y)
+    info.update(edges=canon.edges, multilabel=bool(multilabel))
+    timings["finish"] = time.perf_counter() - t4
+    info["seconds"] = time.perf_counter() - t0
+    info["timings"] = timings
+    return InferenceResult(
+        Y=Y, labels=labels, objective=value, Z=Z, optimal=info["n_unlabelled_variables"] == 0,
+        info=info
+    )
+
+
+def _roof_duality(canon, resolve_weak=True, scale=None):
+    """The persistencies of :func:`solve_qpbo` on a canonical energy: ``(Y, info, timings)``.
+
+    ``Y`` is half-integral; ``info`` holds the counts, ``scale`` and
+    ``flow_bound``.  No pairwise variables: :func:`solve_roof_dual` computes
+    them on the energy before its reduction.
+    """
+    t0 = time.perf_counter()
     n, K = canon.unary.shape
     N = n * K
     timings = {}
@@ -613,12 +638,9 @@ def solve_qpbo(energy, *, multilabel=False, resolve_weak=True, scale=None):
         y_all[var] = y
         y = y_all
     N = N_all
-    t4 = time.perf_counter()
-    timings["scc"] = t4 - t3
+    timings["scc"] = time.perf_counter() - t3
 
     Y = y.reshape(n, K)
-    Z, value = _lp_value(canon, Y)
-    labels = np.full(n, -1) if multilabel else _labels_from_Y(Y)
     unl = Y == 0.5
     n_unl = int(unl.sum())
     info = {
@@ -629,15 +651,8 @@ def solve_qpbo(energy, *, multilabel=False, resolve_weak=True, scale=None):
         "scale": scale,
         # Roof-dual bound from the flow, of the rounded energy (maximisation).
         "flow_bound": -float(const_int + flow_value / 2.0) / scale,
-        "edges": canon.edges,
-        "multilabel": bool(multilabel),
     }
-    timings["finish"] = time.perf_counter() - t4
-    info["seconds"] = time.perf_counter() - t0
-    info["timings"] = timings
-    return InferenceResult(
-        Y=Y, labels=labels, objective=value, Z=Z, optimal=n_unl == 0, info=info
-    )
+    return Y, info, timings
 
 
 # --------------------------------------------------------------------------
