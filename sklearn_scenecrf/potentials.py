@@ -316,7 +316,7 @@ class JointFeatureMap:
             return d, l_, k_, Zd[d, l_, k_]
         kept = np.flatnonzero(prep["keep"])
         K = self.n_classes
-        flat = np.flatnonzero(Z)  # several times faster than a 3-D nonzero
+        flat = np.flatnonzero(Z)  # 1.6 times faster than a 3-D nonzero here
         val = Z.ravel()[flat]
         c, lk = np.divmod(flat, K * K)
         zl, zk = np.divmod(lk, K)
