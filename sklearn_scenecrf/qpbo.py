@@ -476,16 +476,8 @@ def solve_roof_dual(energy, *, multilabel=True):
     # the pairwise variables once, on the energy as given, not also on the reduced one
     Y, info, timings = _roof_duality(reduced)
     Y[fixed] = 0.0  # isolated with a score <= 0: 0 is optimal (ties included)
-    t4 = time.perf_counter()
-    Z, value = _lp_value(canon, Y)
-    unl = Y == 0.5
-    timings["finish"] = time.perf_counter() - t4
-    info.update(n_fixed_dominated=int(fixed.sum()), n_unlabelled_variables=int(unl.sum()),
-                n_unlabelled_nodes=int(unl.any(axis=1).sum()), edges=canon.edges,
-                multilabel=bool(multilabel), timings=timings)
-    info["seconds"] = time.perf_counter() - t0
-    return InferenceResult(Y=Y, labels=np.full(len(Y), -1) if multilabel else _labels_from_Y(Y),
-                           objective=value, Z=Z, optimal=not unl.any(), info=info)
+    info["n_fixed_dominated"] = int(fixed.sum())
+    return _roof_result(canon, Y, info, timings, t0, multilabel)
 
 
 def solve_qpbo(energy, *, multilabel=False, resolve_weak=True, scale=None):
@@ -539,26 +531,30 @@ def solve_qpbo(energy, *, multilabel=False, resolve_weak=True, scale=None):
     _check_no_coupling_loops(energy)
     canon = _canonical(energy)
     Y, info, timings = _roof_duality(canon, resolve_weak, scale)
+    return _roof_result(canon, Y, info, timings, t0, multilabel)
+
+
+def _roof_result(canon, Y, info, timings, t0, multilabel):
+    """The result for a roof-dual ``Y``: its optimal ``Z`` and LP value on ``canon``."""
     t4 = time.perf_counter()
     Z, value = _lp_value(canon, Y)
-    n = len(Y)
-    labels = np.full(n, -1) if multilabel else _labels_from_Y(Y)
-    info.update(edges=canon.edges, multilabel=bool(multilabel))
+    unl = Y == 0.5
+    labels = np.full(len(Y), -1) if multilabel else _labels_from_Y(Y)
+    info.update(n_unlabelled_variables=int(unl.sum()),
+                n_unlabelled_nodes=int(unl.any(axis=1).sum()), edges=canon.edges,
+                multilabel=bool(multilabel), timings=timings)
     timings["finish"] = time.perf_counter() - t4
     info["seconds"] = time.perf_counter() - t0
-    info["timings"] = timings
-    return InferenceResult(
-        Y=Y, labels=labels, objective=value, Z=Z, optimal=info["n_unlabelled_variables"] == 0,
-        info=info
-    )
+    return InferenceResult(Y=Y, labels=labels, objective=value, Z=Z, optimal=not unl.any(),
+                           info=info)
 
 
 def _roof_duality(canon, resolve_weak=True, scale=None):
     """The persistencies of :func:`solve_qpbo` on a canonical energy: ``(Y, info, timings)``.
 
     ``Y`` is half-integral; ``info`` holds the counts, ``scale`` and
-    ``flow_bound``.  No pairwise variables: :func:`solve_roof_dual` computes
-    them on the energy before its reduction.
+    ``flow_bound``.  No pairwise variables: :func:`_roof_result` adds them,
+    for :func:`solve_roof_dual` on the energy before its reduction.
     """
     t0 = time.perf_counter()
     n, K = canon.unary.shape
