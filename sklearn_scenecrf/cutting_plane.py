@@ -164,8 +164,9 @@ def one_slack_cutting_plane(psi_true, oracle, C, *, tol=1e-3, max_iter=500,
     n, D = psi_true.shape
     w = np.zeros(D)
     # per-sample ring buffers of (Psi(y_i) - Psi(ybar), Delta) from past inference
-    cache_dpsi = np.zeros((n, cache_size, D))
-    cache_loss = np.zeros((n, cache_size))
+    # slot-major: the filled slots are one block for a single matrix-vector product
+    cache_dpsi = np.zeros((cache_size, n, D))
+    cache_loss = np.zeros((cache_size, n))
     cache_fill = 0
     gbuf = np.zeros((16, D))  # working-set constraints, grown by doubling
     gs = gbuf[:0]
@@ -189,18 +190,15 @@ def one_slack_cutting_plane(psi_true, oracle, C, *, tol=1e-3, max_iter=500,
             # the most violated constraint the caches can make; y_i itself
             # (violation 0) is always a candidate
             filled = min(cache_fill, cache_size)
-            if filled == cache_size:  # one matrix-vector product: twice as fast as stacked
-                viol = cache_loss - (cache_dpsi.reshape(n * cache_size, D) @ w).reshape(
-                    n, cache_size)
-            else:
-                viol = cache_loss[:, :filled] - cache_dpsi[:, :filled] @ w
-            k = np.argmax(viol, axis=1)
-            use = np.flatnonzero(viol[np.arange(n), k] > 0)
+            viol = cache_loss[:filled] - (
+                cache_dpsi[:filled].reshape(filled * n, D) @ w).reshape(filled, n)
+            k = np.argmax(viol, axis=0)
+            use = np.flatnonzero(viol[k, np.arange(n)] > 0)
             g = np.zeros(D)
             for i in use:  # in place: a fancy-indexed sum copies every row first
-                g += cache_dpsi[i, k[i]]
+                g += cache_dpsi[k[i], i]
             g /= n
-            b = float(cache_loss[use, k[use]].sum()) / n
+            b = float(cache_loss[k[use], use].sum()) / n
             from_cache = b - g @ w > xi + tol
             n_cached += from_cache
             streak = streak + 1 if from_cache else 0
@@ -218,8 +216,8 @@ def one_slack_cutting_plane(psi_true, oracle, C, *, tol=1e-3, max_iter=500,
             psi_hat, loss = oracles[stage](w_query)
             dpsi = psi_true - psi_hat
             slot = cache_fill % cache_size
-            cache_dpsi[:, slot] = dpsi
-            cache_loss[:, slot] = loss
+            cache_dpsi[slot] = dpsi
+            cache_loss[slot] = loss
             cache_fill += 1
             g = dpsi.mean(axis=0)
             b = float(np.mean(loss))
