@@ -23,6 +23,12 @@ def _float_array(name, value):
     return arr
 
 
+def _oriented(edges):
+    """``(lo, hi, swap)``: the end points of every edge in order, and which edges ran ``j -> i``."""
+    swap = edges[:, 0] > edges[:, 1]
+    return np.where(swap, edges[:, 1], edges[:, 0]), np.where(swap, edges[:, 0], edges[:, 1]), swap
+
+
 def canonical_edges(edges):
     """Map directed edges to undirected ones with ``i < j``, each once.
 
@@ -45,9 +51,7 @@ def canonical_edges(edges):
     """
     edges = np.asarray(edges, dtype=np.intp).reshape(-1, 2)
     keep = edges[:, 0] != edges[:, 1]
-    e = edges[keep]
-    swap = e[:, 0] > e[:, 1]
-    lo, hi = np.where(swap, e[:, 1], e[:, 0]), np.where(swap, e[:, 0], e[:, 1])
+    lo, hi, swap = _oriented(edges[keep])
     # one int64 key per pair sorts as (lo, hi) does: np.unique(axis=0) sorts
     # rows through a structured view, many times slower
     m = int(hi.max()) + 1 if len(hi) else 1
@@ -152,11 +156,27 @@ class Energy:
         Returns
         -------
         canonical : Energy
-            One edge per unordered pair, ``i < j``, no self loops.
+            One edge per unordered pair, ``i < j``, no self loops, in the
+            order of ``(i, j)``.  The energy itself when it is canonical
+            already; arrays may be shared with it, so treat both as read-only.
         """
         e, p = self.edges, self.pairwise
-        unary = self.unary.copy()
+        if not len(e):
+            return self
         loops = e[:, 0] == e[:, 1]
+        if not loops.any():
+            # the common cases cost only orienting and sorting, no merge:
+            # already canonical (returned as it is), or no pair twice
+            lo, hi, swap = _oriented(e)
+            key = lo.astype(np.int64) * self.n_nodes + hi
+            if not swap.any() and np.all(key[1:] > key[:-1]):
+                return self
+            order = np.argsort(key, kind="stable")
+            if np.all(key[order[1:]] > key[order[:-1]]):
+                if swap.any():
+                    p = np.where(swap[:, None, None], p.transpose(0, 2, 1), p)
+                return Energy(self.unary, np.stack([lo, hi], axis=1)[order], p[order])
+        unary = self.unary.copy()
         if loops.any():
             np.add.at(unary, e[loops, 0], np.diagonal(p[loops], axis1=1, axis2=2))
         uniq, inv, swap, keep = canonical_edges(e)

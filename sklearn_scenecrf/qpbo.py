@@ -70,34 +70,6 @@ _PACKED_SORT_MAX_NODES = 1 << 16
 # --------------------------------------------------------------------------
 
 
-def _canonical(energy):
-    """``energy.canonical()``, with a fast path for the common cases.
-
-    ``Energy.canonical`` merges with ``np.unique(axis=0)`` and ``np.add.at``,
-    which cost more than the rest of a small solve.  Without self loops and
-    repeated pairs, canonicalising is just orienting and sorting the edges;
-    anything else is left to ``Energy.canonical``.
-    """
-    e = energy.edges
-    if not len(e):
-        return energy
-    if np.any(e[:, 0] == e[:, 1]):
-        return energy.canonical()
-    swap = e[:, 0] > e[:, 1]
-    lo = np.where(swap, e[:, 1], e[:, 0])
-    hi = np.where(swap, e[:, 0], e[:, 1])
-    key = lo * energy.n_nodes + hi
-    if not swap.any() and np.all(key[1:] > key[:-1]):
-        return energy
-    order = np.argsort(key, kind="stable")
-    if np.any(key[order[1:]] == key[order[:-1]]):
-        return energy.canonical()
-    p = energy.pairwise
-    if swap.any():
-        p = np.where(swap[:, None, None], p.transpose(0, 2, 1), p)
-    return Energy(energy.unary, np.stack([lo, hi], axis=1)[order], p[order])
-
-
 def _check_no_coupling_loops(energy):
     """Refuse self loops whose off-diagonal scores couple two classes of one node.
 
@@ -406,7 +378,7 @@ def fix_dominated(energy, max_rounds=10):
     >>> fix_dominated(e)[1].tolist()
     [[False, True], [False, True]]
     """
-    e = _canonical(energy)  # at once when it already is canonical
+    e = energy.canonical()  # at once when it already is canonical
     U, E, P = e.unary, e.edges, e.pairwise
     n, K = U.shape
     alive = np.ones(n * K, dtype=bool)
@@ -471,7 +443,7 @@ def solve_roof_dual(energy, *, multilabel=True):
     """
     t0 = time.perf_counter()
     _check_no_coupling_loops(energy)
-    canon = _canonical(energy)
+    canon = energy.canonical()
     reduced, fixed = fix_dominated(canon)
     # the pairwise variables once, on the energy as given, not also on the reduced one
     Y, info, timings = _roof_duality(reduced)
@@ -529,7 +501,7 @@ def solve_qpbo(energy, *, multilabel=False, resolve_weak=True, scale=None):
     """
     t0 = time.perf_counter()
     _check_no_coupling_loops(energy)
-    canon = _canonical(energy)
+    canon = energy.canonical()
     Y, info, timings = _roof_duality(canon, resolve_weak, scale)
     return _roof_result(canon, Y, info, timings, t0, multilabel)
 
@@ -741,7 +713,7 @@ def icm(energy, labels, max_sweeps=20):
     ndarray of shape (n_nodes,)
         The improved labels.
     """
-    canon = _canonical(energy)
+    canon = energy.canonical()
     U = canon.unary
     n, K = U.shape
     lab = np.array(labels, dtype=np.intp).ravel()
@@ -795,7 +767,7 @@ def expansion(energy, labels, max_sweeps=5):
     -------
     ndarray of shape (n_nodes,)
     """
-    canon = _canonical(energy)
+    canon = energy.canonical()
     U, e, P = canon.unary, canon.edges, canon.pairwise
     n, K = U.shape
     lab = np.array(labels, dtype=np.intp).ravel()
@@ -899,7 +871,7 @@ def solve_qpbo_complete(energy, *, exact_solver=None, max_enumeration=100000, mp
     if not isinstance(mplp_iter, (int, np.integer)) or mplp_iter < 0:
         raise ValueError(f"mplp_iter must be an int >= 0, got {mplp_iter!r}")
     t0 = time.perf_counter()
-    canon = _canonical(energy)
+    canon = energy.canonical()
     n, K = canon.unary.shape
     res = solve_qpbo(canon)
     labels = res.labels.copy()
@@ -914,7 +886,7 @@ def solve_qpbo_complete(energy, *, exact_solver=None, max_enumeration=100000, mp
     all_exact = True
     if K and not fixed.all():
         reduced, free, _ = condition(canon, labels)
-        red = _canonical(reduced)
+        red = reduced.canonical()
         # Edges with only zero scores do not couple their nodes.
         coupled = np.any(red.pairwise != 0, axis=(1, 2))
         ce, cp = red.edges[coupled], red.pairwise[coupled]

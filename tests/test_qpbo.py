@@ -344,17 +344,32 @@ def test_noncanonical_edges_map_to_canonical():
     assert res.objective >= v.max() - TOL
 
 
-def test_fast_canonical_matches_energy_canonical():
+def test_canonical_merges_like_a_dictionary_of_pairs():
+    # Energy.canonical has three paths (already canonical, reorder only, merge);
+    # each must give the tables a plain dict of (i, j) pairs sums to
     rng = np.random.default_rng(6)
     for _ in range(300):
         n, K = int(rng.integers(1, 7)), int(rng.integers(1, 4))
         m = int(rng.integers(0, 10))
         edges = rng.integers(0, n, size=(m, 2))
+        if rng.random() < 0.3:  # some already canonical
+            edges = np.unique(np.sort(edges, axis=1), axis=0)
+            edges = edges[edges[:, 0] < edges[:, 1]]
+            m = len(edges)
         energy = Energy(rng.normal(size=(n, K)), edges, rng.normal(size=(m, K, K)))
-        a, b = energy.canonical(), qpbo._canonical(energy)
-        assert np.array_equal(a.edges, b.edges)
-        assert np.allclose(a.pairwise, b.pairwise)
-        assert np.allclose(a.unary, b.unary)
+        unary, tables = energy.unary.copy(), {}
+        for (i, j), P in zip(edges, energy.pairwise):
+            if i == j:
+                unary[i] += np.diag(P)
+            else:
+                key, T = ((i, j), P) if i < j else ((j, i), P.T)
+                tables[key] = tables.get(key, 0) + T
+        canon = energy.canonical()
+        keys = sorted(tables)
+        assert canon.edges.tolist() == [list(k) for k in keys]
+        assert np.allclose(canon.pairwise, [tables[k] for k in keys] or np.zeros((0, K, K)))
+        assert np.allclose(canon.unary, unary)
+        assert canon.canonical() is canon
 
 
 def test_empty_and_degenerate_problems():
