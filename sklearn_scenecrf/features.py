@@ -354,6 +354,39 @@ def _closest_distances(points, offsets, lo, hi, pairs, radius):
     return dist
 
 
+def close_segment_pairs(points, offsets, radius, segments=None):
+    """Segment pairs whose closest points are nearer than ``radius``, and that distance.
+
+    Parameters
+    ----------
+    points : ndarray of shape (n_points, 3)
+        The points of all segments, segment after segment.
+    offsets : ndarray of shape (n_segments + 1,)
+        Segment ``s`` owns ``points[offsets[s]:offsets[s + 1]]`` (not empty).
+    radius : float
+    segments : ndarray of int, default=None
+        Only pairs among these segments (default all).
+
+    Returns
+    -------
+    pairs : ndarray of shape (n_pairs, 2), int
+        ``(i, j)`` segment indices, ``i < j``; among ``segments``, positions
+        into ``segments`` instead.
+    distances : ndarray of shape (n_pairs,)
+    """
+    lo = np.minimum.reduceat(points, offsets[:-1], axis=0)
+    hi = np.maximum.reduceat(points, offsets[:-1], axis=0)
+    if segments is None:
+        local = pairs = _box_pairs(lo, hi, radius)
+    else:
+        segments = np.asarray(segments, dtype=np.intp)
+        local = _box_pairs(lo[segments], hi[segments], radius)
+        pairs = segments[local]
+    d = _closest_distances(points, offsets, lo, hi, pairs, radius)
+    keep = d < radius
+    return local[keep], d[keep]
+
+
 def _box_pairs(lo, hi, reach, max_pairs=_MAX_BOX_PAIRS):
     """Segment pairs ``(i, j)``, ``i < j``, whose bounding boxes come within ``reach``.
 
@@ -414,12 +447,7 @@ def scene_edges(graph, context_range, resolution=None):
     if resolution:
         P, off = _thin(P, off, resolution)
     S = len(off) - 1
-    lo = np.minimum.reduceat(P, off[:-1], axis=0)
-    hi = np.maximum.reduceat(P, off[:-1], axis=0)
-    pairs = _box_pairs(lo, hi, context_range)
-    d = _closest_distances(P, off, lo, hi, pairs, context_range)
-    keep = d < context_range
-    pairs, d = pairs[keep], d[keep]
+    pairs, d = close_segment_pairs(P, off, context_range)
     edges = np.concatenate([pairs, pairs[:, ::-1]])
     dist = np.concatenate([d, d])
     a, b = edges[:, 0], edges[:, 1]

@@ -20,7 +20,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from sklearn.utils.validation import check_is_fitted
 
-from .features import _closest_distances
+from .features import close_segment_pairs
 from .graph import SceneGraph
 from .metrics import UNLABELLED
 from .scene import Scene
@@ -496,17 +496,7 @@ def find_objects(model, scene, label, *, object_parts=None, max_gap=0.1,
 
 def _components(geometry, nodes, max_gap):
     """Object index of every node in ``nodes``: chains of closest-point gaps < max_gap."""
-    P, off = geometry["points"], geometry["offsets"]
     m = len(nodes)
-    lo = np.minimum.reduceat(P, off[:-1], axis=0)
-    hi = np.maximum.reduceat(P, off[:-1], axis=0)
-    i, j = np.triu_indices(m, k=1)
-    a, b = nodes[i], nodes[j]
-    gap = np.maximum(0.0, np.maximum(lo[a] - hi[b], lo[b] - hi[a]))
-    near = np.linalg.norm(gap, axis=1) < max_gap  # boxes apart: points are too
-    pairs = np.stack([a[near], b[near]], axis=1)
-    d = _closest_distances(P, off, lo, hi, pairs, max_gap)
-    joined = d < max_gap
-    adj = coo_matrix((np.ones(int(joined.sum())), (i[near][joined], j[near][joined])),
-                     shape=(m, m))
+    pairs, _ = close_segment_pairs(geometry["points"], geometry["offsets"], max_gap, nodes)
+    adj = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(m, m))
     return connected_components(adj, directed=False)[1]
