@@ -16,6 +16,7 @@ from sklearn.utils._param_validation import Interval, StrOptions
 from sklearn.utils.parallel import Parallel, delayed
 from sklearn.utils.validation import check_is_fitted
 
+from ._voxels import voxel_keys
 from .graph import SceneGraph, check_graphs
 from .hog import N_HOG, felzenszwalb_hog
 from .scene import check_scenes
@@ -424,15 +425,9 @@ def _thin(points, offsets, resolution):
     """One point per occupied voxel of every segment (the points stay real points)."""
     S = len(offsets) - 1
     seg = np.repeat(np.arange(S), np.diff(offsets))
-    cell = np.floor((points - points.min(axis=0)) / resolution).astype(np.int64)
-    dims = cell.max(axis=0) + 1
-    if max(S, 1) * int(np.prod(dims, dtype=object)) < 2 ** 63:
-        key = (seg * dims[0] + cell[:, 0]) * dims[1] + cell[:, 1]
-        key = key * dims[2] + cell[:, 2]
-        _, first = np.unique(key, return_index=True)  # sorted by segment first
-    else:  # the packed key would overflow (a scan in millimetres): same order, by rows
-        _, first = np.unique(np.column_stack([seg, cell]), axis=0, return_index=True)
-    kept = points[first]
+    key = voxel_keys(points, resolution, groups=seg)
+    _, first = np.unique(key, axis=0 if key.ndim > 1 else None, return_index=True)
+    kept = points[first]  # sorted by segment first
     return kept, np.searchsorted(seg[first], np.arange(S + 1))
 
 

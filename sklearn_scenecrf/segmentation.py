@@ -22,6 +22,7 @@ from sklearn.base import BaseEstimator, TransformerMixin
 from sklearn.utils._param_validation import Interval
 from sklearn.utils.parallel import Parallel, delayed
 
+from ._voxels import voxel_keys
 from .scene import Scene, check_scenes
 
 __all__ = ["SceneSegmenter", "segment_labels", "segment_purity"]
@@ -154,15 +155,10 @@ def _unit(v):
 
 def _voxelize(points, voxel_size):
     """Voxel of every point; the voxels' centroids, point counts, first points."""
-    keys = np.floor((points - points.min(axis=0)) / voxel_size).astype(np.int64)
-    dims = keys.max(axis=0) + 1
-    if np.prod(dims.astype(float)) < 2.0 ** 62:  # one int64 code per voxel
-        keys = keys[:, 0] + dims[0] * (keys[:, 1] + dims[1] * keys[:, 2])
-        axis = None
-    else:  # pragma: no cover - kilometres of scene in millimetre voxels
-        axis = 0
-    _, first, inverse, counts = np.unique(keys, axis=axis, return_index=True,
-                                          return_inverse=True, return_counts=True)
+    keys = voxel_keys(points, voxel_size)
+    _, first, inverse, counts = np.unique(keys, axis=0 if keys.ndim > 1 else None,
+                                          return_index=True, return_inverse=True,
+                                          return_counts=True)
     inverse = inverse.reshape(-1)
     centroids = np.stack([np.bincount(inverse, weights=points[:, d]) for d in range(3)],
                          axis=1) / counts[:, None]

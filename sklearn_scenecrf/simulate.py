@@ -18,6 +18,7 @@ import numbers
 
 import numpy as np
 
+from ._voxels import voxel_keys
 from .scene import Scene
 
 __all__ = [
@@ -818,10 +819,8 @@ def _voxel_thin(rng, points, n):
     p = points[order] - points.min(0)
 
     def keep(size):
-        q = np.floor(p / size).astype(np.int64)
-        dims = q.max(0) + 1
-        key = (q[:, 0] * dims[1] + q[:, 1]) * dims[2] + q[:, 2]
-        return np.unique(key, return_index=True)[1]
+        key = voxel_keys(p, size)
+        return np.unique(key, axis=0 if key.ndim > 1 else None, return_index=True)[1]
 
     # a scan is a surface: the voxel count goes as 1/size^2
     size = np.sqrt(N / n) * 0.01

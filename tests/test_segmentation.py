@@ -338,3 +338,20 @@ def test_color_threshold_splits_a_coplanar_two_colour_plane():
     # a colourless scan ignores the threshold
     [grey] = SceneSegmenter(color_threshold=0.15, **kw).fit_transform([Scene(pts)])
     assert np.array_equal(grey.segments, plain.segments)
+
+
+def test_voxel_keys_group_points_as_their_voxels_do():
+    from sklearn_scenecrf._voxels import voxel_keys
+
+    rng = np.random.default_rng(0)
+    P = rng.random((500, 3))
+    groups = rng.integers(0, 4, 500)
+    key = voxel_keys(P, 0.25, groups)
+    cells = np.column_stack([groups, np.floor((P - P.min(axis=0)) / 0.25)])
+    same_key = key[:, None] == key[None, :]
+    assert np.array_equal(same_key, np.all(cells[:, None] == cells[None, :], axis=2))
+    assert np.array_equal(np.argsort(key, kind="stable"), np.lexsort(cells.T[::-1]))
+    # a grid too big for one int64 gives the rows themselves, for np.unique(axis=0)
+    far = np.vstack([P, [[1e9, 1e9, 1e9]]])
+    rows = voxel_keys(far, 1e-3)
+    assert rows.shape == (501, 3)
