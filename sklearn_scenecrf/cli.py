@@ -257,7 +257,7 @@ def demo(args):
     if args.data:
         from .datasets import load_cornell
 
-        b = load_cornell(args.data, "home")
+        b = load_cornell(args.data, "home", edge_features="paper")
         parts = [[b.class_names[c] for c in obj] for obj in b.object_parts]
         rows = []
         for pot in args.cornell_models.split(","):

@@ -139,7 +139,8 @@ def _silent(msg):
 
 def run_table1(data, kind="home", rows=None, *, C=None, C_grid=(0.01, 1.0, 100.0),
                edge_scale="auto", train_inference="lp", max_iter=300, tol=1e-3,
-               stabilization=1.0, time_limit=10.0, n_jobs=None, log=None):
+               stabilization=1.0, time_limit=10.0, n_jobs=None, edge_features="paper",
+               log=None):
     """Cross-validate the rows of Table 1 on the Cornell features.
 
     Parameters
@@ -168,13 +169,18 @@ def run_table1(data, kind="home", rows=None, *, C=None, C_grid=(0.01, 1.0, 100.0
     time_limit : float, default=10.0
         Seconds per scene for inference in prediction.
     n_jobs : int, default=None
+    edge_features : {"paper", "file"}, default="paper"
+        Edge features of the MRF rows: the paper's E1-E8, E1-E2 associative
+        (:func:`~sklearn_scenecrf.datasets.paper_edge_features`), or all 43
+        of the files with their header's split (only the first, a HOG
+        difference, associative).
     log : callable, default=None
         Called with one progress line at a time (e.g. printing to stderr).
 
     Returns
     -------
     table : dict
-        ``kind``, ``C_grid``, ``n_folds`` and ``rows``: one dict per result
+        ``kind``, ``C_grid``, ``edge_features``, ``n_folds`` and ``rows``: one dict per result
         with ``features``, ``algorithm``, ``inference``, the four figures in
         percent and ``seconds_per_scene``.
 
@@ -205,7 +211,7 @@ def run_table1(data, kind="home", rows=None, *, C=None, C_grid=(0.01, 1.0, 100.0
     root = Path(data)
     if not root.is_dir():
         raise ValueError(f"Cornell data directory {root} does not exist")
-    bunch = load_cornell(root, kind)
+    bunch = load_cornell(root, kind, edge_features=edge_features)
     if not bunch.graphs and bunch.raw is None:
         raise ValueError(f"{root} holds no Cornell {kind} scenes (expected {kind}/datas_*.txt "
                          f"or {kind}_data_nodefeats.txt)")
@@ -284,14 +290,16 @@ def run_table1(data, kind="home", rows=None, *, C=None, C_grid=(0.01, 1.0, 100.0
                     add("image+shape & context", row, "mip", avg, sec)
                 if want_inf:
                     add("image+shape & context", "svm_mrf_parsimon (inference)", inf, avg, sec)
-    return {"kind": kind, "C_grid": grid, "n_folds": len(folds), "rows": results}
+    return {"kind": kind, "C_grid": grid, "edge_features": edge_features,
+            "n_folds": len(folds), "rows": results}
 
 
 def format_table(table):
     """Our figures beside the paper's, as printed by ``scenecrf reproduce``."""
     paper = PAPER[table["kind"]]
     lines = [f"\nTable 1 ({table['kind']} scenes, {table['n_folds']} folds, "
-             f"C grid {table['C_grid']}):",
+             f"C grid {table['C_grid']}, edge features: "
+             f"{table.get('edge_features', 'paper')}):",
              f"{'features':24s} {'algorithm':30s} {'inference':14s} {'micro P':>8s} "
              f"{'micro R':>8s} {'macro P':>8s} {'macro R':>8s} {'s/scene':>8s}  "
              "paper (micro, macro P, macro R)"]
@@ -336,6 +344,10 @@ def add_arguments(parser, data_required=True):
     parser.add_argument("--time-limit", type=float, default=10.0,
                         help="seconds per scene for inference in prediction")
     parser.add_argument("--n-jobs", type=int, default=None)
+    parser.add_argument("--edge-features", default="paper", choices=["paper", "file"],
+                        help="edge features of the MRF rows: the paper's E1-E8, E1-E2 "
+                             "associative (default), or all 43 of the files, split as their "
+                             "header says")
     parser.add_argument("--json", default=None, help="also write the results there")
     return parser
 
@@ -375,10 +387,12 @@ def run_from_args(args, log):
         args.data, args.kind, args.rows, C=args.C, C_grid=_parse_grid(args.C_grid),
         edge_scale=_parse_edge_scale(args.edge_scale), train_inference=args.train_inference,
         max_iter=args.max_iter, tol=args.tol, stabilization=args.stabilization,
-        time_limit=args.time_limit, n_jobs=args.n_jobs, log=log)
+        time_limit=args.time_limit, n_jobs=args.n_jobs, edge_features=args.edge_features,
+        log=log)
     print(format_table(table))
     if args.json:
         with open(args.json, "w") as fh:
-            json.dump({"kind": table["kind"], "C_grid": table["C_grid"], "rows": table["rows"]},
+            json.dump({"kind": table["kind"], "C_grid": table["C_grid"],
+                       "edge_features": table["edge_features"], "rows": table["rows"]},
                       fh, indent=1)
     return table

@@ -69,3 +69,53 @@ def test_missing_directory(tmp_path):
         load_cornell(tmp_path / "nope")
     with pytest.raises(ValueError, match="neither"):
         load_cornell(tmp_path)
+
+
+SIGNED = {"saturation_diff", "value_diff", "vertical_displacement", "vertical_angle_diff",
+          "camera_position"}
+
+
+def test_edge_feature_layout_matches_the_files(cornell_dir):
+    # the named layout must fit the data: 43 thermometer blocks of 10 bits, equal on
+    # both directions of an edge for the symmetric features, unequal for the signed ones
+    from sklearn_scenecrf.datasets import CORNELL_EDGE_FEATURES
+
+    b = load_cornell(cornell_dir, "home")
+    same = []
+    for g in b.graphs:
+        F = np.hstack([g.edge_features["associative"], g.edge_features["non_associative"]])
+        F = F.reshape(len(F), len(CORNELL_EDGE_FEATURES), 10)
+        assert np.all(np.diff(F, axis=2) >= 0)  # bit k = value <= k-th stump
+        back = {(i, j): e for e, (i, j) in enumerate(g.edges.tolist())}
+        pairs = [(e, back[(j, i)]) for e, (i, j) in enumerate(g.edges.tolist()) if (j, i) in back]
+        a, r = np.array(pairs).T
+        same.append(np.all(F[a] == F[r], axis=2))
+    same = np.concatenate(same).mean(axis=0)
+    for name, share in zip(CORNELL_EDGE_FEATURES, same):
+        if name in SIGNED:
+            assert share < 0.2, name
+        elif name not in ("coplanarity", "occupancy"):
+            assert share == 1.0, name
+
+
+def test_paper_edge_features(cornell_dir):
+    file_ = load_cornell(cornell_dir, "home")
+    paper = load_cornell(cornell_dir, "home", edge_features="paper")
+    g, h = file_.graphs[0], paper.graphs[0]
+    full = np.hstack([g.edge_features["associative"], g.edge_features["non_associative"]])
+    # E1-E2: blocks 31-35 (hue, saturation, value, coplanarity, convexity); E3-E8: 36-41
+    np.testing.assert_array_equal(h.edge_features["associative"], full[:, 310:360])
+    np.testing.assert_array_equal(h.edge_features["non_associative"], full[:, 360:420])
+    np.testing.assert_array_equal(h.node_features, g.node_features)
+    np.testing.assert_array_equal(h.edges, g.edges)
+
+
+def test_paper_edge_features_needs_the_authors_layout(tmp_path):
+    from sklearn_scenecrf.datasets import paper_edge_features
+
+    f = tmp_path / "datas_42.txt"
+    f.write_text(SCENE)
+    with pytest.raises(ValueError, match="43 x 10"):
+        paper_edge_features(read_svmstruct_scene(f))
+    with pytest.raises(ValueError, match="'file' or 'paper'"):
+        load_cornell(tmp_path, edge_features="E1-E8")

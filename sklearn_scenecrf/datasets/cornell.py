@@ -13,6 +13,7 @@ layout of a data directory (``kind`` is ``home`` or ``office``)::
 
 import os
 import re
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -23,8 +24,35 @@ from ..graph import SceneGraph
 __all__ = [
     "read_svmstruct_scene", "read_fold_file", "read_raw_node_features",
     "read_label_names", "read_label_map", "read_object_map", "load_cornell",
-    "default_data_dir",
+    "default_data_dir", "CORNELL_EDGE_FEATURES", "PAPER_EDGE_FEATURES", "paper_edge_features",
 ]
+
+#: The 43 raw edge features of the authors' svm_struct files, in column order
+#: (10 binned bits each): the order in which the authors' feature code
+#: (``compute_all_features.cpp``, ``get_pair_features``) writes them.  The
+#: files bear it out: every block of 10 bits is a thermometer code, and the
+#: blocks of the symmetric features (differences of HOG, hue, coplanarity,
+#: convexity, distances, the normals' dot product) are equal on the two
+#: directions of an edge, those of the signed ones (saturation and value
+#: differences, vertical displacement, angle with the vertical, position from
+#: the camera) are not.
+CORNELL_EDGE_FEATURES = tuple(
+    [f"hog_diff_{i}" for i in range(31)]
+    + ["hue_diff", "saturation_diff", "value_diff",             # E1
+       "coplanarity", "convexity",                              # E2
+       "horizontal_distance", "vertical_displacement",          # E3, E4
+       "closest_distance", "vertical_angle_diff", "normal_dot",  # E7, E6, E5
+       "camera_position",                                       # E8
+       "occupancy"]  # appended by the authors' code with UseVolFeats; not in the paper
+)
+
+#: The paper's edge features (its table of features, E1-E8) by potential type:
+#: E1 and E2 associative, E3-E8 non-associative (in the files' column order).
+PAPER_EDGE_FEATURES = {
+    "associative": ("hue_diff", "saturation_diff", "value_diff", "coplanarity", "convexity"),
+    "non_associative": ("horizontal_distance", "vertical_displacement", "closest_distance",
+                        "vertical_angle_diff", "normal_dot", "camera_position"),
+}
 
 
 def default_data_dir():
@@ -488,7 +516,72 @@ def read_raw_node_features(path):
                  feature_names=np.array(names[3:]))
 
 
-def load_cornell(data_dir, kind="home"):
+def paper_edge_features(graph, n_bins=10):
+    """The graph with the paper's edge features E1-E8 only, split as the paper splits them.
+
+    The svm_struct files' header calls the first ``A`` binned edge features
+    associative, and the home files say ``A = 10``: only the first block,
+    the difference of the first HOG value, which is not one of the paper's
+    features.  The paper (its table of features) uses eleven edge features:
+    E1 (differences of the mean hue, saturation and value) and E2
+    (coplanarity, convexity) associative, E3-E8 (horizontal distance and
+    vertical displacement of the centroids, the normals' dot product, the
+    difference of their angles with the vertical, the distance of the closest
+    points, the position from the camera) non-associative.  This keeps those
+    (see :data:`CORNELL_EDGE_FEATURES`), leaving out the 31 HOG differences
+    and the occupancy value.
+
+    Parameters
+    ----------
+    graph : SceneGraph
+        As :func:`read_svmstruct_scene` gives it: 43 raw edge features of
+        ``n_bins`` bits each, in the types ``"associative"`` and
+        ``"non_associative"``.
+    n_bins : int, default=10
+
+    Returns
+    -------
+    graph : SceneGraph
+        The same nodes, edges and labels; edge features ``"associative"``
+        (E1-E2, ``5 * n_bins`` columns) and ``"non_associative"`` (E3-E8,
+        ``6 * n_bins``).
+
+    Raises
+    ------
+    ValueError
+        If the graph's edge features are not ``43 * n_bins`` columns in all.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from sklearn_scenecrf import SceneGraph
+    >>> from sklearn_scenecrf.datasets import paper_edge_features
+    >>> F = np.zeros((2, 430))
+    >>> g = SceneGraph(np.zeros((2, 3)), [[0, 1], [1, 0]],
+    ...                {"associative": F[:, :10], "non_associative": F[:, 10:]})
+    >>> {t: f.shape for t, f in paper_edge_features(g).edge_features.items()}
+    {'associative': (2, 50), 'non_associative': (2, 60)}
+    """
+    parts = [graph.edge_features[t] for t in ("associative", "non_associative")
+             if t in graph.edge_features]
+    full = np.hstack(parts) if parts else np.zeros((len(graph.edges), 0))
+    want = len(CORNELL_EDGE_FEATURES) * n_bins
+    if full.shape[1] != want or set(graph.edge_features) - {"associative", "non_associative"}:
+        raise ValueError(
+            f"scene {graph.scene_id!r}: the paper's edge features need the "
+            f"{len(CORNELL_EDGE_FEATURES)} x {n_bins} binned edge features of the authors' "
+            f"files as types 'associative' and 'non_associative', got "
+            f"{ {t: f.shape[1] for t, f in graph.edge_features.items()} }")
+    pos = {name: i for i, name in enumerate(CORNELL_EDGE_FEATURES)}
+
+    def cols(names):
+        return np.concatenate([np.arange(pos[n] * n_bins, (pos[n] + 1) * n_bins) for n in names])
+
+    return replace(graph, edge_features={t: full[:, cols(names)]
+                                         for t, names in PAPER_EDGE_FEATURES.items()})
+
+
+def load_cornell(data_dir, kind="home", edge_features="file"):
     """Load a kind's scenes, folds, class names and object parts from a directory.
 
     Parameters
@@ -496,6 +589,10 @@ def load_cornell(data_dir, kind="home"):
     data_dir : str or Path
         The directory laid out as in this module's docstring.
     kind : {"home", "office"}
+    edge_features : {"file", "paper"}, default="file"
+        ``"file"``: all edge features, the first ``A`` of the header
+        associative, as the files say; ``"paper"``: the paper's E1-E8 only,
+        E1-E2 associative (:func:`paper_edge_features`).
 
     Returns
     -------
@@ -544,6 +641,8 @@ def load_cornell(data_dir, kind="home"):
     """
     if not isinstance(kind, str) or not kind or any(ch in kind for ch in "/\\"):
         raise ValueError(f"kind must be a name such as 'home' or 'office', got {kind!r}")
+    if edge_features not in ("file", "paper"):
+        raise ValueError(f"edge_features must be 'file' or 'paper', got {edge_features!r}")
     root = Path(data_dir)
     if not root.is_dir():
         raise ValueError(f"data directory {root} does not exist")
@@ -578,6 +677,8 @@ def load_cornell(data_dir, kind="home"):
     files = sorted(sdir.glob("datas_*.txt"), key=lambda p: (len(p.stem), p.stem)) \
         if sdir.is_dir() else []
     graphs = [read_svmstruct_scene(f, class_names) for f in files]
+    if edge_features == "paper":
+        graphs = [paper_edge_features(g) for g in graphs]
     folds = []
     names = [f.name for f in files]
     for i in range(1, 100):
