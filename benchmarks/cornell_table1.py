@@ -4,12 +4,15 @@
         [--kind home|office] [--rows chance,svm_node_only_image,...] [--C 100]
         [--C-grid 0.01,1,100] [--edge-scale auto] [--train-inference lp] [--max-iter 300]
         [--tol 0.001] [--stabilization 1] [--time-limit 10] [--n-jobs 2]
+        [--edge-features paper|file]
 
 4-fold cross-validation on the authors' split, figures averaged over folds as
 in the paper.  C is chosen per outer fold by an inner 3-fold GroupKFold on the
 training scenes (as the paper chose it by cross-validation) unless ``--C`` is
 given.  The node-only rows on feature subsets use the raw node features,
 binned as the authors did (10 quantile stumps fitted on the training folds).
+The MRF rows use the paper's edge features E1-E8, E1-E2 associative
+(``--edge-features file``: all 43 of the files, split as their header says).
 A directory with only raw node features for a kind gets the node-only rows
 with a 4-fold GroupKFold by scene; the rows that need edges are skipped.
 

@@ -9,12 +9,11 @@ published the features their code computed (:ref:`reproducing`); this example re
 with :func:`~sklearn_scenecrf.load_cornell` and runs the rows that fit in a minute:
 
 - *chance* (the most frequent class) and *svm_node_only* on all four folds;
-- *svm_mrf_parsimon* on the first fold only, with the fast graph-cut oracle and a
-  learner stopped after a few rounds.
+- *svm_mrf_parsimon* on the first fold only, with the paper's edge features E1-E8 and the
+  authors' roof-dual oracle, trained to convergence (about half a minute).
 
-The short MRF run is far from converged, and it says so below.  The full reproduction,
-with an inner search for ``C`` and LP-certified learning, is
-``benchmarks/cornell_table1.py`` (minutes to hours, see the README).
+The full reproduction, all rows on all folds with every inference backend, is
+``benchmarks/cornell_table1.py`` (see the README).
 
 The data is not shipped with the package.  It is looked for in ``$SCENECRF_CORNELL_DIR``
 and in ``../shared/data/cornell``; without it the example only says so, and the gallery
@@ -25,7 +24,6 @@ still builds.
 # The data
 # --------
 import time
-import warnings
 
 import matplotlib.pyplot as plt
 import numpy as np
@@ -48,7 +46,8 @@ if not have_data:
     print("The Cornell features were not found: set SCENECRF_CORNELL_DIR to the data "
           "directory (the one holding home/ and meta/) to run this example. Nothing to do.")
 else:
-    data = load_cornell(data_dir, "home")
+    # the paper's eleven edge features, E1-E2 associative (see the user guide)
+    data = load_cornell(data_dir, "home", edge_features="paper")
     parts = [[data.class_names[c] for c in obj] for obj in data.object_parts]
     print(f"{len(data.graphs)} home scenes, {sum(g.n_nodes for g in data.graphs)} segments, "
           f"{sum(g.n_edges for g in data.graphs)} directed edges, "
@@ -87,26 +86,23 @@ if have_data:
           f"(the paper: {PAPER['svm_node_only'][0]}), {time.perf_counter() - t:.0f} s")
 
 # %%
-# The parsimonious MRF, one fold, stopped early
-# ---------------------------------------------
-# ``C=0.003`` is about the authors' SVM-struct setting translated to our ``C``
-# (:ref:`learning`).  Loss-augmented inference by ``"qpbo_complete"`` takes about a
-# tenth of a second per scene and round; the learner needs several dozen rounds to
-# converge on these scenes, and this run stops after 10.
+# The parsimonious MRF, one fold
+# ------------------------------
+# The settings of the benchmark: the roof-dual oracle (``train_inference="qpbo"``, as
+# the authors trained), stabilised queries and a tight tolerance.  Prediction uses
+# ``"qpbo_complete"``, graph cut completed by expansion moves, which labels every
+# segment in a fraction of a second; exact MIP takes seconds on some of these scenes.
 if have_data:
     train, test = data.folds[0]
-    mrf = ParsimoniousMRFClassifier(C=0.003, object_parts=parts,
-                                    train_inference="qpbo_complete",
-                                    inference="qpbo_complete", tol=0.05, max_iter=10)
-    with warnings.catch_warnings():
-        warnings.filterwarnings("ignore", message="the cutting plane did not reach tol")
-        mrf.fit([data.graphs[i] for i in train])
+    mrf = ParsimoniousMRFClassifier(C=1.0, object_parts=parts, train_inference="qpbo",
+                                    inference="qpbo_complete", tol=0.005, stabilization=0.1,
+                                    edge_scale=1.0, max_iter=1000)
+    mrf.fit([data.graphs[i] for i in train])
     rows["svm_node_only, fold 1"] = node[0], "svm_node_only"
-    rows["svm_mrf_parsimon, fold 1, 10 rounds"] = scores_on(
+    rows["svm_mrf_parsimon, fold 1"] = scores_on(
         test, mrf.predict([data.graphs[i] for i in test])), "svm_mrf_parsimon"
     print(f"parsimonious MRF on fold 1: {mrf.n_iter_} rounds in {mrf.fit_seconds_:.0f} s, "
-          f"converged: {mrf.converged_}, last violation "
-          f"{mrf.training_history_[-1]['violation']:.3f} (tol {mrf.tol})")
+          f"converged: {mrf.converged_}")
 
 # %%
 # The table beside the paper's

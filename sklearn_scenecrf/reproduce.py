@@ -5,8 +5,10 @@ in the paper.  C is chosen per outer fold by an inner 3-fold GroupKFold on the
 training scenes (as the paper chose it by cross-validation) unless ``C`` is
 given.  The node-only rows on feature subsets use the raw node features,
 binned as the authors did (10 quantile stumps fitted on the training folds).
-A directory with only raw node features for a kind gets the node-only rows
-with a 4-fold GroupKFold by scene; the rows that need edges are skipped.
+The MRF rows use the paper's edge features E1-E8, E1-E2 associative, unless
+``edge_features="file"``.  A directory with only raw node features for a kind
+gets the node-only rows with a 4-fold GroupKFold by scene; the rows that need
+edges are skipped.
 
 The data is not shipped (it has no licence); :func:`run_table1` reads it from
 a directory laid out as described in :mod:`sklearn_scenecrf.datasets.cornell`.

@@ -270,7 +270,9 @@ def test_reproduce_quick_rows_on_the_cornell_data(cornell_dir, tmp_path):
     line = next(ln for ln in res.stdout.splitlines() if " chance " in ln)
     assert "29.38" in line  # the paper's figure beside ours
     assert "38.00" in next(ln for ln in res.stdout.splitlines() if ln.startswith("image "))
-    rows = json.loads((tmp_path / "t.json").read_text())["rows"]
+    table = json.loads((tmp_path / "t.json").read_text())
+    assert table["edge_features"] == "paper"  # the default, named in the record
+    rows = table["rows"]
     assert [r["algorithm"] for r in rows] == ["chance", "svm_node_only"]
     assert 20 < rows[0]["micro_precision"] < 40  # the majority class's share
     assert all(0 <= r["macro_recall"] <= 100 for r in rows)
