@@ -132,24 +132,26 @@ if have_data:
     ax2.axhline(mrf.tol, color="k", ls="--", lw=1, label="tol")
     ax2.set_xlabel("round of loss-augmented inference")
     ax2.set_ylabel("violation of the new constraint")
-    ax2.set_title("Learning of the short MRF run, fold 1")
+    ax2.set_yscale("log")
+    ax2.set_title("Learning of the MRF, fold 1")
     ax2.legend()
     fig.tight_layout()
 
 # %%
-# What the short run shows
-# ------------------------
-# The node-only row is cheap and can be compared with the paper's directly.  The MRF row
-# cannot: a cutting plane stopped while its constraints are still violated many times
-# over the tolerance has not learned what the pairwise weights are for.
+# What the run shows
+# ------------------
+# The node-only row can be compared with the paper's directly.  Fold 1 is the hardest of
+# the four (its test scenes hold most of the sofa parts and shelf racks, rare in its
+# training scenes); context lifts it by about ten points all the same.
 if have_data:
     gap = rows["svm_node_only"][0]["micro_recall"] - PAPER["svm_node_only"][0]
-    mrf_s = rows["svm_mrf_parsimon, fold 1, 10 rounds"][0]["micro_recall"]
+    mrf_s = rows["svm_mrf_parsimon, fold 1"][0]["micro_recall"]
     node_s = rows["svm_node_only, fold 1"][0]["micro_recall"]
     print(f"node-only is {gap:+.2f} points from the paper's figure over the four folds")
-    print(f"on fold 1, the MRF stopped after {mrf.n_iter_} rounds is "
-          f"{mrf_s - node_s:+.2f} points from node-only")
+    print(f"on fold 1, the parsimonious MRF is {mrf_s - node_s:+.2f} points from node-only")
 
 # %%
-# For the converged model run ``python benchmarks/cornell_table1.py --data DIR --rows
-# svm_mrf_parsimon --C 0.003 --tol 0.05``: several minutes per fold on two cores.
+# All four folds, every row and every inference backend:
+# ``python benchmarks/cornell_table1.py --data DIR``; the parsimonious row alone with
+# ``--rows svm_mrf_parsimon,inference --C 1 --tol 0.005 --stabilization 0.1
+# --edge-scale 1 --train-inference qpbo --max-iter 1000`` (a few minutes on two cores).
