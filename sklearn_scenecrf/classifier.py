@@ -258,9 +258,9 @@ class ParsimoniousMRFClassifier(ClassifierMixin, BaseEstimator):
         the best weights found so far plus ``stabilization`` times the working
         set's optimum (in-out separation, as OCAS does for linear SVMs).  The
         working set's optimum jumps about while it is small; asking nearer the
-        best point so far needs fewer rounds (on the Cornell home scenes,
-        ``0.1`` reaches ``tol=0.005`` in 217-255 rounds and ``0.3`` in
-        240-311, where ``1`` took 385-751 for ``tol=0.05``).  Below 1 the
+        best point so far needs fewer rounds (on the Cornell home scenes with
+        all 43 edge features, ``0.1`` reaches ``tol=0.005`` in 217-255 rounds
+        and ``0.3`` in 240-311, where ``1`` took 385-751 for ``tol=0.05``).  Below 1 the
         learner stops when the objective of the best weights is within
         ``C * tol`` of the working set's dual, and keeps those weights; that
         gap is absolute, so a small objective needs a small ``tol``.  ``1`` asks at the optimum and stops

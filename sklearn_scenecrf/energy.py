@@ -24,7 +24,7 @@ def _float_array(name, value):
 
 
 def _oriented(edges):
-    """``(lo, hi, swap)``: the end points of every edge in order, and which edges ran ``j -> i``."""
+    """``(lo, hi, swap)``: every edge's end points in order; which edges ran ``j -> i``."""
     swap = edges[:, 0] > edges[:, 1]
     return np.where(swap, edges[:, 1], edges[:, 0]), np.where(swap, edges[:, 0], edges[:, 1]), swap
 
