@@ -119,3 +119,8 @@ def test_paper_edge_features_needs_the_authors_layout(tmp_path):
         paper_edge_features(read_svmstruct_scene(f))
     with pytest.raises(ValueError, match="'file' or 'paper'"):
         load_cornell(tmp_path, edge_features="E1-E8")
+    # a scene without edges keeps its (empty) edge types, at the paper's widths
+    f.write_text("1 0 17 10\n1 7 1:1 2:0 3:1\n")
+    g = paper_edge_features(read_svmstruct_scene(f))
+    assert {t: v.shape for t, v in g.edge_features.items()} == {
+        "associative": (0, 50), "non_associative": (0, 60)}

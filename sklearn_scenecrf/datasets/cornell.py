@@ -562,10 +562,12 @@ def paper_edge_features(graph, n_bins=10):
     >>> {t: f.shape for t, f in paper_edge_features(g).edge_features.items()}
     {'associative': (2, 50), 'non_associative': (2, 60)}
     """
+    want = len(CORNELL_EDGE_FEATURES) * n_bins
     parts = [graph.edge_features[t] for t in ("associative", "non_associative")
              if t in graph.edge_features]
     full = np.hstack(parts) if parts else np.zeros((len(graph.edges), 0))
-    want = len(CORNELL_EDGE_FEATURES) * n_bins
+    if not len(graph.edges):  # a file without edges has no width to check
+        full = np.zeros((0, want))
     if full.shape[1] != want or set(graph.edge_features) - {"associative", "non_associative"}:
         raise ValueError(
             f"scene {graph.scene_id!r}: the paper's edge features need the "
