@@ -54,9 +54,10 @@ API_SUBMODULE_ITEMS = [
       "is_unlabelled"]),
     ("sklearn_scenecrf.attributes", ["ATTRIBUTES", "OFFICE_ATTRIBUTES", "HOME_ATTRIBUTES"],
      ["attribute_matrix"]),
+    ("sklearn_scenecrf.datasets.cornell", ["CORNELL_EDGE_FEATURES", "PAPER_EDGE_FEATURES"], []),
     ("sklearn_scenecrf.datasets", [],
      ["read_svmstruct_scene", "read_fold_file", "read_raw_node_features", "read_label_names",
-      "read_label_map", "read_object_map", "default_data_dir"]),
+      "read_label_map", "read_object_map", "default_data_dir", "paper_edge_features"]),
 ]
 
 
