@@ -573,7 +573,9 @@ def paper_edge_features(graph, n_bins=10):
             f"scene {graph.scene_id!r}: the paper's edge features need the "
             f"{len(CORNELL_EDGE_FEATURES)} x {n_bins} binned edge features of the authors' "
             f"files as types 'associative' and 'non_associative', got "
-            f"{ {t: f.shape[1] for t, f in graph.edge_features.items()} }")
+            f"{ {t: f.shape[1] for t, f in graph.edge_features.items()} }; for files of "
+            "another layout use edge_features='file' (--edge-features file), the files' own "
+            "split")
     pos = {name: i for i, name in enumerate(CORNELL_EDGE_FEATURES)}
 
     def cols(names):
