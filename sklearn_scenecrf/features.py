@@ -426,7 +426,7 @@ def _thin(points, offsets, resolution):
     S = len(offsets) - 1
     seg = np.repeat(np.arange(S), np.diff(offsets))
     key = voxel_keys(points, resolution, groups=seg)
-    _, first = np.unique(key, axis=0 if key.ndim > 1 else None, return_index=True)
+    _, first = np.unique(key, return_index=True)
     kept = points[first]  # sorted by segment first
     return kept, np.searchsorted(seg[first], np.arange(S + 1))
 

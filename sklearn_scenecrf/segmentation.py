@@ -156,8 +156,7 @@ def _unit(v):
 def _voxelize(points, voxel_size):
     """Voxel of every point; the voxels' centroids, point counts, first points."""
     keys = voxel_keys(points, voxel_size)
-    _, first, inverse, counts = np.unique(keys, axis=0 if keys.ndim > 1 else None,
-                                          return_index=True, return_inverse=True,
+    _, first, inverse, counts = np.unique(keys, return_index=True, return_inverse=True,
                                           return_counts=True)
     inverse = inverse.reshape(-1)
     centroids = np.stack([np.bincount(inverse, weights=points[:, d]) for d in range(3)],

@@ -819,8 +819,7 @@ def _voxel_thin(rng, points, n):
     p = points[order] - points.min(0)
 
     def keep(size):
-        key = voxel_keys(p, size)
-        return np.unique(key, axis=0 if key.ndim > 1 else None, return_index=True)[1]
+        return np.unique(voxel_keys(p, size), return_index=True)[1]
 
     # a scan is a surface: the voxel count goes as 1/size^2
     size = np.sqrt(N / n) * 0.01

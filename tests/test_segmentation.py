@@ -351,7 +351,11 @@ def test_voxel_keys_group_points_as_their_voxels_do():
     same_key = key[:, None] == key[None, :]
     assert np.array_equal(same_key, np.all(cells[:, None] == cells[None, :], axis=2))
     assert np.array_equal(np.argsort(key, kind="stable"), np.lexsort(cells.T[::-1]))
-    # a grid too big for one int64 gives the rows themselves, for np.unique(axis=0)
+    # a grid too big for one int64 packing: ranks of the rows, in the same order
     far = np.vstack([P, [[1e9, 1e9, 1e9]]])
-    rows = voxel_keys(far, 1e-3)
-    assert rows.shape == (501, 3)
+    key = voxel_keys(far, 1e-3)
+    cells = np.floor((far - far.min(axis=0)) / 1e-3)
+    assert key.shape == (501,)
+    assert np.array_equal(key[:, None] == key[None, :],
+                          np.all(cells[:, None] == cells[None, :], axis=2))
+    assert np.array_equal(np.argsort(key, kind="stable"), np.lexsort(cells.T[::-1]))
