@@ -524,8 +524,8 @@ def _roof_result(canon, Y, info, timings, t0, multilabel):
 def _roof_duality(canon, resolve_weak=True, scale=None):
     """The persistencies of :func:`solve_qpbo` on a canonical energy: ``(Y, info, timings)``.
 
-    ``Y`` is half-integral; ``info`` holds the counts, ``scale`` and
-    ``flow_bound``.  No pairwise variables: :func:`_roof_result` adds them,
+    ``Y`` is half-integral; ``info`` holds the strong and weak counts,
+    ``scale`` and ``flow_bound``.  No pairwise variables: :func:`_roof_result` adds them,
     for :func:`solve_roof_dual` on the energy before its reduction.
     """
     t0 = time.perf_counter()
@@ -609,13 +609,10 @@ def _roof_duality(canon, resolve_weak=True, scale=None):
     timings["scc"] = time.perf_counter() - t3
 
     Y = y.reshape(n, K)
-    unl = Y == 0.5
-    n_unl = int(unl.sum())
+    # the unlabelled counts go into info in _roof_result, after any fixing
     info = {
-        "n_unlabelled_variables": n_unl,
-        "n_unlabelled_nodes": int(unl.any(axis=1).sum()),
         "n_strong": strong,
-        "n_weak": N - n_unl - strong,
+        "n_weak": N - int(np.count_nonzero(Y == 0.5)) - strong,
         "scale": scale,
         # Roof-dual bound from the flow, of the rounded energy (maximisation).
         "flow_bound": -float(const_int + flow_value / 2.0) / scale,
