@@ -260,11 +260,12 @@ class ParsimoniousMRFClassifier(ClassifierMixin, BaseEstimator):
         working set's optimum jumps about while it is small; asking nearer the
         best point so far needs fewer rounds (on the Cornell home scenes with
         all 43 edge features, ``0.1`` reaches ``tol=0.005`` in 217-255 rounds
-        and ``0.3`` in 240-311, where ``1`` took 385-751 for ``tol=0.05``).  Below 1 the
-        learner stops when the objective of the best weights is within
-        ``C * tol`` of the working set's dual, and keeps those weights; that
-        gap is absolute, so a small objective needs a small ``tol``.  ``1`` asks at the optimum and stops
-        on its violation, as Joachims et al. do.
+        and ``0.3`` in 240-311, where ``1`` took 385-751 for ``tol=0.05``).
+        Below 1 the learner stops when the objective of the best weights is
+        within ``C * tol`` of the working set's dual, and keeps those weights;
+        that gap is absolute, so a small objective needs a small ``tol``.
+        ``1`` asks at the optimum and stops on its violation, as Joachims et
+        al. do.
     time_limit : float, default=None
         Seconds allowed per scene for inference in :meth:`predict` (and for
         MIP loss-augmented inference); when hit, the best solution found is
