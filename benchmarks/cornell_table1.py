@@ -2,9 +2,11 @@
 
     python benchmarks/cornell_table1.py --data ../shared/data/cornell [--json out.json]
         [--kind home|office] [--rows chance,svm_node_only_image,...] [--C 100]
-        [--C-grid 0.01,1,100] [--edge-scale auto] [--train-inference lp] [--max-iter 300]
-        [--tol 0.001] [--stabilization 1] [--time-limit 10] [--n-jobs 2]
+        [--C-grid 0.1,0.3,1,3] [--edge-scale 1] [--train-inference qpbo] [--loss micro]
+        [--max-iter 1000] [--tol 0.005] [--stabilization 0.1] [--time-limit 10] [--n-jobs 2]
         [--edge-features paper|file]
+
+(the values shown are the defaults, the settings of the README's figures).
 
 4-fold cross-validation on the authors' split, figures averaged over folds as
 in the paper.  C is chosen per outer fold by an inner 3-fold GroupKFold on the

@@ -153,5 +153,4 @@ if have_data:
 # %%
 # All four folds, every row and every inference backend:
 # ``python benchmarks/cornell_table1.py --data DIR``; the parsimonious row alone with
-# ``--rows svm_mrf_parsimon,inference --C 1 --tol 0.005 --stabilization 0.1
-# --edge-scale 1 --train-inference qpbo --max-iter 1000`` (a few minutes on two cores).
+# ``--rows svm_mrf_parsimon,inference --C 1`` (a few minutes on two cores).

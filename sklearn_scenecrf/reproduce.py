@@ -49,6 +49,7 @@ NODE_ROWS = {"svm_node_only_image": "image", "svm_node_only_shape": "shape",
 MRF_ROWS = {"svm_mrf_assoc": "associative", "svm_mrf_nonassoc": "non_associative",
             "svm_mrf_parsimon": "parsimonious"}
 ALL_ROWS = ["chance", *NODE_ROWS, *MRF_ROWS, "inference"]
+DEFAULT_C_GRID = (0.1, 0.3, 1.0, 3.0)
 IMAGE_PREFIXES = ("H_hist", "S_hist", "V_hist", "HAvg", "SAvg", "VAvg", "HOG")
 
 
@@ -139,9 +140,9 @@ def _silent(msg):
     pass
 
 
-def run_table1(data, kind="home", rows=None, *, C=None, C_grid=(0.01, 1.0, 100.0),
-               edge_scale="auto", train_inference="lp", max_iter=300, tol=1e-3,
-               stabilization=1.0, time_limit=10.0, n_jobs=None, edge_features="paper",
+def run_table1(data, kind="home", rows=None, *, C=None, C_grid=DEFAULT_C_GRID,
+               edge_scale=1.0, train_inference="qpbo", loss="micro", max_iter=1000, tol=5e-3,
+               stabilization=0.1, time_limit=10.0, n_jobs=None, edge_features="paper",
                log=None):
     """Cross-validate the rows of Table 1 on the Cornell features.
 
@@ -157,15 +158,20 @@ def run_table1(data, kind="home", rows=None, *, C=None, C_grid=(0.01, 1.0, 100.0
         parsimonious model under every inference backend).
     C : float, default=None
         Use this C and skip the inner search over ``C_grid``.
-    C_grid : sequence of float, default=(0.01, 1, 100)
-    edge_scale : float or "auto", default="auto"
+    C_grid : sequence of float, default=(0.1, 0.3, 1, 3)
+    edge_scale : float or "auto", default=1.0
         Edge-feature scale of the MRF rows.
-    train_inference : str, default="lp"
-        Loss-augmented inference of the MRF rows.
-    max_iter : int, default=300
-    tol : float, default=1e-3
+    train_inference : str, default="qpbo"
+        Loss-augmented inference of the MRF rows: by default the authors'
+        oracle, the roof dual (``"lp"``, the classifier's default, takes
+        over ten minutes a fold here).
+    loss : {"micro", "macro"}, default="micro"
+        Loss of the MRF rows (``"macro"`` weights every segment by the
+        inverse frequency of its class, as the authors' ``--l macro``).
+    max_iter : int, default=1000
+    tol : float, default=0.005
         Cutting-plane tolerance of the MRF rows (a share of segments).
-    stabilization : float, default=1.0
+    stabilization : float, default=0.1
         Where the MRF rows' learner asks its oracle (see
         :class:`~sklearn_scenecrf.ParsimoniousMRFClassifier`).
     time_limit : float, default=10.0
@@ -182,9 +188,9 @@ def run_table1(data, kind="home", rows=None, *, C=None, C_grid=(0.01, 1.0, 100.0
     Returns
     -------
     table : dict
-        ``kind``, ``C_grid``, ``edge_features``, ``n_folds`` and ``rows``: one dict per result
-        with ``features``, ``algorithm``, ``inference``, the four figures in
-        percent and ``seconds_per_scene``.
+        ``kind``, ``C_grid``, ``edge_features``, ``loss``, ``n_folds`` and
+        ``rows``: one dict per result with ``features``, ``algorithm``,
+        ``inference``, the four figures in percent and ``seconds_per_scene``.
 
     Raises
     ------
@@ -283,7 +289,7 @@ def run_table1(data, kind="home", rows=None, *, C=None, C_grid=(0.01, 1.0, 100.0
                 continue
             make = lambda C, pot=pot: ParsimoniousMRFClassifier(  # noqa: E731
                 C=C, potentials=pot, object_parts=object_parts, edge_scale=edge_scale,
-                train_inference=train_inference, max_iter=max_iter,
+                train_inference=train_inference, loss=loss, max_iter=max_iter,
                 tol=tol, stabilization=stabilization, time_limit=time_limit,
                 n_jobs=n_jobs)
             infs = ["mip", "lp", "qpbo", "qpbo_complete"] if want_inf else ["mip"]
@@ -292,7 +298,7 @@ def run_table1(data, kind="home", rows=None, *, C=None, C_grid=(0.01, 1.0, 100.0
                     add("image+shape & context", row, "mip", avg, sec)
                 if want_inf:
                     add("image+shape & context", "svm_mrf_parsimon (inference)", inf, avg, sec)
-    return {"kind": kind, "C_grid": grid, "edge_features": edge_features,
+    return {"kind": kind, "C_grid": grid, "edge_features": edge_features, "loss": loss,
             "n_folds": len(folds), "rows": results}
 
 
@@ -301,7 +307,7 @@ def format_table(table):
     paper = PAPER[table["kind"]]
     lines = [f"\nTable 1 ({table['kind']} scenes, {table['n_folds']} folds, "
              f"C grid {table['C_grid']}, edge features: "
-             f"{table.get('edge_features', 'paper')}):",
+             f"{table.get('edge_features', 'paper')}, loss: {table.get('loss', 'micro')}):",
              f"{'features':24s} {'algorithm':30s} {'inference':14s} {'micro P':>8s} "
              f"{'micro R':>8s} {'macro P':>8s} {'macro R':>8s} {'s/scene':>8s}  "
              "paper (micro, macro P, macro R)"]
@@ -330,19 +336,26 @@ def add_arguments(parser, data_required=True):
     parser.add_argument("--rows", type=_parse_rows, default=list(ALL_ROWS),
                         help=f"comma-separated rows (default all: {','.join(ALL_ROWS)})")
     parser.add_argument("--C", type=float, default=None, help="skip the inner search")
-    parser.add_argument("--C-grid", default="0.01,1,100",
-                        help="C values of the inner 3-fold search (default 0.01,1,100)")
-    parser.add_argument("--edge-scale", default="auto",
-                        help="edge-feature scale of the MRF rows: a number or 'auto'")
-    parser.add_argument("--train-inference", default="lp",
-                        help="loss-augmented inference of the MRF rows (default lp)")
-    parser.add_argument("--max-iter", type=int, default=300)
-    parser.add_argument("--tol", type=float, default=1e-3,
-                        help="cutting-plane tolerance of the MRF rows (a share of segments)")
-    parser.add_argument("--stabilization", type=float, default=1.0,
+    grid = ",".join(f"{c:g}" for c in DEFAULT_C_GRID)
+    parser.add_argument("--C-grid", default=grid,
+                        help=f"C values of the inner 3-fold search (default {grid})")
+    parser.add_argument("--edge-scale", default="1",
+                        help="edge-feature scale of the MRF rows: a number or 'auto' "
+                             "(default 1)")
+    parser.add_argument("--train-inference", default="qpbo",
+                        help="loss-augmented inference of the MRF rows (default qpbo, the "
+                             "authors' roof dual; lp takes over ten minutes a fold)")
+    parser.add_argument("--loss", default="micro", choices=["micro", "macro"],
+                        help="loss of the MRF rows: every segment alike (default) or "
+                             "weighted by the inverse frequency of its class")
+    parser.add_argument("--max-iter", type=int, default=1000)
+    parser.add_argument("--tol", type=float, default=5e-3,
+                        help="cutting-plane tolerance of the MRF rows, a share of segments "
+                             "(default 0.005)")
+    parser.add_argument("--stabilization", type=float, default=0.1,
                         help="where the MRF rows' learner asks its oracle, in (0, 1]: "
                              "1 at the working set's optimum, below 1 nearer the best "
-                             "weights so far (default 1)")
+                             "weights so far (default 0.1)")
     parser.add_argument("--time-limit", type=float, default=10.0,
                         help="seconds per scene for inference in prediction")
     parser.add_argument("--n-jobs", type=int, default=None)
@@ -388,13 +401,14 @@ def run_from_args(args, log):
     table = run_table1(
         args.data, args.kind, args.rows, C=args.C, C_grid=_parse_grid(args.C_grid),
         edge_scale=_parse_edge_scale(args.edge_scale), train_inference=args.train_inference,
-        max_iter=args.max_iter, tol=args.tol, stabilization=args.stabilization,
+        loss=args.loss, max_iter=args.max_iter, tol=args.tol, stabilization=args.stabilization,
         time_limit=args.time_limit, n_jobs=args.n_jobs, edge_features=args.edge_features,
         log=log)
     print(format_table(table))
     if args.json:
         with open(args.json, "w") as fh:
             json.dump({"kind": table["kind"], "C_grid": table["C_grid"],
-                       "edge_features": table["edge_features"], "rows": table["rows"]},
+                       "edge_features": table["edge_features"], "loss": table["loss"],
+                       "rows": table["rows"]},
                       fh, indent=1)
     return table

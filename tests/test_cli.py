@@ -229,7 +229,8 @@ def test_help_of_every_subcommand(capsys):
                        ("label", ["--out-dir", "segment_id", "--inference"]),
                        ("find", ["CLASS", "--max-gap", "--json"]),
                        ("simulate", ["--kind", "--out-dir"]),
-                       ("reproduce", ["--data", "--rows", "--C-grid", "SCENECRF_CORNELL_DIR"])]:
+                       ("reproduce", ["--data", "--rows", "--C-grid", "--loss",
+                                      "SCENECRF_CORNELL_DIR"])]:
         with pytest.raises(SystemExit) as exc:
             main([cmd, "--help"])
         assert exc.value.code == 0
@@ -259,6 +260,8 @@ def test_reproduce_without_the_data_fails_clearly(tmp_path, capsys):
     assert_clean_error(res, 2, "unknown rows", "everything")
     res = call(capsys, "reproduce", "--data", tmp_path, "--rows", "chance")
     assert_clean_error(res, 1, "holds neither home/datas_*.txt nor home_data_nodefeats.txt")
+    res = call(capsys, "reproduce", "--data", tmp_path, "--loss", "hamming")
+    assert_clean_error(res, 2, "--loss", "hamming")
 
 
 def test_reproduce_quick_rows_on_the_cornell_data(cornell_dir, tmp_path):
@@ -272,6 +275,7 @@ def test_reproduce_quick_rows_on_the_cornell_data(cornell_dir, tmp_path):
     assert "38.00" in next(ln for ln in res.stdout.splitlines() if ln.startswith("image "))
     table = json.loads((tmp_path / "t.json").read_text())
     assert table["edge_features"] == "paper"  # the default, named in the record
+    assert table["loss"] == "micro"
     rows = table["rows"]
     assert [r["algorithm"] for r in rows] == ["chance", "svm_node_only"]
     assert 20 < rows[0]["micro_precision"] < 40  # the majority class's share
@@ -283,6 +287,29 @@ def test_reproduce_quick_rows_on_the_cornell_data(cornell_dir, tmp_path):
                            env=dict(os.environ, PYTHONPATH=str(ROOT)))
     assert bench.returncode == 0, bench.stderr
     assert bench.stdout.strip() == res.stdout.strip()
+
+
+def test_reproduce_hands_its_learner_settings_to_the_mrf_rows(cornell_dir, monkeypatch):
+    from sklearn_scenecrf import ParsimoniousMRFClassifier, reproduce
+
+    seen = []
+
+    class Stop(Exception):
+        pass
+
+    class Recorder(ParsimoniousMRFClassifier):
+        def fit(self, X, y=None):
+            seen.append(self.get_params())
+            raise Stop
+
+    monkeypatch.setattr(reproduce, "ParsimoniousMRFClassifier", Recorder)
+    with pytest.raises(Stop):
+        reproduce.run_table1(cornell_dir, rows=["svm_mrf_parsimon"], C=0.5, loss="macro")
+    # the defaults are the settings of the README's figures
+    assert {k: seen[0][k] for k in ["C", "loss", "train_inference", "tol", "stabilization",
+                                    "edge_scale", "max_iter", "potentials"]} == {
+        "C": 0.5, "loss": "macro", "train_inference": "qpbo", "tol": 0.005,
+        "stabilization": 0.1, "edge_scale": 1.0, "max_iter": 1000, "potentials": "parsimonious"}
 
 
 def test_a_model_file_of_another_release_or_damaged_is_one_line(work, capsys, monkeypatch,
