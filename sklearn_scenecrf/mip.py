@@ -631,6 +631,8 @@ class WarmStartLP:
     n_nodes, n_classes : int
     """
 
+    _min_warm_iterations = 1000
+
     def __init__(self, edges, n_nodes, n_classes):
         uniq = canonical_edges(edges)[0]
         K = n_classes
@@ -640,7 +642,7 @@ class WarmStartLP:
         self._n = len(c)
         self._idx = np.arange(self._n, dtype=np.int32)
         self._ny = ny
-        self._cold_seconds = None
+        self._cold_iterations = None
         self.n_restarts = 0
         self.edges = uniq
 
@@ -657,28 +659,28 @@ class WarmStartLP:
         h = self._h
         h.changeColsCost(self._n, self._idx, c)
         limit = float(time_limit) if time_limit else highspy.kHighsInf
-        warm = self._cold_seconds is not None
-        if warm:
-            # a warm dual simplex now and then stalls for minutes on these
-            # degenerate programs; past a few cold-solve times, start afresh
-            h.setOptionValue("time_limit", min(limit, max(2.0, 5 * self._cold_seconds)))
-        else:
-            h.setOptionValue("time_limit", limit)
-        t_run = time.perf_counter()
+        h.setOptionValue("time_limit", limit)
+        warm = self._cold_iterations is not None
+        # a warm dual simplex now and then stalls for minutes on these
+        # degenerate programs; past a few times the iterations of a cold solve
+        # it starts afresh (counted in iterations, not seconds, so that the
+        # answer does not depend on the machine's load)
+        h.setOptionValue("simplex_iteration_limit",
+                         max(self._min_warm_iterations, 5 * self._cold_iterations)
+                         if warm else highspy.kHighsIInf)
         h.run()
         status = h.getModelStatus()
-        if warm and status == highspy.HighsModelStatus.kTimeLimit \
-                and time.perf_counter() - t0 < limit:
+        if warm and status == highspy.HighsModelStatus.kIterationLimit:
             h.clearSolver()
-            h.setOptionValue("time_limit", max(limit - (time.perf_counter() - t0), 1e-3)
-                             if time_limit else highspy.kHighsInf)
-            t_run = time.perf_counter()
+            h.setOptionValue("simplex_iteration_limit", highspy.kHighsIInf)
+            if time_limit:
+                h.setOptionValue("time_limit", max(limit - (time.perf_counter() - t0), 1e-3))
             h.run()
             status = h.getModelStatus()
             self.n_restarts += 1
             warm = False
         if not warm:
-            self._cold_seconds = time.perf_counter() - t_run
+            self._cold_iterations = int(h.getInfo().simplex_iteration_count)
         ok = status == highspy.HighsModelStatus.kOptimal
         if not ok and status != highspy.HighsModelStatus.kTimeLimit:
             raise RuntimeError(f"HiGHS failed on the LP relaxation: {status}")

@@ -71,6 +71,19 @@ def test_warm_start_lp_matches_cold_lp(rng):
         warm.solve(other)
 
 
+def test_warm_start_lp_restarts_a_stalled_solve_by_iterations(rng):
+    e = random_energy(rng, n=8, K=4, scale=2.0)
+    warm = WarmStartLP(e.edges, 8, 4)
+    warm.solve(e)
+    assert warm._cold_iterations > 1
+    warm._min_warm_iterations = 1
+    warm._cold_iterations = 0  # every warm solve now stops after one iteration
+    e2 = Energy(-e.unary, e.edges, -e.pairwise)
+    res = warm.solve(e2)
+    assert warm.n_restarts == 1 and res.optimal
+    assert np.isclose(res.objective, solve_lp(e2).objective, atol=1e-6)
+
+
 def test_pulp_route_matches_highs(rng):
     pytest.importorskip("pulp")
     e = random_energy(rng, n=4, K=3, scale=2.0)
