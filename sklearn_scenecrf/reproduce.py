@@ -16,6 +16,7 @@ Used by ``scenecrf reproduce`` and ``benchmarks/cornell_table1.py``.
 """
 
 import argparse
+import inspect
 import json
 import time
 from pathlib import Path
@@ -49,7 +50,6 @@ NODE_ROWS = {"svm_node_only_image": "image", "svm_node_only_shape": "shape",
 MRF_ROWS = {"svm_mrf_assoc": "associative", "svm_mrf_nonassoc": "non_associative",
             "svm_mrf_parsimon": "parsimonious"}
 ALL_ROWS = ["chance", *NODE_ROWS, *MRF_ROWS, "inference"]
-DEFAULT_C_GRID = (0.1, 0.3, 1.0, 3.0)
 IMAGE_PREFIXES = ("H_hist", "S_hist", "V_hist", "HAvg", "SAvg", "VAvg", "HOG")
 
 
@@ -140,7 +140,7 @@ def _silent(msg):
     pass
 
 
-def run_table1(data, kind="home", rows=None, *, C=None, C_grid=DEFAULT_C_GRID,
+def run_table1(data, kind="home", rows=None, *, C=None, C_grid=(0.1, 0.3, 1.0, 3.0),
                edge_scale=1.0, train_inference="qpbo", loss="micro", max_iter=1000, tol=5e-3,
                stabilization=0.1, time_limit=10.0, n_jobs=None, edge_features="paper",
                log=None):
@@ -332,34 +332,36 @@ def add_arguments(parser, data_required=True):
         parser.add_argument("--data", default=None, metavar="DIR",
                             help="the Cornell data directory (default: $SCENECRF_CORNELL_DIR, "
                                  "else ../shared/data/cornell from the current directory)")
-    parser.add_argument("--kind", default="home", choices=["home", "office"])
+    # the defaults are run_table1's own: one place to change them
+    d = {k: p.default for k, p in inspect.signature(run_table1).parameters.items()}
+    parser.add_argument("--kind", default=d["kind"], choices=list(PAPER))
     parser.add_argument("--rows", type=_parse_rows, default=list(ALL_ROWS),
                         help=f"comma-separated rows (default all: {','.join(ALL_ROWS)})")
-    parser.add_argument("--C", type=float, default=None, help="skip the inner search")
-    grid = ",".join(f"{c:g}" for c in DEFAULT_C_GRID)
-    parser.add_argument("--C-grid", default=grid,
-                        help=f"C values of the inner 3-fold search (default {grid})")
-    parser.add_argument("--edge-scale", default="1",
+    parser.add_argument("--C", type=float, default=d["C"], help="skip the inner search")
+    parser.add_argument("--C-grid", default=",".join(f"{c:g}" for c in d["C_grid"]),
+                        help="C values of the inner 3-fold search (default %(default)s)")
+    parser.add_argument("--edge-scale", default=d["edge_scale"],
                         help="edge-feature scale of the MRF rows: a number or 'auto' "
-                             "(default 1)")
-    parser.add_argument("--train-inference", default="qpbo",
-                        help="loss-augmented inference of the MRF rows (default qpbo, the "
-                             "authors' roof dual; lp takes over ten minutes a fold)")
-    parser.add_argument("--loss", default="micro", choices=["micro", "macro"],
-                        help="loss of the MRF rows: every segment alike (default) or "
-                             "weighted by the inverse frequency of its class")
-    parser.add_argument("--max-iter", type=int, default=1000)
-    parser.add_argument("--tol", type=float, default=5e-3,
+                             "(default %(default)s)")
+    parser.add_argument("--train-inference", default=d["train_inference"],
+                        help="loss-augmented inference of the MRF rows (default %(default)s, "
+                             "the authors' roof dual; lp takes over ten minutes a fold)")
+    parser.add_argument("--loss", default=d["loss"], choices=["micro", "macro"],
+                        help="loss of the MRF rows: every segment alike (micro) or "
+                             "weighted by the inverse frequency of its class (macro); "
+                             "default %(default)s")
+    parser.add_argument("--max-iter", type=int, default=d["max_iter"])
+    parser.add_argument("--tol", type=float, default=d["tol"],
                         help="cutting-plane tolerance of the MRF rows, a share of segments "
-                             "(default 0.005)")
-    parser.add_argument("--stabilization", type=float, default=0.1,
+                             "(default %(default)s)")
+    parser.add_argument("--stabilization", type=float, default=d["stabilization"],
                         help="where the MRF rows' learner asks its oracle, in (0, 1]: "
                              "1 at the working set's optimum, below 1 nearer the best "
-                             "weights so far (default 0.1)")
-    parser.add_argument("--time-limit", type=float, default=10.0,
+                             "weights so far (default %(default)s)")
+    parser.add_argument("--time-limit", type=float, default=d["time_limit"],
                         help="seconds per scene for inference in prediction")
-    parser.add_argument("--n-jobs", type=int, default=None)
-    parser.add_argument("--edge-features", default="paper", choices=["paper", "file"],
+    parser.add_argument("--n-jobs", type=int, default=d["n_jobs"])
+    parser.add_argument("--edge-features", default=d["edge_features"], choices=["paper", "file"],
                         help="edge features of the MRF rows: the paper's E1-E8, E1-E2 "
                              "associative (default), or all 43 of the files, split as their "
                              "header says")
