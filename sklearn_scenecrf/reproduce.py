@@ -409,8 +409,6 @@ def run_from_args(args, log):
     print(format_table(table))
     if args.json:
         with open(args.json, "w") as fh:
-            json.dump({"kind": table["kind"], "C_grid": table["C_grid"],
-                       "edge_features": table["edge_features"], "loss": table["loss"],
-                       "rows": table["rows"]},
-                      fh, indent=1)
+            # the whole record but the fold count, which the rows do not need
+            json.dump({k: v for k, v in table.items() if k != "n_folds"}, fh, indent=1)
     return table
