@@ -108,6 +108,11 @@ def test_paper_edge_features(cornell_dir):
     np.testing.assert_array_equal(h.edge_features["non_associative"], full[:, 360:420])
     np.testing.assert_array_equal(h.node_features, g.node_features)
     np.testing.assert_array_equal(h.edges, g.edges)
+    # with the occupancy value, the 43rd block, after E3-E8
+    o = load_cornell(cornell_dir, "home", edge_features="paper+occupancy").graphs[0]
+    np.testing.assert_array_equal(o.edge_features["associative"], full[:, 310:360])
+    np.testing.assert_array_equal(o.edge_features["non_associative"],
+                                  np.hstack([full[:, 360:420], full[:, 420:430]]))
 
 
 def test_paper_edge_features_needs_the_authors_layout(tmp_path):
@@ -117,10 +122,12 @@ def test_paper_edge_features_needs_the_authors_layout(tmp_path):
     f.write_text(SCENE)
     with pytest.raises(ValueError, match="43 x 10"):
         paper_edge_features(read_svmstruct_scene(f))
-    with pytest.raises(ValueError, match="'file' or 'paper'"):
+    with pytest.raises(ValueError, match="'file', 'paper', 'paper\\+occupancy'"):
         load_cornell(tmp_path, edge_features="E1-E8")
     # a scene without edges keeps its (empty) edge types, at the paper's widths
     f.write_text("1 0 17 10\n1 7 1:1 2:0 3:1\n")
     g = paper_edge_features(read_svmstruct_scene(f))
     assert {t: v.shape for t, v in g.edge_features.items()} == {
         "associative": (0, 50), "non_associative": (0, 60)}
+    g = paper_edge_features(read_svmstruct_scene(f), occupancy=True)
+    assert g.edge_features["non_associative"].shape == (0, 70)

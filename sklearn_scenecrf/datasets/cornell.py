@@ -24,7 +24,8 @@ from ..graph import SceneGraph
 __all__ = [
     "read_svmstruct_scene", "read_fold_file", "read_raw_node_features",
     "read_label_names", "read_label_map", "read_object_map", "load_cornell",
-    "default_data_dir", "CORNELL_EDGE_FEATURES", "PAPER_EDGE_FEATURES", "paper_edge_features",
+    "default_data_dir", "CORNELL_EDGE_FEATURES", "PAPER_EDGE_FEATURES", "EDGE_FEATURE_SETS",
+    "paper_edge_features",
 ]
 
 #: The 43 raw edge features of the authors' svm_struct files, in column order
@@ -53,6 +54,10 @@ PAPER_EDGE_FEATURES = {
     "non_associative": ("horizontal_distance", "vertical_displacement", "closest_distance",
                         "vertical_angle_diff", "normal_dot", "camera_position"),
 }
+
+
+#: The ``edge_features`` choices of :func:`load_cornell`.
+EDGE_FEATURE_SETS = ("file", "paper", "paper+occupancy")
 
 
 def default_data_dir():
@@ -516,7 +521,7 @@ def read_raw_node_features(path):
                  feature_names=np.array(names[3:]))
 
 
-def paper_edge_features(graph, n_bins=10):
+def paper_edge_features(graph, n_bins=10, occupancy=False):
     """The graph with the paper's edge features E1-E8 only, split as the paper splits them.
 
     The svm_struct files' header calls the first ``A`` binned edge features
@@ -544,7 +549,7 @@ def paper_edge_features(graph, n_bins=10):
     graph : SceneGraph
         The same nodes, edges and labels; edge features ``"associative"``
         (E1-E2, ``5 * n_bins`` columns) and ``"non_associative"`` (E3-E8,
-        ``6 * n_bins``).
+        ``6 * n_bins``; ``7 * n_bins`` with the occupancy).
 
     Raises
     ------
@@ -581,8 +586,10 @@ def paper_edge_features(graph, n_bins=10):
     def cols(names):
         return np.concatenate([np.arange(pos[n] * n_bins, (pos[n] + 1) * n_bins) for n in names])
 
-    return replace(graph, edge_features={t: full[:, cols(names)]
-                                         for t, names in PAPER_EDGE_FEATURES.items()})
+    names = dict(PAPER_EDGE_FEATURES)
+    if occupancy:
+        names["non_associative"] += ("occupancy",)
+    return replace(graph, edge_features={t: full[:, cols(n)] for t, n in names.items()})
 
 
 def load_cornell(data_dir, kind="home", edge_features="file"):
@@ -593,10 +600,11 @@ def load_cornell(data_dir, kind="home", edge_features="file"):
     data_dir : str or Path
         The directory laid out as in this module's docstring.
     kind : {"home", "office"}
-    edge_features : {"file", "paper"}, default="file"
+    edge_features : {"file", "paper", "paper+occupancy"}, default="file"
         ``"file"``: all edge features, the first ``A`` of the header
         associative, as the files say; ``"paper"``: the paper's E1-E8 only,
-        E1-E2 associative (:func:`paper_edge_features`).
+        E1-E2 associative (:func:`paper_edge_features`); ``"paper+occupancy"``:
+        those and the authors' occupancy value, non-associative.
 
     Returns
     -------
@@ -645,8 +653,9 @@ def load_cornell(data_dir, kind="home", edge_features="file"):
     """
     if not isinstance(kind, str) or not kind or any(ch in kind for ch in "/\\"):
         raise ValueError(f"kind must be a name such as 'home' or 'office', got {kind!r}")
-    if edge_features not in ("file", "paper"):
-        raise ValueError(f"edge_features must be 'file' or 'paper', got {edge_features!r}")
+    if edge_features not in EDGE_FEATURE_SETS:
+        raise ValueError(f"edge_features must be one of {', '.join(map(repr, EDGE_FEATURE_SETS))}, "
+                         f"got {edge_features!r}")
     root = Path(data_dir)
     if not root.is_dir():
         raise ValueError(f"data directory {root} does not exist")
@@ -681,8 +690,9 @@ def load_cornell(data_dir, kind="home", edge_features="file"):
     files = sorted(sdir.glob("datas_*.txt"), key=lambda p: (len(p.stem), p.stem)) \
         if sdir.is_dir() else []
     graphs = [read_svmstruct_scene(f, class_names) for f in files]
-    if edge_features == "paper":
-        graphs = [paper_edge_features(g) for g in graphs]
+    if edge_features != "file":
+        graphs = [paper_edge_features(g, occupancy=edge_features == "paper+occupancy")
+                  for g in graphs]
     folds = []
     names = [f.name for f in files]
     for i in range(1, 100):
