@@ -23,15 +23,17 @@ from pathlib import Path
 
 import numpy as np
 from sklearn.model_selection import GroupKFold
+from sklearn.utils.parallel import Parallel, delayed
 
 from .binning import QuantileStumpBinner
 from .classifier import ParsimoniousMRFClassifier
+from .datasets.cornell import EDGE_FEATURE_SETS
 from .graph import SceneGraph
 from .metrics import fold_average, labelling_scores
 
 __all__ = ["PAPER", "ALL_ROWS", "NODE_ROWS", "MRF_ROWS", "run_table1", "format_table",
            "add_arguments", "run_from_args", "feature_columns", "raw_graphs", "binned",
-           "choose_C", "run_row"]
+           "choose_setting", "setting_label", "run_row"]
 
 PAPER = {  # (micro P/R, macro P, macro R) for home and office, Table 1
     "home": {"chance": (29.38, 5.88, 5.88), "svm_node_only_image": (38.00, 15.03, 14.50),
@@ -87,34 +89,62 @@ def binned(graphs, cols, train_idx):
                        scene_id=g.scene_id) for g in graphs], binner
 
 
-def choose_C(make, graphs, grid, n_inner=3):
-    """Inner GroupKFold over the training scenes: the C with the best micro recall."""
+def _fit_score(make, setting, train, test, one_job):
+    clf = make(setting)
+    if one_job:  # the fits are the parallel tasks: no nested workers
+        clf.set_params(n_jobs=None)
+    clf.fit(train)
+    return labelling_scores([g.labels for g in test], clf.predict(test))["micro_recall"]
+
+
+def setting_label(setting):
+    """``"C=1, loss=macro"``: a setting of the inner search as the log and the JSON show it."""
+    return ", ".join(f"{k}={v:g}" if isinstance(v, float) else f"{k}={v}"
+                     for k, v in setting.items())
+
+
+def choose_setting(make, data, grid, n_inner=3, n_jobs=None):
+    """Inner GroupKFold over the training scenes: the setting with the best micro recall.
+
+    ``grid`` is a list of settings (dicts such as ``{"C": 1.0, "loss": "macro"}``),
+    ``make(setting)`` builds the classifier and ``data(setting)`` gives the
+    training scenes, the same scenes in the same order for every setting (the
+    edge features may differ).  Ties go to the earlier setting.  The fits run
+    in parallel over settings and inner folds (``n_jobs``).  Returns the
+    setting and the mean inner score of each (by :func:`setting_label`).
+    """
     if len(grid) == 1:
         return grid[0], {}
-    groups = np.arange(len(graphs))
-    scores = {}
-    for C in grid:
-        s = []
-        for tr, te in GroupKFold(n_inner).split(graphs, groups=groups):
-            clf = make(C).fit([graphs[i] for i in tr])
-            s.append(labelling_scores([graphs[i].labels for i in te],
-                                      clf.predict([graphs[i] for i in te]))["micro_recall"])
-        scores[C] = float(np.mean(s))
-    return max(scores, key=scores.get), scores
+    n = len(data(grid[0]))
+    splits = list(GroupKFold(n_inner).split(np.zeros(n), groups=np.arange(n)))
+    jobs = [(s, tr, te) for s in grid for tr, te in splits]
+    got = Parallel(n_jobs=n_jobs)(
+        delayed(_fit_score)(make, s, [data(s)[i] for i in tr], [data(s)[i] for i in te],
+                            n_jobs not in (None, 1))
+        for s, tr, te in jobs)
+    scores = {setting_label(s): float(np.mean(got[k * len(splits):(k + 1) * len(splits)]))
+              for k, s in enumerate(grid)}
+    best = max(range(len(grid)), key=lambda k: scores[setting_label(grid[k])])
+    return grid[best], scores
 
 
-def run_row(name, make, graphs, folds, grid, log, inference=None):
-    """Cross-validate one row; per inference backend: (backend, scores, s/scene, chosen Cs)."""
+def run_row(name, make, data, folds, grid, log, inference=None, n_jobs=None):
+    """Cross-validate one row; per inference backend: (backend, scores, s/scene, chosen settings).
+
+    ``make``, ``data`` and ``grid`` as :func:`choose_setting` takes them, ``data``
+    giving all the scenes of which ``folds`` index the training and test ones.
+    """
     per_fold, secs, chosen = [], [], []
     for f, (tr, te) in enumerate(folds):
-        train = [graphs[i] for i in tr]
-        test = [graphs[i] for i in te]
-        C, inner = choose_C(make, train, grid)
-        clf = make(C)
+        setting, inner = choose_setting(
+            make, lambda s: [data(s)[i] for i in tr], grid, n_jobs=n_jobs)
+        train = [data(setting)[i] for i in tr]
+        test = [data(setting)[i] for i in te]
+        clf = make(setting)
         t = time.perf_counter()
         clf.fit(train)
         fit_s = time.perf_counter() - t
-        chosen.append(C)
+        chosen.append(setting)
         for inf in inference or [None]:
             t = time.perf_counter()
             runs = clf._infer(test, inf)
@@ -124,7 +154,7 @@ def run_row(name, make, graphs, folds, grid, log, inference=None):
             per_fold.append((inf, s))
             secs.append((inf, np.nanmedian(sec) if np.isfinite(sec).any() else
                          (time.perf_counter() - t) / len(test)))
-            log(f"  {name} fold {f + 1} C={C:g} inference={inf or clf.inference}: "
+            log(f"  {name} fold {f + 1} {setting_label(setting)} inference={inf or clf.inference}: "
                 f"micro P {100 * s['micro_precision']:.2f} R {100 * s['micro_recall']:.2f} "
                 f"macro P {100 * s['macro_precision']:.2f} R {100 * s['macro_recall']:.2f} "
                 f"median {secs[-1][1]:.3f} s/scene (fit {fit_s:.1f}s, {clf.n_iter_} rounds"
@@ -165,9 +195,11 @@ def run_table1(data, kind="home", rows=None, *, C=None, C_grid=(0.1, 0.3, 1.0, 3
         Loss-augmented inference of the MRF rows: by default the authors'
         oracle, the roof dual (``"lp"``, the classifier's default, takes
         over ten minutes a fold here).
-    loss : {"micro", "macro"}, default="micro"
+    loss : {"micro", "macro"} or sequence of them, default="micro"
         Loss of the MRF rows (``"macro"`` weights every segment by the
         inverse frequency of its class, as the authors' ``--l macro``).
+        Several: the inner search chooses among them, with C and the edge
+        features.
     max_iter : int, default=1000
     tol : float, default=0.005
         Cutting-plane tolerance of the MRF rows (a share of segments).
@@ -177,20 +209,26 @@ def run_table1(data, kind="home", rows=None, *, C=None, C_grid=(0.1, 0.3, 1.0, 3
     time_limit : float, default=10.0
         Seconds per scene for inference in prediction.
     n_jobs : int, default=None
-    edge_features : {"paper", "file"}, default="paper"
-        Edge features of the MRF rows: the paper's E1-E8, E1-E2 associative
-        (:func:`~sklearn_scenecrf.datasets.paper_edge_features`), or all 43
-        of the files with their header's split (only the first, a HOG
-        difference, associative).
+        Parallel fits of the inner search; the final fit of each fold runs
+        its oracle over scenes in parallel.
+    edge_features : str or sequence of str, default="paper"
+        Edge features of the MRF rows: ``"paper"``, the paper's E1-E8, E1-E2
+        associative (:func:`~sklearn_scenecrf.datasets.paper_edge_features`);
+        ``"paper+occupancy"``, those and the authors' occupancy value
+        (non-associative); or ``"file"``, all 43 of the files with their
+        header's split (only the first, a HOG difference, associative).
+        Several: the inner search chooses among them.
     log : callable, default=None
         Called with one progress line at a time (e.g. printing to stderr).
 
     Returns
     -------
     table : dict
-        ``kind``, ``C_grid``, ``edge_features``, ``loss``, ``n_folds`` and
-        ``rows``: one dict per result with ``features``, ``algorithm``,
-        ``inference``, the four figures in percent and ``seconds_per_scene``.
+        ``kind``, ``C_grid``, ``edge_features``, ``loss`` (a name, or the
+        list of candidates), ``n_folds`` and ``rows``: one dict per result with
+        ``features``, ``algorithm``, ``inference``, the four figures in
+        percent, ``seconds_per_scene`` and ``settings`` (the setting the
+        inner search chose on each fold).
 
     Raises
     ------
@@ -206,7 +244,7 @@ def run_table1(data, kind="home", rows=None, *, C=None, C_grid=(0.1, 0.3, 1.0, 3
     >>> if data is not None:  # the Cornell data is not shipped
     ...     print(format_table(run_table1(data, rows=["chance"])))  # doctest: +SKIP
     """
-    from .datasets import load_cornell
+    from .datasets import load_cornell, paper_edge_features
 
     log = log or _silent
     rows = list(ALL_ROWS) if rows is None else [r for r in rows if r]
@@ -216,10 +254,12 @@ def run_table1(data, kind="home", rows=None, *, C=None, C_grid=(0.1, 0.3, 1.0, 3
     if kind not in PAPER:
         raise ValueError(f"kind must be 'home' or 'office', got {kind!r}")
     grid = [float(C)] if C is not None else [float(c) for c in C_grid]
+    edge_sets = _candidates(edge_features, "edge_features", EDGE_FEATURE_SETS)
+    losses = _candidates(loss, "loss", ("micro", "macro"))
     root = Path(data)
     if not root.is_dir():
         raise ValueError(f"Cornell data directory {root} does not exist")
-    bunch = load_cornell(root, kind, edge_features=edge_features)
+    bunch = load_cornell(root, kind, edge_features="file")
     if not bunch.graphs and bunch.raw is None:
         raise ValueError(f"{root} holds no Cornell {kind} scenes (expected {kind}/datas_*.txt "
                          f"or {kind}_data_nodefeats.txt)")
@@ -230,13 +270,13 @@ def run_table1(data, kind="home", rows=None, *, C=None, C_grid=(0.1, 0.3, 1.0, 3
         folds = None
     results = []
 
-    def add(features, algorithm, inference, s, sec):
+    def add(features, algorithm, inference, s, sec, settings=None):
         results.append({"features": features, "algorithm": algorithm, "inference": inference,
                         "micro_precision": 100 * s["micro_precision"],
                         "micro_recall": 100 * s["micro_recall"],
                         "macro_precision": 100 * s["macro_precision"],
                         "macro_recall": 100 * s["macro_recall"],
-                        "seconds_per_scene": sec})
+                        "seconds_per_scene": sec, "settings": settings or []})
 
     graphs_raw = raw_graphs(bunch) if bunch.raw is not None else None
     if folds is None:
@@ -261,14 +301,16 @@ def run_table1(data, kind="home", rows=None, *, C=None, C_grid=(0.1, 0.3, 1.0, 3
             log(f"skipping {row}: no raw node features")
             continue
         cols = feature_columns(bunch.raw.feature_names, subset)
-        per = []
+        per, chosen = [], []
         for f, (tr, te) in enumerate(folds):
             gb, _ = binned(graphs_raw, cols, tr)
-            make = lambda C: ParsimoniousMRFClassifier(  # noqa: E731
-                C=C, potentials="node_only", max_iter=max_iter, n_jobs=n_jobs)
-            res = run_row(f"{row} [fold {f + 1}]", make, gb, [(tr, te)], grid, log)
+            make = lambda s: ParsimoniousMRFClassifier(  # noqa: E731
+                C=s["C"], potentials="node_only", max_iter=max_iter, n_jobs=n_jobs)
+            res = run_row(f"{row} [fold {f + 1}]", make, lambda s, gb=gb: gb, [(tr, te)],
+                          [{"C": c} for c in grid], log, n_jobs=n_jobs)
             per.append(res[0][1])
-        add(subset, "svm_node_only", None, fold_average(per), 0.0)
+            chosen += res[0][3]
+        add(subset, "svm_node_only", None, fold_average(per), 0.0, chosen)
 
     if bunch.graphs and graphs_raw is not None and "svm_node_only" in rows:
         # how close is our binning to the shipped bits (stumps fitted on all segments)?
@@ -283,31 +325,51 @@ def run_table1(data, kind="home", rows=None, *, C=None, C_grid=(0.1, 0.3, 1.0, 3
     if need_edges and not bunch.graphs:
         log(f"skipping {need_edges}: no svm_struct scenes with edges for {kind}")
     elif need_edges:
+        graphs = {e: bunch.graphs if e == "file" else
+                  [paper_edge_features(g, occupancy=e == "paper+occupancy") for g in bunch.graphs]
+                  for e in edge_sets}
+        settings = [{"C": c, "edge_features": e, "loss": lo}
+                    for c in grid for e in edge_sets for lo in losses]
         for row, pot in MRF_ROWS.items():
             want_inf = row == "svm_mrf_parsimon" and "inference" in rows
             if row not in rows and not want_inf:
                 continue
-            make = lambda C, pot=pot: ParsimoniousMRFClassifier(  # noqa: E731
-                C=C, potentials=pot, object_parts=object_parts, edge_scale=edge_scale,
-                train_inference=train_inference, loss=loss, max_iter=max_iter,
+            make = lambda s, pot=pot: ParsimoniousMRFClassifier(  # noqa: E731
+                C=s["C"], potentials=pot, object_parts=object_parts, edge_scale=edge_scale,
+                train_inference=train_inference, loss=s["loss"], max_iter=max_iter,
                 tol=tol, stabilization=stabilization, time_limit=time_limit,
                 n_jobs=n_jobs)
             infs = ["mip", "lp", "qpbo", "qpbo_complete"] if want_inf else ["mip"]
-            for inf, avg, sec, chosen in run_row(row, make, bunch.graphs, folds, grid, log, infs):
+            for inf, avg, sec, chosen in run_row(row, make, lambda s: graphs[s["edge_features"]],
+                                                 folds, settings, log, infs, n_jobs=n_jobs):
                 if inf == "mip" and row in rows:
-                    add("image+shape & context", row, "mip", avg, sec)
+                    add("image+shape & context", row, "mip", avg, sec, chosen)
                 if want_inf:
-                    add("image+shape & context", "svm_mrf_parsimon (inference)", inf, avg, sec)
-    return {"kind": kind, "C_grid": grid, "edge_features": edge_features, "loss": loss,
-            "n_folds": len(folds), "rows": results}
+                    add("image+shape & context", "svm_mrf_parsimon (inference)", inf, avg, sec,
+                        chosen)
+    return {"kind": kind, "C_grid": grid, "edge_features": _one_or_all(edge_sets),
+            "loss": _one_or_all(losses), "n_folds": len(folds), "rows": results}
+
+
+def _one_or_all(names):
+    return names[0] if len(names) == 1 else names
+
+
+def _candidates(value, name, allowed):
+    """A setting's candidates as a list: one name, or a sequence of them, each in ``allowed``."""
+    vals = [value] if isinstance(value, str) else list(value)
+    bad = [v for v in vals if v not in allowed]
+    if not vals or bad:
+        raise ValueError(f"{name} must be one or more of {', '.join(allowed)}, got {value!r}")
+    return list(dict.fromkeys(vals))
 
 
 def format_table(table):
     """Our figures beside the paper's, as printed by ``scenecrf reproduce``."""
     paper = PAPER[table["kind"]]
     lines = [f"\nTable 1 ({table['kind']} scenes, {table['n_folds']} folds, "
-             f"C grid {table['C_grid']}, edge features: "
-             f"{table.get('edge_features', 'paper')}, loss: {table.get('loss', 'micro')}):",
+             f"C grid {table['C_grid']}, edge features: {_names(table, 'edge_features')}, "
+             f"loss: {_names(table, 'loss')}):",
              f"{'features':24s} {'algorithm':30s} {'inference':14s} {'micro P':>8s} "
              f"{'micro R':>8s} {'macro P':>8s} {'macro R':>8s} {'s/scene':>8s}  "
              "paper (micro, macro P, macro R)"]
@@ -322,6 +384,11 @@ def format_table(table):
             f"{r['micro_precision']:8.2f} {r['micro_recall']:8.2f} {r['macro_precision']:8.2f} "
             f"{r['macro_recall']:8.2f} {r['seconds_per_scene']:8.4f}{ref_s}")
     return "\n".join(lines)
+
+
+def _names(table, key):
+    v = table[key]
+    return v if isinstance(v, str) else " or ".join(v)
 
 
 def add_arguments(parser, data_required=True):
@@ -346,10 +413,10 @@ def add_arguments(parser, data_required=True):
     parser.add_argument("--train-inference", default=d["train_inference"],
                         help="loss-augmented inference of the MRF rows (default %(default)s, "
                              "the authors' roof dual; lp takes over ten minutes a fold)")
-    parser.add_argument("--loss", default=d["loss"], choices=["micro", "macro"],
+    parser.add_argument("--loss", type=_parse_choices("micro", "macro"), default=d["loss"],
                         help="loss of the MRF rows: every segment alike (micro) or "
                              "weighted by the inverse frequency of its class (macro); "
-                             "default %(default)s")
+                             "comma-separated: the inner search chooses (default %(default)s)")
     parser.add_argument("--max-iter", type=int, default=d["max_iter"])
     parser.add_argument("--tol", type=float, default=d["tol"],
                         help="cutting-plane tolerance of the MRF rows, a share of segments "
@@ -361,10 +428,12 @@ def add_arguments(parser, data_required=True):
     parser.add_argument("--time-limit", type=float, default=d["time_limit"],
                         help="seconds per scene for inference in prediction")
     parser.add_argument("--n-jobs", type=int, default=d["n_jobs"])
-    parser.add_argument("--edge-features", default=d["edge_features"], choices=["paper", "file"],
-                        help="edge features of the MRF rows: the paper's E1-E8, E1-E2 "
-                             "associative (default), or all 43 of the files, split as their "
-                             "header says")
+    parser.add_argument("--edge-features", type=_parse_choices(*EDGE_FEATURE_SETS),
+                        default=d["edge_features"],
+                        help="edge features of the MRF rows: paper (E1-E8, E1-E2 "
+                             "associative; the default), paper+occupancy (and the authors' "
+                             "occupancy value), or file (all 43, split as the files' header "
+                             "says); comma-separated: the inner search chooses")
     parser.add_argument("--json", default=None, help="also write the results there")
     return parser
 
@@ -377,6 +446,18 @@ def _parse_rows(value):
         raise argparse.ArgumentTypeError(
             f"unknown rows {sorted(unknown)}; choose from {', '.join(ALL_ROWS)}")
     return rows
+
+
+def _parse_choices(*allowed):
+    """argparse type of a comma-separated list of names from ``allowed``."""
+    def parse(value):
+        vals = [v for v in value.split(",") if v]
+        bad = [v for v in vals if v not in allowed]
+        if not vals or bad:
+            raise argparse.ArgumentTypeError(
+                f"{value!r}: choose one or more of {', '.join(allowed)}, comma-separated")
+        return vals[0] if len(vals) == 1 else vals
+    return parse
 
 
 def _parse_edge_scale(value):

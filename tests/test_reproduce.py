@@ -1,0 +1,64 @@
+"""The inner search of the Table 1 run (sklearn_scenecrf.reproduce), on synthetic scenes."""
+
+import pytest
+
+from sklearn_scenecrf import ParsimoniousMRFClassifier
+from sklearn_scenecrf.reproduce import choose_setting, run_row, setting_label
+
+
+def _make(parts):
+    return lambda s: ParsimoniousMRFClassifier(object_parts=parts, max_iter=200, tol=0.01,
+                                               train_inference="qpbo", **s)
+
+
+def test_the_inner_search_picks_the_setting_that_sees_context(context_graphs):
+    graphs, parts = context_graphs
+    grid = [{"C": 1.0, "potentials": "node_only"}, {"C": 1.0, "potentials": "parsimonious"}]
+    best, scores = choose_setting(_make(parts), lambda s: graphs[:12], grid)
+    assert best == grid[1]
+    assert list(scores) == ["C=1, potentials=node_only", "C=1, potentials=parsimonious"]
+    assert scores["C=1, potentials=parsimonious"] > scores["C=1, potentials=node_only"] + 0.1
+    # the fits in parallel: the same scores
+    again = choose_setting(_make(parts), lambda s: graphs[:12], grid, n_jobs=2)
+    assert again == (best, scores)
+
+
+def test_the_inner_search_gives_each_setting_its_own_scenes(context_graphs):
+    # data(setting) may change the features (the edge-feature sets): without edges
+    # the MRF is node-only, and the search must see that
+    graphs, parts = context_graphs
+    bare = [g.__class__(g.node_features, labels=g.labels, scene_id=g.scene_id)
+            for g in graphs[:12]]
+    grid = [{"C": 1.0, "edges": "none"}, {"C": 1.0, "edges": "all"}]
+    make = lambda s: ParsimoniousMRFClassifier(  # noqa: E731
+        C=s["C"], object_parts=parts, max_iter=200, tol=0.01,
+        train_inference="qpbo")
+    best, scores = choose_setting(make, lambda s: bare if s["edges"] == "none" else graphs[:12],
+                                  grid)
+    assert best == grid[1]
+    assert scores["C=1, edges=all"] > scores["C=1, edges=none"]
+    # one candidate: no search
+    assert choose_setting(make, lambda s: graphs, grid[:1]) == (grid[0], {})
+
+
+def test_run_row_reports_the_chosen_setting_per_fold(context_graphs):
+    graphs, parts = context_graphs
+    folds = [(list(range(12)), list(range(12, 18))), (list(range(6, 18)), list(range(6)))]
+    grid = [{"C": 1.0, "potentials": "node_only"}, {"C": 1.0, "potentials": "parsimonious"}]
+    lines = []
+    [(inf, avg, sec, chosen)] = run_row("row", _make(parts), lambda s: graphs, folds, grid,
+                                        lines.append)
+    assert chosen == [grid[1], grid[1]]
+    assert avg["micro_recall"] > 0.9
+    assert len(lines) == 2 and all("potentials=parsimonious" in ln for ln in lines)
+    assert setting_label({"C": 0.3, "loss": "macro"}) == "C=0.3, loss=macro"
+
+
+def test_run_table1_checks_its_candidates(tmp_path):
+    from sklearn_scenecrf.reproduce import run_table1
+
+    for kw, msg in [({"loss": ["micro", "hamming"]}, "loss must be one or more of micro, macro"),
+                    ({"edge_features": "E1-E8"}, "edge_features must be one or more of"),
+                    ({"loss": []}, "loss must be")]:
+        with pytest.raises(ValueError, match=msg):
+            run_table1(tmp_path, rows=["chance"], **kw)
