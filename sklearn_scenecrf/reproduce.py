@@ -368,8 +368,9 @@ def format_table(table):
     """Our figures beside the paper's, as printed by ``scenecrf reproduce``."""
     paper = PAPER[table["kind"]]
     lines = [f"\nTable 1 ({table['kind']} scenes, {table['n_folds']} folds, "
-             f"C grid {table['C_grid']}, edge features: {_names(table, 'edge_features')}, "
-             f"loss: {_names(table, 'loss')}):",
+             f"C grid {table['C_grid']}, edge features: "
+             f"{_names(table.get('edge_features', 'paper'))}, "
+             f"loss: {_names(table.get('loss', 'micro'))}):",
              f"{'features':24s} {'algorithm':30s} {'inference':14s} {'micro P':>8s} "
              f"{'micro R':>8s} {'macro P':>8s} {'macro R':>8s} {'s/scene':>8s}  "
              "paper (micro, macro P, macro R)"]
@@ -386,8 +387,7 @@ def format_table(table):
     return "\n".join(lines)
 
 
-def _names(table, key):
-    v = table[key]
+def _names(v):
     return v if isinstance(v, str) else " or ".join(v)
 
 

@@ -62,3 +62,11 @@ def test_run_table1_checks_its_candidates(tmp_path):
                     ({"loss": []}, "loss must be")]:
         with pytest.raises(ValueError, match=msg):
             run_table1(tmp_path, rows=["chance"], **kw)
+
+
+def test_the_table_header_names_the_candidates():
+    from sklearn_scenecrf.reproduce import format_table
+
+    head = format_table({"kind": "home", "n_folds": 4, "C_grid": [1.0], "rows": [],
+                         "edge_features": ["paper", "paper+occupancy"], "loss": "micro"})
+    assert "edge features: paper or paper+occupancy, loss: micro" in head
