@@ -52,6 +52,7 @@ NODE_ROWS = {"svm_node_only_image": "image", "svm_node_only_shape": "shape",
 MRF_ROWS = {"svm_mrf_assoc": "associative", "svm_mrf_nonassoc": "non_associative",
             "svm_mrf_parsimon": "parsimonious"}
 ALL_ROWS = ["chance", *NODE_ROWS, *MRF_ROWS, "inference"]
+LOSSES = ("micro", "macro")
 IMAGE_PREFIXES = ("H_hist", "S_hist", "V_hist", "HAvg", "SAvg", "VAvg", "HOG")
 
 
@@ -255,7 +256,7 @@ def run_table1(data, kind="home", rows=None, *, C=None, C_grid=(0.1, 0.3, 1.0, 3
         raise ValueError(f"kind must be 'home' or 'office', got {kind!r}")
     grid = [float(C)] if C is not None else [float(c) for c in C_grid]
     edge_sets = _candidates(edge_features, "edge_features", EDGE_FEATURE_SETS)
-    losses = _candidates(loss, "loss", ("micro", "macro"))
+    losses = _candidates(loss, "loss", LOSSES)
     root = Path(data)
     if not root.is_dir():
         raise ValueError(f"Cornell data directory {root} does not exist")
@@ -413,7 +414,7 @@ def add_arguments(parser, data_required=True):
     parser.add_argument("--train-inference", default=d["train_inference"],
                         help="loss-augmented inference of the MRF rows (default %(default)s, "
                              "the authors' roof dual; lp takes over ten minutes a fold)")
-    parser.add_argument("--loss", type=_parse_choices("micro", "macro"), default=d["loss"],
+    parser.add_argument("--loss", type=_parse_choices("loss", LOSSES), default=d["loss"],
                         help="loss of the MRF rows: every segment alike (micro) or "
                              "weighted by the inverse frequency of its class (macro); "
                              "comma-separated: the inner search chooses (default %(default)s)")
@@ -428,7 +429,7 @@ def add_arguments(parser, data_required=True):
     parser.add_argument("--time-limit", type=float, default=d["time_limit"],
                         help="seconds per scene for inference in prediction")
     parser.add_argument("--n-jobs", type=int, default=d["n_jobs"])
-    parser.add_argument("--edge-features", type=_parse_choices(*EDGE_FEATURE_SETS),
+    parser.add_argument("--edge-features", type=_parse_choices("edge_features", EDGE_FEATURE_SETS),
                         default=d["edge_features"],
                         help="edge features of the MRF rows: paper (E1-E8, E1-E2 "
                              "associative; the default), paper+occupancy (and the authors' "
@@ -448,15 +449,13 @@ def _parse_rows(value):
     return rows
 
 
-def _parse_choices(*allowed):
-    """argparse type of a comma-separated list of names from ``allowed``."""
+def _parse_choices(name, allowed):
+    """argparse type of a comma-separated list of names from ``allowed`` (see :func:`_candidates`)."""
     def parse(value):
-        vals = [v for v in value.split(",") if v]
-        bad = [v for v in vals if v not in allowed]
-        if not vals or bad:
-            raise argparse.ArgumentTypeError(
-                f"{value!r}: choose one or more of {', '.join(allowed)}, comma-separated")
-        return vals[0] if len(vals) == 1 else vals
+        try:
+            return _one_or_all(_candidates([v for v in value.split(",") if v], name, allowed))
+        except ValueError as exc:
+            raise argparse.ArgumentTypeError(f"{exc} (comma-separated)") from None
     return parse
 
 
