@@ -116,13 +116,13 @@ def choose_setting(make, data, grid, n_inner=3, n_jobs=None):
     """
     if len(grid) == 1:
         return grid[0], {}
-    n = len(data(grid[0]))
+    scenes = [data(s) for s in grid]
+    n = len(scenes[0])
     splits = list(GroupKFold(n_inner).split(np.zeros(n), groups=np.arange(n)))
-    jobs = [(s, tr, te) for s in grid for tr, te in splits]
     got = Parallel(n_jobs=n_jobs)(
-        delayed(_fit_score)(make, s, [data(s)[i] for i in tr], [data(s)[i] for i in te],
+        delayed(_fit_score)(make, s, [sc[i] for i in tr], [sc[i] for i in te],
                             n_jobs not in (None, 1))
-        for s, tr, te in jobs)
+        for s, sc in zip(grid, scenes) for tr, te in splits)
     scores = {setting_label(s): float(np.mean(got[k * len(splits):(k + 1) * len(splits)]))
               for k, s in enumerate(grid)}
     best = max(range(len(grid)), key=lambda k: scores[setting_label(grid[k])])
@@ -139,8 +139,9 @@ def run_row(name, make, data, folds, grid, log, inference=None, n_jobs=None):
     for f, (tr, te) in enumerate(folds):
         setting, inner = choose_setting(
             make, lambda s: [data(s)[i] for i in tr], grid, n_jobs=n_jobs)
-        train = [data(setting)[i] for i in tr]
-        test = [data(setting)[i] for i in te]
+        scenes = data(setting)
+        train = [scenes[i] for i in tr]
+        test = [scenes[i] for i in te]
         clf = make(setting)
         t = time.perf_counter()
         clf.fit(train)
