@@ -1,7 +1,7 @@
 """
-=====================================================
-Inference methods: exact MIP, LP, QPBO and expansion
-=====================================================
+=====================================================================
+Inference methods: exact MIP, LP, QPBO, expansion and message passing
+=====================================================================
 
 Labelling a scene means maximising the model's score over all labellings, an NP-hard
 problem for many classes.  The classifier has several backends (:ref:`inference`):
@@ -9,7 +9,9 @@ problem for many classes.  The classifier has several backends (:ref:`inference`
 - ``"mip"``: the exact integer program (HiGHS, started from the graph-cut labelling);
 - ``"lp"``: its linear relaxation, rounded;
 - ``"qpbo"``: the paper's graph cut, which may leave segments without a label;
-- ``"qpbo_complete"``: the graph cut completed by expansion moves, every segment labelled.
+- ``"qpbo_complete"``: the graph cut completed by expansion moves, every segment labelled;
+- ``"mplp"``: a few sweeps of message passing decoded by ICM, every segment labelled, the
+  fastest.
 
 One model is trained here on simulated offices and every backend labels the same test
 scans through ``predict(X, inference=...)``.  The paper reports that the graph cut gives
@@ -65,7 +67,7 @@ print(f"{len(test)} test scans: {sum(g.n_nodes for g in test)} segments, "
 # -------------------------------
 # ``time_limit`` caps the exact search per scene; when it is hit the best labelling found
 # is used and a warning says so.
-methods = ["mip", "lp", "qpbo", "qpbo_complete"]
+methods = ["mip", "lp", "qpbo", "qpbo_complete", "mplp"]
 results = {}
 for method in methods:
     t = time.perf_counter()
@@ -101,6 +103,7 @@ fig.tight_layout()
 # %%
 # ``"qpbo"`` labels only the segments whose indicators its relaxation decides, so its
 # precision is over fewer segments than its recall.  ``"qpbo_complete"`` labels every
-# segment at graph-cut speed and is what the other gallery examples use; ``"mip"``
+# segment at graph-cut speed and is what the other gallery examples use; ``"mplp"`` labels
+every segment faster still, without the graph cut's certain labels; ``"mip"``
 # is the reference when time allows.  The same comparison on the Cornell scenes is the
 # ``inference`` row of ``benchmarks/cornell_table1.py``.

@@ -15,8 +15,8 @@ from . import _version
 from .cutting_plane import one_slack_cutting_plane
 from .graph import check_graphs
 from .energy import InferenceResult
-from .inference import (INFERENCE_METHODS, InferenceFallbackWarning, _named, _run_chain,
-                        get_inference)
+from .inference import (_SINGLE_LABEL_ONLY, INFERENCE_METHODS, InferenceFallbackWarning,
+                        _named, _run_chain, get_inference)
 from .metrics import UNLABELLED
 from .mip import WarmStartLP
 from .persistence import check_model_version
@@ -216,8 +216,8 @@ class ParsimoniousMRFClassifier(ClassifierMixin, BaseEstimator):
         Backend used by :meth:`predict`: ``"mip"`` (exact), ``"lp"``
         (relaxation, rounded), ``"qpbo"`` (graph cut; may leave segments
         unlabelled), ``"qpbo_complete"`` (graph cut, then expansion moves:
-        every segment labelled),
-        ``"pulp"`` / ``"pulp:<SOLVER>"``, or a callable.
+        every segment labelled), ``"mplp"`` (message passing and ICM: every
+        segment labelled, the fastest), ``"pulp"`` / ``"pulp:<SOLVER>"``, or a callable.
     train_inference : str or callable, default="lp"
         Backend for loss-augmented inference while learning.  Relaxations
         (``"lp"``, ``"qpbo"``) return fractional labellings, which the
@@ -757,8 +757,8 @@ class ParsimoniousMRFClassifier(ClassifierMixin, BaseEstimator):
                 get_inference(method)
             except (TypeError, ValueError) as exc:
                 raise type(exc)(f"{param}: {exc}") from None
-            if self.multilabel and isinstance(method, str) and method == "qpbo_complete":
-                raise ValueError(f"{param}='qpbo_complete' is for single-label mode; use "
+            if self.multilabel and isinstance(method, str) and method in _SINGLE_LABEL_ONLY:
+                raise ValueError(f"{param}={method!r} is for single-label mode; use "
                                  "'qpbo', 'lp' or 'mip' with multilabel=True")
 
     def _edge_scale(self, graphs):
@@ -820,8 +820,8 @@ class ParsimoniousMRFClassifier(ClassifierMixin, BaseEstimator):
         graphs = self._check_X(X)
         method = self.inference if method is None else method
         get_inference(method)  # a bad name fails here, not scene by scene
-        if self.multilabel and isinstance(method, str) and method == "qpbo_complete":
-            raise ValueError("inference='qpbo_complete' is for single-label mode; use "
+        if self.multilabel and isinstance(method, str) and method in _SINGLE_LABEL_ONLY:
+            raise ValueError(f"inference={method!r} is for single-label mode; use "
                              "'qpbo', 'lp' or 'mip' with multilabel=True")
         preps = [self._prepare(g) for g in graphs]
         chunks = _chunks(len(graphs), self._n_workers())

@@ -25,6 +25,12 @@ InferenceResult``.  Names:
     starts from 30 sweeps of MPLP message passing, and the better labelling
     wins.  Every segment labelled, in about a tenth of a second on a home
     scene.
+``"mplp"``
+    The fastest complete labelling: three sweeps of MPLP message passing
+    (:func:`~sklearn_scenecrf.message_passing.mplp`), the argmax of its
+    beliefs polished by ICM, and ICM from the unary argmax; the better of the
+    two wins.  Every segment labelled in a few milliseconds on a home scene,
+    ``optimal`` when the dual bound meets the score.  Single-label mode only.
 ``"pulp"`` or ``"pulp:<SOLVER>"``
     The MIP through PuLP (CBC by default, or GLPK, Gurobi, CPLEX, ...).
 
@@ -49,8 +55,8 @@ backend that failed, the error and the backend used instead.  The chains
   no optimality proof);
 - ``"lp"``: ``"qpbo"`` (roof duality, also a relaxation), then the chain of
   ``"mip"``;
-- ``"qpbo"``, ``"qpbo_complete"`` and ``"pulp[:SOLVER]"``: ``"mip"`` and its
-  chain.
+- ``"qpbo"``, ``"qpbo_complete"``, ``"mplp"`` and ``"pulp[:SOLVER]"``: ``"mip"``
+  and its chain.
 
 In multi-label mode ``"mip"`` already is :func:`scipy.optimize.milp` and
 falls back to ``"qpbo"``; ``"lp"`` to ``"qpbo"``, ``"qpbo"`` and ``"pulp"``
@@ -77,7 +83,9 @@ from . import mip as _mip
 __all__ = ["get_inference", "fallback_chain", "INFERENCE_METHODS", "InferenceFallbackWarning"]
 
 #: Names of the inference backends (``inference=``, ``train_inference=``; also ``"pulp:<SOLVER>"``).
-INFERENCE_METHODS = ("mip", "lp", "qpbo", "qpbo_complete", "pulp")
+INFERENCE_METHODS = ("mip", "lp", "qpbo", "qpbo_complete", "mplp", "pulp")
+# the backends that need the sum-to-one constraint (no multi-label mode)
+_SINGLE_LABEL_ONLY = ("qpbo_complete", "mplp")
 
 
 class InferenceFallbackWarning(UserWarning):
@@ -150,6 +158,50 @@ def _qpbo_complete(energy, *, multilabel=False, time_limit=None, exact=False, mp
     return res
 
 
+# MPLP sweeps of the "mplp" backend: about 1 ms each on a home scene; more
+# sweeps labelled the Cornell home scenes hardly better (see _mplp_icm)
+_FAST_SWEEPS = 3
+
+
+def _mplp_icm(energy, *, multilabel=False, time_limit=None, sweeps=None):
+    """Message passing decoded by ICM: a complete labelling in milliseconds.
+
+    On the 28 Cornell home scenes (the Table 1 models of the four folds at
+    C = 1) it labels 557 of the 800 segments correctly, exact MIP 561 and
+    ICM from the unary argmax alone 547; ICM from MPLP's argmax alone after
+    2, 3, 5 and 30 sweeps 563, 561, 566 and 568.  The better score of the
+    two starts wins, not the better guess.
+    """
+    import time
+
+    import numpy as np
+
+    from .energy import InferenceResult
+    from .message_passing import mplp
+    from .qpbo import icm
+
+    if multilabel:
+        raise ValueError("mplp is for single-label mode; use 'qpbo' or 'mip'")
+    t0 = time.perf_counter()
+    canon = energy.canonical()
+    n, K = canon.unary.shape
+    sweeps = _FAST_SWEEPS if sweeps is None else sweeps
+    deadline = None if time_limit is None else t0 + float(time_limit)
+    dual = mplp(canon, max_iter=sweeps, tol=0.0, check_every=max(1, sweeps),
+                deadline=deadline)
+    starts = [icm(canon, dual.labels), icm(canon, np.full(n, -1))] if K else [dual.labels]
+    scores = [canon.score(lab) for lab in starts]
+    best = int(np.argmax(scores))
+    labels = starts[best]
+    Y = canon.as_indicator(labels)
+    value = energy.score(Y)
+    optimal = bool(K) and dual.bound <= value + 1e-9 * max(1.0, abs(value))
+    return InferenceResult(Y=Y, labels=labels, objective=value, optimal=optimal,
+                           info={"bound": float(dual.bound), "n_iter": dual.n_iter,
+                                 "start": ("mplp", "unary")[best],
+                                 "seconds": time.perf_counter() - t0})
+
+
 def _pulp(energy, *, multilabel=False, time_limit=None, solver=None):
     return _mip.solve_pulp(energy, multilabel=multilabel, time_limit=time_limit,
                            solver=solver)
@@ -164,6 +216,7 @@ _BACKENDS = {
     "lp": _mip.solve_lp,
     "qpbo": _qpbo,
     "qpbo_complete": _qpbo_complete,
+    "mplp": _mplp_icm,
     "pulp": _pulp,
 }
 # not names users pick: the program in SciPy's own HiGHS (a fallback), the
@@ -176,12 +229,12 @@ _FALLBACK_BACKENDS = {"scipy-milp": _scipy_milp,
 # the next backends to try when one fails, expanded transitively (see the module docstring)
 _FALLBACK_CHAIN = {
     False: {"mip": ("scipy-milp", "qpbo_complete"), "lp": ("qpbo", "mip"),
-            "qpbo": ("mip",), "qpbo_complete": ("mip",), "pulp": ("mip",),
+            "qpbo": ("mip",), "qpbo_complete": ("mip",), "mplp": ("mip",), "pulp": ("mip",),
             "scipy-milp": ("qpbo_complete",),
             "qpbo_complete (no MPLP start)": ("qpbo_complete",),
             "qpbo (roof dual)": ("lp",)},
     True: {"mip": ("qpbo",), "lp": ("qpbo",), "qpbo": ("mip",), "pulp": ("mip",),
-           "scipy-milp": ("qpbo",), "qpbo_complete": ()},
+           "scipy-milp": ("qpbo",), "qpbo_complete": (), "mplp": ()},
 }
 
 

@@ -97,3 +97,65 @@ def test_mplp_deadline_stops_early_with_a_valid_bound():
     cut = mplp(e, max_iter=200, tol=0, deadline=time.perf_counter())  # already past
     assert cut.n_iter == 5 < full.n_iter  # stopped at the first check
     assert cut.bound >= full.bound - 1e-9  # looser, still a bound
+
+
+# ---------------------------------------------------------------- the "mplp" backend
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_mplp_backend_labels_every_node_at_a_local_optimum(seed):
+    from sklearn_scenecrf import get_inference
+
+    rng = np.random.default_rng(seed)
+    e = random_energy(rng, n=int(rng.integers(1, 6)), K=int(rng.integers(1, 4)))
+    labs, scores = all_scores(e)
+    res = get_inference("mplp")(e)
+    n, K = e.unary.shape
+    assert res.labels.shape == (n,) and np.all((res.labels >= 0) & (res.labels < K))
+    assert np.array_equal(res.Y, e.as_indicator(res.labels))
+    assert res.objective == pytest.approx(e.score(res.labels))
+    assert res.objective <= scores.max() + 1e-9
+    assert res.info["bound"] >= scores.max() - 1e-9
+    if res.optimal:
+        assert res.objective == pytest.approx(scores.max(), abs=1e-9)
+    # no single segment can change class for the better (ICM's fixed point)
+    for i in range(n):
+        for k in range(K):
+            alt = res.labels.copy()
+            alt[i] = k
+            assert e.score(alt) <= res.objective + 1e-9
+    # at least as good as ICM from the unary argmax alone
+    from sklearn_scenecrf.qpbo import icm
+
+    assert res.objective >= e.score(icm(e, np.full(n, -1))) - 1e-9
+
+
+def test_mplp_backend_is_exact_and_certified_where_the_bound_is_tight(rng):
+    from sklearn_scenecrf import get_inference
+
+    # no edges: the unary argmax, optimal by the bound
+    e = Energy(rng.normal(size=(4, 3)), np.zeros((0, 2)), np.zeros((0, 3, 3)))
+    res = get_inference("mplp")(e)
+    assert np.array_equal(res.labels, np.argmax(e.unary, axis=1)) and res.optimal
+    # a tree: with enough sweeps the bound meets the score, which certifies it
+    from sklearn_scenecrf.inference import _mplp_icm
+
+    edges = np.array([[0, 1], [1, 2], [1, 3], [3, 4], [4, 5]])
+    e = Energy(rng.normal(size=(6, 3)), edges, rng.normal(size=(len(edges), 3, 3)))
+    res = _mplp_icm(e, sweeps=200)
+    assert res.optimal and res.info["n_iter"] == 200
+    assert res.objective == pytest.approx(all_scores(e)[1].max())
+    fast = get_inference("mplp")(e)  # three sweeps: certified only if the bound says so
+    assert fast.optimal == (fast.info["bound"] <= fast.objective + 1e-9)
+
+
+def test_mplp_backend_refuses_multilabel_and_is_a_classifier_option():
+    from sklearn_scenecrf import ParsimoniousMRFClassifier, SceneGraph, get_inference
+
+    e = Energy(np.zeros((2, 2)), [[0, 1]], np.zeros((1, 2, 2)))
+    with pytest.raises(ValueError, match="single-label"):
+        get_inference("mplp")(e, multilabel=True)
+    g = SceneGraph(np.eye(2), [[0, 1]], {"a": np.ones((1, 1))},
+                   attributes=np.array([[1], [0]]))
+    with pytest.raises(ValueError, match="'mplp' is for single-label"):
+        ParsimoniousMRFClassifier(multilabel=True, inference="mplp").fit([g])
