@@ -122,7 +122,8 @@ def _predict_chunk(jfm, preps, w, method, multilabel, time_limit, scenes):
     def run():
         out, failures = [], []
         for prep, i in zip(preps, scenes):
-            energy = jfm.energy(prep, w)
+            # merged through prepare's index arrays: cheaper than each backend's canonical()
+            energy = jfm.energy(prep, w, canonical=True)
             res, failed = _infer_scene(method, energy, multilabel, time_limit, i,
                                        UNARY_ARGMAX)
             failures += failed
