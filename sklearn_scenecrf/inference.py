@@ -28,9 +28,9 @@ InferenceResult``.  Names:
 ``"mplp"``
     The fastest complete labelling: three sweeps of MPLP message passing
     (:func:`~sklearn_scenecrf.message_passing.mplp`), the argmax of its
-    beliefs polished by ICM, and ICM from the unary argmax; the better of the
-    two wins.  Every segment labelled in a few milliseconds on a home scene,
-    ``optimal`` when the dual bound meets the score.  Single-label mode only.
+    beliefs polished by ICM.  Every segment labelled in a few milliseconds
+    on a home scene, ``optimal`` when the dual bound meets the score.
+    Single-label mode only.
 ``"pulp"`` or ``"pulp:<SOLVER>"``
     The MIP through PuLP (CBC by default, or GLPK, Gurobi, CPLEX, ...).
 
@@ -167,10 +167,9 @@ def _mplp_icm(energy, *, multilabel=False, time_limit=None, sweeps=None):
     """Message passing decoded by ICM: a complete labelling in milliseconds.
 
     On the 28 Cornell home scenes (the Table 1 models of the four folds at
-    C = 1) it labels 557 of the 800 segments correctly, exact MIP 561 and
-    ICM from the unary argmax alone 547; ICM from MPLP's argmax alone after
-    2, 3, 5 and 30 sweeps 563, 561, 566 and 568.  The better score of the
-    two starts wins, not the better guess.
+    C = 1) ICM from MPLP's argmax labels 563, 561, 566 and 568 of the 800
+    segments correctly after 2, 3, 5 and 30 sweeps, exact MIP 561 and ICM
+    from the unary argmax 547.
     """
     import time
 
@@ -184,21 +183,16 @@ def _mplp_icm(energy, *, multilabel=False, time_limit=None, sweeps=None):
         raise ValueError("mplp is for single-label mode; use 'qpbo' or 'mip'")
     t0 = time.perf_counter()
     canon = energy.canonical()
-    n, K = canon.unary.shape
     sweeps = _FAST_SWEEPS if sweeps is None else sweeps
     deadline = None if time_limit is None else t0 + float(time_limit)
     dual = mplp(canon, max_iter=sweeps, tol=0.0, check_every=max(1, sweeps),
                 deadline=deadline)
-    starts = [icm(canon, dual.labels), icm(canon, np.full(n, -1))] if K else [dual.labels]
-    scores = [canon.score(lab) for lab in starts]
-    best = int(np.argmax(scores))
-    labels = starts[best]
+    labels = icm(canon, dual.labels) if canon.n_classes else dual.labels
     Y = canon.as_indicator(labels)
     value = energy.score(Y)
-    optimal = bool(K) and dual.bound <= value + 1e-9 * max(1.0, abs(value))
+    optimal = bool(canon.n_classes) and dual.bound <= value + 1e-9 * max(1.0, abs(value))
     return InferenceResult(Y=Y, labels=labels, objective=value, optimal=optimal,
                            info={"bound": float(dual.bound), "n_iter": dual.n_iter,
-                                 "start": ("mplp", "unary")[best],
                                  "seconds": time.perf_counter() - t0})
 
 

@@ -124,10 +124,10 @@ def test_mplp_backend_labels_every_node_at_a_local_optimum(seed):
             alt = res.labels.copy()
             alt[i] = k
             assert e.score(alt) <= res.objective + 1e-9
-    # at least as good as ICM from the unary argmax alone
-    from sklearn_scenecrf.qpbo import icm
+    # at least as good as MPLP's own argmax
+    from sklearn_scenecrf.message_passing import mplp
 
-    assert res.objective >= e.score(icm(e, np.full(n, -1))) - 1e-9
+    assert res.objective >= e.score(mplp(e, max_iter=3, tol=0).labels) - 1e-9
 
 
 def test_mplp_backend_is_exact_and_certified_where_the_bound_is_tight(rng):
