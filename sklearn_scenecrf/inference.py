@@ -76,6 +76,7 @@ scores alone while predicting.
 """
 
 import functools
+import time
 import warnings
 
 from . import mip as _mip
@@ -171,10 +172,6 @@ def _mplp_icm(energy, *, multilabel=False, time_limit=None, sweeps=None):
     segments correctly after 2, 3, 5 and 30 sweeps, exact MIP 561 and ICM
     from the unary argmax 547.
     """
-    import time
-
-    import numpy as np
-
     from .energy import InferenceResult
     from .message_passing import mplp
     from .qpbo import icm
@@ -184,9 +181,8 @@ def _mplp_icm(energy, *, multilabel=False, time_limit=None, sweeps=None):
     t0 = time.perf_counter()
     canon = energy.canonical()
     sweeps = _FAST_SWEEPS if sweeps is None else sweeps
-    deadline = None if time_limit is None else t0 + float(time_limit)
-    dual = mplp(canon, max_iter=sweeps, tol=0.0, check_every=max(1, sweeps),
-                deadline=deadline)
+    # milliseconds: no time limit to check
+    dual = mplp(canon, max_iter=sweeps, tol=0.0, check_every=max(1, sweeps))
     labels = icm(canon, dual.labels) if canon.n_classes else dual.labels
     Y = canon.as_indicator(labels)
     value = energy.score(Y)
