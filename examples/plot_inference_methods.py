@@ -103,7 +103,8 @@ fig.tight_layout()
 # %%
 # ``"qpbo"`` labels only the segments whose indicators its relaxation decides, so its
 # precision is over fewer segments than its recall.  ``"qpbo_complete"`` labels every
-# segment at graph-cut speed and is what the other gallery examples use; ``"mplp"`` labels
-every segment faster still, without the graph cut's certain labels; ``"mip"``
+# segment at graph-cut speed and is what the other gallery examples use.  ``"mplp"`` labels
+# every segment faster still, but as a local search from three sweeps of message passing
+# it can stop short of the best labelling (compare its accuracy above); ``"mip"``
 # is the reference when time allows.  The same comparison on the Cornell scenes is the
 # ``inference`` row of ``benchmarks/cornell_table1.py``.
