@@ -27,7 +27,7 @@ from sklearn.utils.parallel import Parallel, delayed
 
 from .binning import QuantileStumpBinner
 from .classifier import ParsimoniousMRFClassifier
-from .datasets.cornell import EDGE_FEATURE_SETS
+from .datasets.cornell import EDGE_FEATURE_SETS, _with_edge_features
 from .graph import SceneGraph
 from .metrics import fold_average, labelling_scores
 
@@ -246,7 +246,7 @@ def run_table1(data, kind="home", rows=None, *, C=None, C_grid=(0.1, 0.3, 1.0, 3
     >>> if data is not None:  # the Cornell data is not shipped
     ...     print(format_table(run_table1(data, rows=["chance"])))  # doctest: +SKIP
     """
-    from .datasets import load_cornell, paper_edge_features
+    from .datasets import load_cornell
 
     log = log or _silent
     rows = list(ALL_ROWS) if rows is None else [r for r in rows if r]
@@ -327,9 +327,7 @@ def run_table1(data, kind="home", rows=None, *, C=None, C_grid=(0.1, 0.3, 1.0, 3
     if need_edges and not bunch.graphs:
         log(f"skipping {need_edges}: no svm_struct scenes with edges for {kind}")
     elif need_edges:
-        graphs = {e: bunch.graphs if e == "file" else
-                  [paper_edge_features(g, occupancy=e == "paper+occupancy") for g in bunch.graphs]
-                  for e in edge_sets}
+        graphs = {e: [_with_edge_features(g, e) for g in bunch.graphs] for e in edge_sets}
         settings = [{"C": c, "edge_features": e, "loss": lo}
                     for c in grid for e in edge_sets for lo in losses]
         for row, pot in MRF_ROWS.items():

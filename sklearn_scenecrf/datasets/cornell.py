@@ -592,6 +592,13 @@ def paper_edge_features(graph, n_bins=10, occupancy=False):
     return replace(graph, edge_features={t: full[:, cols(n)] for t, n in names.items()})
 
 
+def _with_edge_features(graph, edge_features):
+    """A file's graph with the edge features of an :data:`EDGE_FEATURE_SETS` choice."""
+    if edge_features == "file":
+        return graph
+    return paper_edge_features(graph, occupancy=edge_features == "paper+occupancy")
+
+
 def load_cornell(data_dir, kind="home", edge_features="file"):
     """Load a kind's scenes, folds, class names and object parts from a directory.
 
@@ -689,10 +696,8 @@ def load_cornell(data_dir, kind="home", edge_features="file"):
     sdir = root / kind
     files = sorted(sdir.glob("datas_*.txt"), key=lambda p: (len(p.stem), p.stem)) \
         if sdir.is_dir() else []
-    graphs = [read_svmstruct_scene(f, class_names) for f in files]
-    if edge_features != "file":
-        graphs = [paper_edge_features(g, occupancy=edge_features == "paper+occupancy")
-                  for g in graphs]
+    graphs = [_with_edge_features(read_svmstruct_scene(f, class_names), edge_features)
+              for f in files]
     folds = []
     names = [f.name for f in files]
     for i in range(1, 100):
