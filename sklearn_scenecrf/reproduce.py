@@ -123,10 +123,9 @@ def choose_setting(make, data, grid, n_inner=3, n_jobs=None):
         delayed(_fit_score)(make, s, [sc[i] for i in tr], [sc[i] for i in te],
                             n_jobs not in (None, 1))
         for s, sc in zip(grid, scenes) for tr, te in splits)
-    scores = {setting_label(s): float(np.mean(got[k * len(splits):(k + 1) * len(splits)]))
-              for k, s in enumerate(grid)}
-    best = max(range(len(grid)), key=lambda k: scores[setting_label(grid[k])])
-    return grid[best], scores
+    means = [float(np.mean(got[k * len(splits):(k + 1) * len(splits)])) for k in range(len(grid))]
+    # argmax takes the first of equal scores: ties go to the earlier setting
+    return grid[int(np.argmax(means))], dict(zip(map(setting_label, grid), means))
 
 
 def run_row(name, make, data, folds, grid, log, inference=None, n_jobs=None):
@@ -135,10 +134,13 @@ def run_row(name, make, data, folds, grid, log, inference=None, n_jobs=None):
     ``make``, ``data`` and ``grid`` as :func:`choose_setting` takes them, ``data``
     giving all the scenes of which ``folds`` index the training and test ones.
     """
+    def training(s, tr):
+        scenes = data(s)
+        return [scenes[i] for i in tr]
+
     per_fold, secs, chosen = [], [], []
     for f, (tr, te) in enumerate(folds):
-        setting, inner = choose_setting(
-            make, lambda s: [data(s)[i] for i in tr], grid, n_jobs=n_jobs)
+        setting, inner = choose_setting(make, lambda s: training(s, tr), grid, n_jobs=n_jobs)
         scenes = data(setting)
         train = [scenes[i] for i in tr]
         test = [scenes[i] for i in te]
