@@ -758,9 +758,13 @@ class ParsimoniousMRFClassifier(ClassifierMixin, BaseEstimator):
                 get_inference(method)
             except (TypeError, ValueError) as exc:
                 raise type(exc)(f"{param}: {exc}") from None
-            if self.multilabel and isinstance(method, str) and method in _SINGLE_LABEL_ONLY:
-                raise ValueError(f"{param}={method!r} is for single-label mode; use "
-                                 "'qpbo', 'lp' or 'mip' with multilabel=True")
+            self._check_mode(param, method)
+
+    def _check_mode(self, param, method):
+        """A backend that needs the sum-to-one constraint is refused in multi-label mode."""
+        if self.multilabel and isinstance(method, str) and method in _SINGLE_LABEL_ONLY:
+            raise ValueError(f"{param}={method!r} is for single-label mode; use "
+                             "'qpbo', 'lp' or 'mip' with multilabel=True")
 
     def _edge_scale(self, graphs):
         if self.edge_scale != "auto":
@@ -821,9 +825,7 @@ class ParsimoniousMRFClassifier(ClassifierMixin, BaseEstimator):
         graphs = self._check_X(X)
         method = self.inference if method is None else method
         get_inference(method)  # a bad name fails here, not scene by scene
-        if self.multilabel and isinstance(method, str) and method in _SINGLE_LABEL_ONLY:
-            raise ValueError(f"inference={method!r} is for single-label mode; use "
-                             "'qpbo', 'lp' or 'mip' with multilabel=True")
+        self._check_mode("inference", method)
         preps = [self._prepare(g) for g in graphs]
         chunks = _chunks(len(graphs), self._n_workers())
         args = [(self.feature_map_, [preps[i] for i in c], self.coef_, method,
