@@ -31,6 +31,12 @@ InferenceResult``.  Names:
     beliefs polished by ICM.  Every segment labelled in a few milliseconds
     on a home scene, ``optimal`` when the dual bound meets the score.
     Single-label mode only.
+``"expansion"``
+    Graph cut that labels every segment: ICM from the unary argmax, then
+    alpha-expansion, each move a binary problem solved by roof duality
+    (:func:`~sklearn_scenecrf.qpbo.expansion`), then ICM again.  A few
+    milliseconds on a home scene, no optimality proof (``optimal`` only
+    for a scene without edges).  Single-label mode only.
 ``"pulp"`` or ``"pulp:<SOLVER>"``
     The MIP through PuLP (CBC by default, or GLPK, Gurobi, CPLEX, ...).
 
@@ -55,8 +61,8 @@ backend that failed, the error and the backend used instead.  The chains
   no optimality proof);
 - ``"lp"``: ``"qpbo"`` (roof duality, also a relaxation), then the chain of
   ``"mip"``;
-- ``"qpbo"``, ``"qpbo_complete"``, ``"mplp"`` and ``"pulp[:SOLVER]"``: ``"mip"``
-  and its chain.
+- ``"qpbo"``, ``"qpbo_complete"``, ``"mplp"``, ``"expansion"`` and
+  ``"pulp[:SOLVER]"``: ``"mip"`` and its chain.
 
 In multi-label mode ``"mip"`` already is :func:`scipy.optimize.milp` and
 falls back to ``"qpbo"``; ``"lp"`` to ``"qpbo"``, ``"qpbo"`` and ``"pulp"``
@@ -79,14 +85,16 @@ import functools
 import time
 import warnings
 
+import numpy as np
+
 from . import mip as _mip
 
 __all__ = ["get_inference", "fallback_chain", "INFERENCE_METHODS", "InferenceFallbackWarning"]
 
 #: Names of the inference backends (``inference=``, ``train_inference=``; also ``"pulp:<SOLVER>"``).
-INFERENCE_METHODS = ("mip", "lp", "qpbo", "qpbo_complete", "mplp", "pulp")
+INFERENCE_METHODS = ("mip", "lp", "qpbo", "qpbo_complete", "mplp", "expansion", "pulp")
 # the backends that need the sum-to-one constraint (no multi-label mode)
-_SINGLE_LABEL_ONLY = ("qpbo_complete", "mplp")
+_SINGLE_LABEL_ONLY = ("qpbo_complete", "mplp", "expansion")
 
 
 class InferenceFallbackWarning(UserWarning):
@@ -192,6 +200,29 @@ def _mplp_icm(energy, *, multilabel=False, time_limit=None, sweeps=None):
                                  "seconds": time.perf_counter() - t0})
 
 
+def _expansion(energy, *, multilabel=False, time_limit=None):
+    """Alpha-expansion from ICM's labelling, polished by ICM: graph cut for every segment.
+
+    Moves change many segments at once, so they can leave local optima of
+    ICM; a final ICM pass makes the result one of its fixed points too.
+    """
+    from .energy import InferenceResult
+    from .qpbo import expansion, icm
+
+    if multilabel:
+        raise ValueError("expansion is for single-label mode; use 'qpbo' or 'mip'")
+    t0 = time.perf_counter()
+    canon = energy.canonical()
+    n, K = canon.unary.shape
+    labels = np.full(n, -1)  # ICM starts such nodes at the unary argmax
+    if K:
+        labels = icm(canon, expansion(canon, icm(canon, labels)))
+    Y = canon.as_indicator(labels)
+    return InferenceResult(Y=Y, labels=labels, objective=energy.score(Y),
+                           optimal=bool(K) and not len(canon.edges),
+                           info={"seconds": time.perf_counter() - t0})
+
+
 def _pulp(energy, *, multilabel=False, time_limit=None, solver=None):
     return _mip.solve_pulp(energy, multilabel=multilabel, time_limit=time_limit,
                            solver=solver)
@@ -207,6 +238,7 @@ _BACKENDS = {
     "qpbo": _qpbo,
     "qpbo_complete": _qpbo_complete,
     "mplp": _mplp_icm,
+    "expansion": _expansion,
     "pulp": _pulp,
 }
 # not names users pick: the program in SciPy's own HiGHS (a fallback), the
@@ -219,12 +251,14 @@ _FALLBACK_BACKENDS = {"scipy-milp": _scipy_milp,
 # the next backends to try when one fails, expanded transitively (see the module docstring)
 _FALLBACK_CHAIN = {
     False: {"mip": ("scipy-milp", "qpbo_complete"), "lp": ("qpbo", "mip"),
-            "qpbo": ("mip",), "qpbo_complete": ("mip",), "mplp": ("mip",), "pulp": ("mip",),
+            "qpbo": ("mip",), "qpbo_complete": ("mip",), "mplp": ("mip",), "expansion": ("mip",),
+            "pulp": ("mip",),
             "scipy-milp": ("qpbo_complete",),
             "qpbo_complete (no MPLP start)": ("qpbo_complete",),
             "qpbo (roof dual)": ("lp",)},
     True: {"mip": ("qpbo",), "lp": ("qpbo",), "qpbo": ("mip",), "pulp": ("mip",),
-           "scipy-milp": ("qpbo",), "qpbo_complete": (), "mplp": ()},
+           "scipy-milp": ("qpbo",), "qpbo_complete": (), "mplp": (),
+           "expansion": ()},
 }
 
 

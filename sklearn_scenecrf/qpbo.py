@@ -740,16 +740,39 @@ def icm(energy, labels, max_sweeps=20):
     return lab
 
 
+def _move_alive(u, q, i, j, sum_i, sum_j, alive, max_rounds=10):
+    """Switches an expansion move can leave off, for every class at once.
+
+    Switching node ``x`` on gains at most ``u[x]`` plus the positive pairwise
+    terms ``q`` to partners still in play; where that is <= 0, off is as good
+    (``fix_dominated`` for binary problems), which can take more partners
+    out.  ``u`` is (n, K), ``q`` (E, K), ``alive`` (n, K) the switches
+    considered; returns the ones left.
+    """
+    qp = np.maximum(q, 0.0)
+    for _ in range(max_rounds):
+        gain = u + sum_i @ (qp * alive[j]) + sum_j @ (qp * alive[i])
+        dead = alive & (gain <= 0)
+        if not dead.any():
+            break
+        alive = alive & ~dead
+    return alive
+
+
 def expansion(energy, labels, max_sweeps=5):
     """Alpha-expansion with QPBO moves (fusion moves) on the single-label problem.
 
     For every class ``a`` in turn, every node may switch from its current
-    class to ``a``: a binary problem over the nodes, solved by roof duality
-    (:func:`solve_qpbo`).  Its persistent switches are applied and the
-    others left (a fusion move, Lempitsky et al. 2010), and a move is kept
-    only if it raises the score, so the score never decreases.  Unlike ICM,
-    a move changes many nodes at once, which lets labels of an object
-    change together.
+    class to ``a``: a binary problem over the nodes, solved by roof duality.
+    Its persistent switches are applied and the others left (a fusion move,
+    Lempitsky et al. 2010), and a move is kept only if it raises the score,
+    so the score never decreases.  Unlike ICM, a move changes many nodes at
+    once, which lets labels of an object change together.
+
+    Switches that cannot gain, whatever their neighbours do, are left off
+    before any max flow (on the Cornell home scenes about three moves in
+    four then have nothing left to decide), and the moves of all classes are
+    set up at once, again only after a move that changed the labels.
 
     Parameters
     ----------
@@ -773,27 +796,46 @@ def expansion(energy, labels, max_sweeps=5):
     if n == 0 or len(e) == 0:
         return np.argmax(U, axis=1) if n else lab
     i, j = e[:, 0], e[:, 1]
-    ar = np.arange(len(e))
+    E = len(e)
+    ar, arn, ones = np.arange(E), np.arange(n), np.ones(E)
+    sum_i = sp.csr_array((ones, (i, ar)), shape=(n, E))  # edge terms onto their nodes
+    sum_j = sp.csr_array((ones, (j, ar)), shape=(n, E))
+    D = np.einsum("ekk->ek", P)  # both nodes at a
     best = canon.score(lab)
+
+    def moves():
+        # x_i = 1: node i switches to a.  Pairwise score as a function of
+        # (x_i, x_j): A + (C - A) x_i + (B - A) x_j + (A - B - C + D) x_i x_j
+        A = P[ar, lab[i], lab[j]][:, None]
+        B = P[ar, lab[i], :]
+        C = P[ar, :, lab[j]]
+        u = U - U[arn, lab][:, None] + sum_i @ (C - A) + sum_j @ (B - A)
+        q = A - B - C + D
+        # a node already at a has nothing to switch (its u and q are 0)
+        alive = _move_alive(u, q, i, j, sum_i, sum_j, lab[:, None] != np.arange(K))
+        return u, q, alive
+
     for _ in range(int(max_sweeps)):
         improved = False
+        u, q, alive = moves()
         for a in range(K):
-            # x_i = 1: node i switches to a.  Pairwise score as a function of
-            # (x_i, x_j): A + (C - A) x_i + (B - A) x_j + (A - B - C + D) x_i x_j
-            A = P[ar, lab[i], lab[j]]
-            B = P[ar, lab[i], a]
-            C = P[ar, a, lab[j]]
-            D = P[ar, a, a]
-            u = U[:, a] - U[np.arange(n), lab]
-            u = u + np.bincount(i, C - A, minlength=n) + np.bincount(j, B - A, minlength=n)
-            move = Energy(u[:, None], e, (A - B - C + D)[:, None, None])
-            x = solve_qpbo(move, multilabel=True).Y[:, 0] == 1.0
-            if not x.any():
+            live = alive[:, a]
+            if not live.any():
                 continue
+            inner = live[i] & live[j]
+            x = np.zeros(n, dtype=bool)
+            if inner.any():
+                new_id = np.cumsum(live) - 1
+                move = Energy(u[live, a, None], new_id[e[inner]], q[inner, a, None, None])
+                x[live] = _roof_duality(move)[0][:, 0] == 1.0
+            else:
+                x[live] = True  # on their own: each gains u > 0
             new = np.where(x, a, lab)
             val = canon.score(new)
             if val > best + 1e-12 * max(1.0, abs(best)):
                 lab, best, improved = new, val, True
+                if a + 1 < K:
+                    u, q, alive = moves()
         if not improved:
             break
     return lab

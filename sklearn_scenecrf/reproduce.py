@@ -341,7 +341,7 @@ def run_table1(data, kind="home", rows=None, *, C=None, C_grid=(0.1, 0.3, 1.0, 3
                 train_inference=train_inference, loss=s["loss"], max_iter=max_iter,
                 tol=tol, stabilization=stabilization, time_limit=time_limit,
                 n_jobs=n_jobs)
-            infs = ["mip", "lp", "qpbo", "qpbo_complete", "mplp"] if want_inf else ["mip"]
+            infs = ["mip", "lp", "qpbo", "qpbo_complete", "mplp", "expansion"] if want_inf else ["mip"]
             for inf, avg, sec, chosen in run_row(row, make, lambda s: graphs[s["edge_features"]],
                                                  folds, settings, log, infs, n_jobs=n_jobs):
                 if inf == "mip" and row in rows:

@@ -43,7 +43,7 @@ def test_context_separates_what_node_features_cannot(context_graphs, fitted):
     assert fitted["parsimonious"].converged_
 
 
-@pytest.mark.parametrize("inference", ["lp", "qpbo", "qpbo_complete", "mplp"])
+@pytest.mark.parametrize("inference", ["lp", "qpbo", "qpbo_complete", "mplp", "expansion"])
 def test_other_backends_agree_on_an_easy_model(context_graphs, fitted, inference):
     graphs, _ = context_graphs
     test = graphs[16:]

@@ -116,7 +116,7 @@ def test_backend_registry():
     assert get_inference(f) is f
 
 
-@pytest.mark.parametrize("name", ["mip", "lp", "qpbo", "qpbo_complete", "mplp"])
+@pytest.mark.parametrize("name", ["mip", "lp", "qpbo", "qpbo_complete", "mplp", "expansion"])
 def test_every_backend_on_an_easy_problem(name):
     # strong unary, weak pairwise: every backend must find the unary argmax
     rng = np.random.default_rng(1)
