@@ -10,8 +10,10 @@ problem for many classes.  The classifier has several backends (:ref:`inference`
 - ``"lp"``: its linear relaxation, rounded;
 - ``"qpbo"``: the paper's graph cut, which may leave segments without a label;
 - ``"qpbo_complete"``: the graph cut completed by expansion moves, every segment labelled;
-- ``"mplp"``: a few sweeps of message passing decoded by ICM, every segment labelled, the
-  fastest.
+- ``"mplp"``: a few sweeps of message passing decoded by ICM, every segment labelled in
+  milliseconds;
+- ``"expansion"``: graph cut by alpha-expansion moves from ICM's labelling, every segment
+  labelled in milliseconds.
 
 One model is trained here on simulated offices and every backend labels the same test
 scans through ``predict(X, inference=...)``.  The paper reports that the graph cut gives
@@ -67,7 +69,7 @@ print(f"{len(test)} test scans: {sum(g.n_nodes for g in test)} segments, "
 # -------------------------------
 # ``time_limit`` caps the exact search per scene; when it is hit the best labelling found
 # is used and a warning says so.
-methods = ["mip", "lp", "qpbo", "qpbo_complete", "mplp"]
+methods = ["mip", "lp", "qpbo", "qpbo_complete", "mplp", "expansion"]
 results = {}
 for method in methods:
     t = time.perf_counter()
@@ -103,8 +105,8 @@ fig.tight_layout()
 # %%
 # ``"qpbo"`` labels only the segments whose indicators its relaxation decides, so its
 # precision is over fewer segments than its recall.  ``"qpbo_complete"`` labels every
-# segment at graph-cut speed and is what the other gallery examples use.  ``"mplp"`` labels
-# every segment faster still, but as a local search from three sweeps of message passing
-# it can stop short of the best labelling (compare its accuracy above); ``"mip"``
-# is the reference when time allows.  The same comparison on the Cornell scenes is the
+# segment at graph-cut speed and is what the other gallery examples use.  ``"mplp"`` and
+# ``"expansion"`` label every segment faster still, but as local searches (from three
+# sweeps of message passing, from ICM's labelling) they can stop short of the best
+# labelling (compare their accuracy above); ``"mip"`` is the reference when time allows.  The same comparison on the Cornell scenes is the
 # ``inference`` row of ``benchmarks/cornell_table1.py``.

@@ -218,7 +218,9 @@ class ParsimoniousMRFClassifier(ClassifierMixin, BaseEstimator):
         (relaxation, rounded), ``"qpbo"`` (graph cut; may leave segments
         unlabelled), ``"qpbo_complete"`` (graph cut, then expansion moves:
         every segment labelled), ``"mplp"`` (message passing and ICM: every
-        segment labelled, the fastest), ``"pulp"`` / ``"pulp:<SOLVER>"``, or a callable.
+        segment labelled, milliseconds), ``"expansion"`` (graph cut by
+        expansion moves: every segment labelled, milliseconds), ``"pulp"`` /
+        ``"pulp:<SOLVER>"``, or a callable.
     train_inference : str or callable, default="lp"
         Backend for loss-augmented inference while learning.  Relaxations
         (``"lp"``, ``"qpbo"``) return fractional labellings, which the

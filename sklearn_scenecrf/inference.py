@@ -23,10 +23,10 @@ InferenceResult``.  Names:
     QPBO's unique labels kept, small remainders enumerated exactly, then
     alpha-expansion with QPBO moves and ICM; a second run of expansion moves
     starts from 30 sweeps of MPLP message passing, and the better labelling
-    wins.  Every segment labelled, in about a tenth of a second on a home
+    wins.  Every segment labelled, in a few hundredths of a second on a home
     scene.
 ``"mplp"``
-    The fastest complete labelling: three sweeps of MPLP message passing
+    A complete labelling from three sweeps of MPLP message passing
     (:func:`~sklearn_scenecrf.message_passing.mplp`), the argmax of its
     beliefs polished by ICM.  Every segment labelled in a few milliseconds
     on a home scene, ``optimal`` when the dual bound meets the score.
