@@ -9,7 +9,9 @@ from sklearn.utils.estimator_checks import (check_get_params_invariance,
                                             check_parameters_default_constructible,
                                             check_set_params)
 
-from sklearn_scenecrf import SCORERS, ParsimoniousMRFClassifier, SceneGraph, make_scene_graphs
+from sklearn_scenecrf import (SCORERS, Energy, ParsimoniousMRFClassifier, SceneGraph, get_inference,
+                              make_scene_graphs)
+from sklearn_scenecrf.inference import _SINGLE_LABEL_ONLY
 from sklearn_scenecrf.attributes import HOME_ATTRIBUTES, attribute_matrix
 
 
@@ -306,3 +308,14 @@ def test_qpbo_training_maximises_the_roof_dual_of_the_energy_itself(context_grap
     assert res.objective == pytest.approx(solve_qpbo(energy, multilabel=True).objective)
     assert np.isin(res.Y, [0.0, 0.5, 1.0]).all()
     assert clf.score(graphs[16:]) > 0.9
+
+
+@pytest.mark.parametrize("name", _SINGLE_LABEL_ONLY)
+def test_single_label_backends_refuse_multilabel_as_backend_and_classifier_option(name):
+    e = Energy(np.zeros((2, 2)), [[0, 1]], np.zeros((1, 2, 2)))
+    with pytest.raises(ValueError, match="single-label"):
+        get_inference(name)(e, multilabel=True)
+    g = SceneGraph(np.eye(2), [[0, 1]], {"a": np.ones((1, 1))},
+                   attributes=np.array([[1], [0]]))
+    with pytest.raises(ValueError, match=f"'{name}' is for single-label"):
+        ParsimoniousMRFClassifier(multilabel=True, inference=name).fit([g])

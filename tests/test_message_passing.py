@@ -99,23 +99,24 @@ def test_mplp_deadline_stops_early_with_a_valid_bound():
     assert cut.bound >= full.bound - 1e-9  # looser, still a bound
 
 
-# ---------------------------------------------------------------- the "mplp" backend
+# ------------------------------------- the fast complete backends: "mplp" and "expansion"
 
 
+@pytest.mark.parametrize("name", ["mplp", "expansion"])
 @pytest.mark.parametrize("seed", range(12))
-def test_mplp_backend_labels_every_node_at_a_local_optimum(seed):
+def test_fast_backends_label_every_node_at_a_local_optimum(seed, name):
     from sklearn_scenecrf import get_inference
+    from sklearn_scenecrf.qpbo import icm
 
     rng = np.random.default_rng(seed)
     e = random_energy(rng, n=int(rng.integers(1, 6)), K=int(rng.integers(1, 4)))
     labs, scores = all_scores(e)
-    res = get_inference("mplp")(e)
+    res = get_inference(name)(e)
     n, K = e.unary.shape
     assert res.labels.shape == (n,) and np.all((res.labels >= 0) & (res.labels < K))
     assert np.array_equal(res.Y, e.as_indicator(res.labels))
     assert res.objective == pytest.approx(e.score(res.labels))
     assert res.objective <= scores.max() + 1e-9
-    assert res.info["bound"] >= scores.max() - 1e-9
     if res.optimal:
         assert res.objective == pytest.approx(scores.max(), abs=1e-9)
     # no single segment can change class for the better (ICM's fixed point)
@@ -124,10 +125,14 @@ def test_mplp_backend_labels_every_node_at_a_local_optimum(seed):
             alt = res.labels.copy()
             alt[i] = k
             assert e.score(alt) <= res.objective + 1e-9
-    # at least as good as MPLP's own argmax
-    from sklearn_scenecrf.message_passing import mplp
-
-    assert res.objective >= e.score(mplp(e, max_iter=3, tol=0).labels) - 1e-9
+    if name == "mplp":
+        assert res.info["bound"] >= scores.max() - 1e-9
+        # at least as good as MPLP's own argmax
+        assert res.objective >= e.score(mplp(e, max_iter=3, tol=0).labels) - 1e-9
+    else:
+        # at least as good as ICM from the unary argmax, where it starts
+        assert res.objective >= e.score(icm(e, np.full(n, -1))) - 1e-9
+        assert res.optimal == (len(e.canonical().edges) == 0)
 
 
 def test_mplp_backend_is_exact_and_certified_where_the_bound_is_tight(rng):
@@ -148,14 +153,3 @@ def test_mplp_backend_is_exact_and_certified_where_the_bound_is_tight(rng):
     fast = get_inference("mplp")(e)  # three sweeps: certified only if the bound says so
     assert fast.optimal == (fast.info["bound"] <= fast.objective + 1e-9)
 
-
-def test_mplp_backend_refuses_multilabel_and_is_a_classifier_option():
-    from sklearn_scenecrf import ParsimoniousMRFClassifier, SceneGraph, get_inference
-
-    e = Energy(np.zeros((2, 2)), [[0, 1]], np.zeros((1, 2, 2)))
-    with pytest.raises(ValueError, match="single-label"):
-        get_inference("mplp")(e, multilabel=True)
-    g = SceneGraph(np.eye(2), [[0, 1]], {"a": np.ones((1, 1))},
-                   attributes=np.array([[1], [0]]))
-    with pytest.raises(ValueError, match="'mplp' is for single-label"):
-        ParsimoniousMRFClassifier(multilabel=True, inference="mplp").fit([g])

@@ -759,58 +759,25 @@ def best_expansion_move(energy, labels, a):
     return best
 
 
+def random_pairs(rng, n, density=0.5):
+    """Each unordered pair of ``n`` nodes an edge with probability ``density``."""
+    i, j = np.nonzero(np.triu(np.ones((n, n)), 1))
+    keep = rng.random(len(i)) < density
+    return np.column_stack([i[keep], j[keep]])
+
+
 @pytest.mark.parametrize("seed", range(8))
 def test_expansion_ends_where_no_expansion_move_helps_on_potts_energies(seed):
     # rewards for equal labels make every move submodular, so each is solved
     # exactly: at the end no set of nodes switched to any one class does better
     rng = np.random.default_rng(500 + seed)
     n, K = 7, 3
-    i, j = np.nonzero(np.triu(np.ones((n, n)), 1))
-    keep = rng.random(len(i)) < 0.5
-    edges = np.column_stack([i[keep], j[keep]])
+    edges = random_pairs(rng, n)
     P = np.abs(rng.normal(size=(len(edges), 1, 1))) * np.eye(K)
     e = Energy(rng.normal(size=(n, K)), edges, P)
     out = qpbo.expansion(e, rng.integers(0, K, size=n), max_sweeps=50)
     for a in range(K):
         assert best_expansion_move(e, out, a) <= e.score(out) + 1e-9
-
-
-@pytest.mark.parametrize("seed", range(12))
-def test_expansion_backend_labels_every_node_at_a_local_optimum(seed):
-    from sklearn_scenecrf import get_inference
-
-    rng = np.random.default_rng(seed)
-    e = random_energy(rng, int(rng.integers(1, 6)), int(rng.integers(1, 4)))
-    L, v = brute_single_label(e)
-    res = get_inference("expansion")(e)
-    n, K = e.unary.shape
-    assert res.labels.shape == (n,) and np.all((res.labels >= 0) & (res.labels < K))
-    assert np.array_equal(res.Y, e.as_indicator(res.labels))
-    assert res.objective == pytest.approx(e.score(res.labels))
-    assert res.objective <= v.max() + 1e-9
-    # no single segment does better (a fixed point of the final ICM)
-    for k in range(K):
-        for node in range(n):
-            alt = res.labels.copy()
-            alt[node] = k
-            assert e.score(alt) <= res.objective + 1e-9
-    # at least as good as ICM from the unary argmax, where it starts
-    assert res.objective >= e.score(icm(e, np.full(n, -1))) - 1e-9
-    assert res.optimal == (len(e.canonical().edges) == 0)
-    if res.optimal:
-        assert res.objective == pytest.approx(v.max())
-
-
-def test_expansion_backend_refuses_multilabel_and_is_a_classifier_option():
-    from sklearn_scenecrf import ParsimoniousMRFClassifier, SceneGraph, get_inference
-
-    e = Energy(np.zeros((2, 2)), [[0, 1]], np.zeros((1, 2, 2)))
-    with pytest.raises(ValueError, match="single-label"):
-        get_inference("expansion")(e, multilabel=True)
-    g = SceneGraph(np.eye(2), [[0, 1]], {"a": np.ones((1, 1))},
-                   attributes=np.array([[1], [0]]))
-    with pytest.raises(ValueError, match="'expansion' is for single-label"):
-        ParsimoniousMRFClassifier(multilabel=True, inference="expansion").fit([g])
 
 
 @pytest.mark.parametrize("seed", range(6))
@@ -819,10 +786,8 @@ def test_mplp_start_never_makes_qpbo_complete_worse(seed):
 
     rng = np.random.default_rng(300 + seed)
     n, K = 9, 4
-    i, j = np.nonzero(np.triu(np.ones((n, n)), 1))
-    keep = rng.random(len(i)) < 0.5
-    e = Energy(rng.normal(size=(n, K)), np.column_stack([i[keep], j[keep]]),
-               2.0 * rng.normal(size=(keep.sum(), K, K)))
+    edges = random_pairs(rng, n)
+    e = Energy(rng.normal(size=(n, K)), edges, 2.0 * rng.normal(size=(len(edges), K, K)))
     base = solve_qpbo_complete(e, max_enumeration=1)
     both = solve_qpbo_complete(e, max_enumeration=1, mplp_iter=30)
     assert both.objective >= base.objective - 1e-12
