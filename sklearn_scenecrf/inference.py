@@ -216,7 +216,10 @@ def _expansion(energy, *, multilabel=False, time_limit=None):
     n, K = canon.unary.shape
     labels = np.full(n, -1)  # ICM starts such nodes at the unary argmax
     if K:
-        labels = icm(canon, expansion(canon, icm(canon, labels)))
+        start = icm(canon, labels)
+        labels = expansion(canon, start)
+        if not np.array_equal(labels, start):  # else already ICM's fixed point
+            labels = icm(canon, labels)
     Y = canon.as_indicator(labels)
     return InferenceResult(Y=Y, labels=labels, objective=energy.score(Y),
                            optimal=bool(K) and not len(canon.edges),

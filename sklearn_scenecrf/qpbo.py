@@ -673,27 +673,14 @@ def condition(energy, fixed_labels):
     return reduced, free, const
 
 
-def _neighbourhoods(energy):
-    """Per-node arrays (rows into D, neighbours) for local score updates.
-
-    ``D[r, l, k]`` is the score of the node taking ``l`` while the neighbour
-    ``dst[r]`` takes ``k``, for both directions of every canonical edge.
-    """
-    e, P = energy.edges, energy.pairwise
-    D = np.concatenate([P, P.transpose(0, 2, 1)])
-    src = np.concatenate([e[:, 0], e[:, 1]])
-    dst = np.concatenate([e[:, 1], e[:, 0]])
-    order = np.argsort(src, kind="stable")
-    ptr = np.concatenate([[0], np.cumsum(np.bincount(src, minlength=energy.n_nodes))])
-    return D, order, dst[order], ptr
-
-
 def icm(energy, labels, max_sweeps=20):
     """Iterated conditional modes on the single-label (sum-to-one) problem.
 
     Nodes are visited in index order; a node moves to the class maximising
     its local score only on a strict improvement, so the score never
-    decreases and the loop cannot cycle.
+    decreases and the loop cannot cycle.  The local scores of all nodes are
+    kept up to date as labels change, so a pass goes straight from one node
+    that improves to the next.
 
     Parameters
     ----------
@@ -722,22 +709,52 @@ def icm(energy, labels, max_sweeps=20):
         raise ValueError(f"labels must lie in -1..{K - 1} (-1: start at the unary argmax)")
     missing = lab < 0
     lab[missing] = np.argmax(U[missing], axis=1)
-    D, rows, nbr, ptr = _neighbourhoods(canon)
-    node_rows = [rows[ptr[i] : ptr[i + 1]] for i in range(n)]
-    node_nbr = [nbr[ptr[i] : ptr[i + 1]] for i in range(n)]
-    for _ in range(int(max_sweeps)):
-        changed = False
-        for i in range(n):
-            r = node_rows[i]
-            local = U[i] + D[r, :, lab[node_nbr[i]]].sum(axis=0) if len(r) else U[i]
-            best = int(np.argmax(local))
-            cur = lab[i]
-            if local[best] > local[cur] + 1e-12 * max(1.0, abs(local[cur])):
-                lab[i] = best
-                changed = True
-        if not changed:
-            break
+    if max_sweeps < 1:
+        return lab
+    e, P = canon.edges, canon.pairwise
+    # D[r]: the scores of node src[r] against its neighbour dst[r], both directions
+    D = np.concatenate([P, P.transpose(0, 2, 1)])
+    src = np.concatenate([e[:, 0], e[:, 1]])
+    dst = np.concatenate([e[:, 1], e[:, 0]])
+    # the rows in which each node is the neighbour, to update the others' local scores
+    by_dst = np.argsort(dst, kind="stable")
+    ptr = np.concatenate([[0], np.cumsum(np.bincount(dst, minlength=n))])
+    local = U.copy()
+    np.add.at(local, src, D[np.arange(len(D)), :, lab[dst]])
+    ar = np.arange(n)
+    best = np.argmax(local, axis=1)
+
+    def improves(nodes):
+        cur = local[nodes, lab[nodes]]
+        return local[nodes, best[nodes]] > cur + 1e-12 * np.maximum(1.0, np.abs(cur))
+
+    better = improves(ar)
+    # the sweeps in index order, jumping from one node that improves to the next:
+    # the same visits as looping over every node, with the local scores kept up to date
+    sweeps, pos, changed = 0, 0, False
+    while True:
+        nxt = np.flatnonzero(better[pos:])
+        if not len(nxt):
+            sweeps += 1
+            if not changed or sweeps >= max_sweeps:
+                break
+            pos, changed = 0, False
+            continue
+        i = pos + int(nxt[0])
+        rows = by_dst[ptr[i] : ptr[i + 1]]
+        nbrs = src[rows]  # each once: a canonical energy has one edge per pair, no loops
+        local[nbrs] += D[rows, :, best[i]] - D[rows, :, lab[i]]
+        lab[i] = best[i]
+        touched = np.append(nbrs, i)
+        best[touched] = np.argmax(local[touched], axis=1)
+        better[touched] = improves(touched)
+        pos, changed = i + 1, True
     return lab
+
+
+# moves over at most this many open switches are enumerated (1024 assignments),
+# cheaper than a max flow at that size and exact
+_MOVE_ENUMERATION = 10
 
 
 def _move_alive(u, q, i, j, sum_i, sum_j, alive, max_rounds=10):
@@ -771,8 +788,10 @@ def expansion(energy, labels, max_sweeps=5):
 
     Switches that cannot gain, whatever their neighbours do, are left off
     before any max flow (on the Cornell home scenes about three moves in
-    four then have nothing left to decide), and the moves of all classes are
-    set up at once, again only after a move that changed the labels.
+    four then have nothing left to decide); a move with at most ten
+    switches left is solved exactly by enumeration instead.  The moves of
+    all classes are set up at once, again only after a move that changed
+    the labels.
 
     Parameters
     ----------
@@ -826,8 +845,16 @@ def expansion(energy, labels, max_sweeps=5):
             x = np.zeros(n, dtype=bool)
             if inner.any():
                 new_id = np.cumsum(live) - 1
-                move = Energy(u[live, a, None], new_id[e[inner]], q[inner, a, None, None])
-                x[live] = _roof_duality(move)[0][:, 0] == 1.0
+                if live.sum() <= _MOVE_ENUMERATION:
+                    # off = class 0, on = class 1 of a two-class energy
+                    un = np.zeros((int(live.sum()), 2))
+                    un[:, 1] = u[live, a]
+                    pw = np.zeros((int(inner.sum()), 2, 2))
+                    pw[:, 1, 1] = q[inner, a]
+                    x[live] = _enumerate(Energy(un, new_id[e[inner]], pw)) == 1
+                else:
+                    move = Energy(u[live, a, None], new_id[e[inner]], q[inner, a, None, None])
+                    x[live] = _roof_duality(move)[0][:, 0] == 1.0
             else:
                 x[live] = True  # on their own: each gains u > 0
             new = np.where(x, a, lab)

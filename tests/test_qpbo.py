@@ -766,10 +766,49 @@ def random_pairs(rng, n, density=0.5):
     return np.column_stack([i[keep], j[keep]])
 
 
+def reference_icm(energy, labels, max_sweeps=20):
+    """ICM as defined: every node in index order, a move only on a strict gain."""
+    c = energy.canonical()
+    U, e, P = c.unary, c.edges, c.pairwise
+    lab = np.array(labels).copy()
+    lab[lab < 0] = np.argmax(U[lab < 0], axis=1)
+    for _ in range(max_sweeps):
+        changed = False
+        for i in range(len(lab)):
+            local = U[i].copy()
+            for (a, b), p in zip(e, P):
+                if a == i:
+                    local += p[:, lab[b]]
+                elif b == i:
+                    local += p[lab[a], :]
+            k = int(np.argmax(local))
+            if local[k] > local[lab[i]] + 1e-12 * max(1.0, abs(local[lab[i]])):
+                lab[i], changed = k, True
+        if not changed:
+            break
+    return lab
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_icm_visits_the_nodes_as_the_plain_sweeps_do(seed):
+    # icm jumps from one node that can improve to the next: the same labels as
+    # visiting every node, whatever the start, the ties (integer scores) or sweeps
+    rng = np.random.default_rng(700 + seed)
+    n, K = int(rng.integers(1, 10)), int(rng.integers(1, 5))
+    e = random_energy(rng, n, K, integer=bool(seed % 2))
+    start = rng.integers(-1, K, size=n)
+    for sweeps in (0, 1, 2, 20):
+        np.testing.assert_array_equal(icm(e, start, max_sweeps=sweeps),
+                                      reference_icm(e, start, max_sweeps=sweeps))
+
+
+@pytest.mark.parametrize("enumerate_up_to", [0, 10])  # moves by roof duality, by enumeration
 @pytest.mark.parametrize("seed", range(8))
-def test_expansion_ends_where_no_expansion_move_helps_on_potts_energies(seed):
+def test_expansion_ends_where_no_expansion_move_helps_on_potts_energies(
+        seed, enumerate_up_to, monkeypatch):
     # rewards for equal labels make every move submodular, so each is solved
     # exactly: at the end no set of nodes switched to any one class does better
+    monkeypatch.setattr(qpbo, "_MOVE_ENUMERATION", enumerate_up_to)
     rng = np.random.default_rng(500 + seed)
     n, K = 7, 3
     edges = random_pairs(rng, n)
