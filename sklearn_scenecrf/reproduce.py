@@ -29,11 +29,12 @@ from .binning import QuantileStumpBinner
 from .classifier import ParsimoniousMRFClassifier
 from .datasets.cornell import EDGE_FEATURE_SETS, _with_edge_features
 from .graph import SceneGraph
+from .inference import INFERENCE_METHODS
 from .metrics import fold_average, labelling_scores
 
-__all__ = ["PAPER", "ALL_ROWS", "NODE_ROWS", "MRF_ROWS", "run_table1", "format_table",
-           "add_arguments", "run_from_args", "feature_columns", "raw_graphs", "binned",
-           "choose_setting", "setting_label", "run_row"]
+__all__ = ["PAPER", "ALL_ROWS", "NODE_ROWS", "MRF_ROWS", "COMPARED_INFERENCE", "run_table1",
+           "mrf_model", "format_table", "add_arguments", "run_from_args", "feature_columns",
+           "raw_graphs", "binned", "choose_setting", "setting_label", "run_row"]
 
 PAPER = {  # (micro P/R, macro P, macro R) for home and office, Table 1
     "home": {"chance": (29.38, 5.88, 5.88), "svm_node_only_image": (38.00, 15.03, 14.50),
@@ -52,6 +53,8 @@ NODE_ROWS = {"svm_node_only_image": "image", "svm_node_only_shape": "shape",
 MRF_ROWS = {"svm_mrf_assoc": "associative", "svm_mrf_nonassoc": "non_associative",
             "svm_mrf_parsimon": "parsimonious"}
 ALL_ROWS = ["chance", *NODE_ROWS, *MRF_ROWS, "inference"]
+#: The backends of the ``inference`` row (PuLP's MIP is ``"mip"`` in another solver).
+COMPARED_INFERENCE = tuple(m for m in INFERENCE_METHODS if m != "pulp")
 LOSSES = ("micro", "macro")
 IMAGE_PREFIXES = ("H_hist", "S_hist", "V_hist", "HAvg", "SAvg", "VAvg", "HOG")
 
@@ -172,6 +175,16 @@ def run_row(name, make, data, folds, grid, log, inference=None, n_jobs=None):
 
 def _silent(msg):
     pass
+
+
+def mrf_model(C, potentials, object_parts, *, edge_scale=1.0, train_inference="qpbo",
+              loss="micro", max_iter=1000, tol=5e-3, stabilization=0.1, time_limit=10.0,
+              n_jobs=None):
+    """The classifier of the MRF rows of Table 1, with :func:`run_table1`'s defaults."""
+    return ParsimoniousMRFClassifier(
+        C=C, potentials=potentials, object_parts=object_parts, edge_scale=edge_scale,
+        train_inference=train_inference, loss=loss, max_iter=max_iter, tol=tol,
+        stabilization=stabilization, time_limit=time_limit, n_jobs=n_jobs)
 
 
 def run_table1(data, kind="home", rows=None, *, C=None, C_grid=(0.1, 0.3, 1.0, 3.0),
@@ -336,12 +349,12 @@ def run_table1(data, kind="home", rows=None, *, C=None, C_grid=(0.1, 0.3, 1.0, 3
             want_inf = row == "svm_mrf_parsimon" and "inference" in rows
             if row not in rows and not want_inf:
                 continue
-            make = lambda s, pot=pot: ParsimoniousMRFClassifier(  # noqa: E731
-                C=s["C"], potentials=pot, object_parts=object_parts, edge_scale=edge_scale,
+            make = lambda s, pot=pot: mrf_model(  # noqa: E731
+                s["C"], pot, object_parts, edge_scale=edge_scale,
                 train_inference=train_inference, loss=s["loss"], max_iter=max_iter,
                 tol=tol, stabilization=stabilization, time_limit=time_limit,
                 n_jobs=n_jobs)
-            infs = ["mip", "lp", "qpbo", "qpbo_complete", "mplp", "expansion"] if want_inf else ["mip"]
+            infs = list(COMPARED_INFERENCE) if want_inf else ["mip"]
             for inf, avg, sec, chosen in run_row(row, make, lambda s: graphs[s["edge_features"]],
                                                  folds, settings, log, infs, n_jobs=n_jobs):
                 if inf == "mip" and row in rows:
