@@ -752,11 +752,6 @@ def icm(energy, labels, max_sweeps=20):
     return lab
 
 
-# moves over at most this many open switches are enumerated (1024 assignments),
-# cheaper than a max flow at that size and exact
-_MOVE_ENUMERATION = 10
-
-
 def _move_alive(u, q, i, j, sum_i, sum_j, alive, max_rounds=10):
     """Switches an expansion move can leave off, for every class at once.
 
@@ -776,7 +771,7 @@ def _move_alive(u, q, i, j, sum_i, sum_j, alive, max_rounds=10):
     return alive
 
 
-def expansion(energy, labels, max_sweeps=5):
+def expansion(energy, labels, max_sweeps=5, max_enumeration=0):
     """Alpha-expansion with QPBO moves (fusion moves) on the single-label problem.
 
     For every class ``a`` in turn, every node may switch from its current
@@ -788,10 +783,8 @@ def expansion(energy, labels, max_sweeps=5):
 
     Switches that cannot gain, whatever their neighbours do, are left off
     before any max flow (on the Cornell home scenes about three moves in
-    four then have nothing left to decide); a move with at most ten
-    switches left is solved exactly by enumeration instead.  The moves of
-    all classes are set up at once, again only after a move that changed
-    the labels.
+    four then have nothing left to decide), and the moves of all classes
+    are set up at once, again only after a move that changed the labels.
 
     Parameters
     ----------
@@ -801,6 +794,12 @@ def expansion(energy, labels, max_sweeps=5):
         Starting classes (all in ``0..K-1``).
     max_sweeps : int, default 5
         Passes over all classes; stops after a pass without improvement.
+    max_enumeration : int, default 0
+        A move whose ``m`` open switches have ``2**m <= max_enumeration``
+        joint assignments is solved exactly by enumeration instead of roof
+        duality (cheaper at up to about ten switches).  The default keeps
+        roof duality for every move: exact moves lead elsewhere, and
+        ``qpbo_complete`` (the learner's first oracle) keeps its labellings.
 
     Returns
     -------
@@ -845,7 +844,7 @@ def expansion(energy, labels, max_sweeps=5):
             x = np.zeros(n, dtype=bool)
             if inner.any():
                 new_id = np.cumsum(live) - 1
-                if live.sum() <= _MOVE_ENUMERATION:
+                if 2 ** int(live.sum()) <= max_enumeration:
                     # off = class 0, on = class 1 of a two-class energy
                     un = np.zeros((int(live.sum()), 2))
                     un[:, 1] = u[live, a]

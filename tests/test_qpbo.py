@@ -802,19 +802,18 @@ def test_icm_visits_the_nodes_as_the_plain_sweeps_do(seed):
                                       reference_icm(e, start, max_sweeps=sweeps))
 
 
-@pytest.mark.parametrize("enumerate_up_to", [0, 10])  # moves by roof duality, by enumeration
+@pytest.mark.parametrize("max_enumeration", [0, 2**10])  # moves by roof duality, enumerated
 @pytest.mark.parametrize("seed", range(8))
-def test_expansion_ends_where_no_expansion_move_helps_on_potts_energies(
-        seed, enumerate_up_to, monkeypatch):
+def test_expansion_ends_where_no_expansion_move_helps_on_potts_energies(seed, max_enumeration):
     # rewards for equal labels make every move submodular, so each is solved
     # exactly: at the end no set of nodes switched to any one class does better
-    monkeypatch.setattr(qpbo, "_MOVE_ENUMERATION", enumerate_up_to)
     rng = np.random.default_rng(500 + seed)
     n, K = 7, 3
     edges = random_pairs(rng, n)
     P = np.abs(rng.normal(size=(len(edges), 1, 1))) * np.eye(K)
     e = Energy(rng.normal(size=(n, K)), edges, P)
-    out = qpbo.expansion(e, rng.integers(0, K, size=n), max_sweeps=50)
+    out = qpbo.expansion(e, rng.integers(0, K, size=n), max_sweeps=50,
+                         max_enumeration=max_enumeration)
     for a in range(K):
         assert best_expansion_move(e, out, a) <= e.score(out) + 1e-9
 
