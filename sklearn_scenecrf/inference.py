@@ -33,8 +33,9 @@ InferenceResult``.  Names:
     Single-label mode only.
 ``"expansion"``
     Graph cut that labels every segment: ICM from the unary argmax, then
-    alpha-expansion, each move a binary problem solved by roof duality
-    (:func:`~sklearn_scenecrf.qpbo.expansion`), then ICM again.  A few
+    alpha-expansion, each move a binary problem solved by roof duality, or
+    by enumeration when small (:func:`~sklearn_scenecrf.qpbo.expansion`),
+    then ICM again.  A few
     milliseconds on a home scene, no optimality proof (``optimal`` only
     for a scene without edges).  Single-label mode only.
 ``"pulp"`` or ``"pulp:<SOLVER>"``
