@@ -844,9 +844,10 @@ def expansion(energy, labels, max_sweeps=5, max_enumeration=0):
             x = np.zeros(n, dtype=bool)
             if inner.any():
                 new_id = np.cumsum(live) - 1
-                if 2 ** int(live.sum()) <= max_enumeration:
+                m = int(live.sum())
+                if 2**m <= max_enumeration:
                     # off = class 0, on = class 1 of a two-class energy
-                    un = np.zeros((int(live.sum()), 2))
+                    un = np.zeros((m, 2))
                     un[:, 1] = u[live, a]
                     pw = np.zeros((int(inner.sum()), 2, 2))
                     pw[:, 1, 1] = q[inner, a]
@@ -856,6 +857,8 @@ def expansion(energy, labels, max_sweeps=5, max_enumeration=0):
                     x[live] = _roof_duality(move)[0][:, 0] == 1.0
             else:
                 x[live] = True  # on their own: each gains u > 0
+            if not x.any():  # roof duality switched nobody: nothing to score
+                continue
             new = np.where(x, a, lab)
             val = canon.score(new)
             if val > best + 1e-12 * max(1.0, abs(best)):
