@@ -137,16 +137,14 @@ def run_row(name, make, data, folds, grid, log, inference=None, n_jobs=None):
     ``make``, ``data`` and ``grid`` as :func:`choose_setting` takes them, ``data``
     giving all the scenes of which ``folds`` index the training and test ones.
     """
-    def training(s, tr):
+    def subset(s, idx):
         scenes = data(s)
-        return [scenes[i] for i in tr]
+        return [scenes[i] for i in idx]
 
     per_fold, secs, chosen = [], [], []
     for f, (tr, te) in enumerate(folds):
-        setting, inner = choose_setting(make, lambda s: training(s, tr), grid, n_jobs=n_jobs)
-        scenes = data(setting)
-        train = [scenes[i] for i in tr]
-        test = [scenes[i] for i in te]
+        setting, inner = choose_setting(make, lambda s: subset(s, tr), grid, n_jobs=n_jobs)
+        train, test = subset(setting, tr), subset(setting, te)
         clf = make(setting)
         t = time.perf_counter()
         clf.fit(train)
