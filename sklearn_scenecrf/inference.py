@@ -35,9 +35,8 @@ InferenceResult``.  Names:
     Graph cut that labels every segment: ICM from the unary argmax, then
     alpha-expansion, each move a binary problem solved by roof duality, or
     by enumeration when small (:func:`~sklearn_scenecrf.qpbo.expansion`),
-    then ICM again.  A few
-    milliseconds on a home scene, no optimality proof (``optimal`` only
-    for a scene without edges).  Single-label mode only.
+    then ICM again.  A few milliseconds on a home scene, no optimality proof
+    (``optimal`` only for a scene without edges).  Single-label mode only.
 ``"pulp"`` or ``"pulp:<SOLVER>"``
     The MIP through PuLP (CBC by default, or GLPK, Gurobi, CPLEX, ...).
 
