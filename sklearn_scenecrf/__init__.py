@@ -21,6 +21,7 @@ from .scene import Scene
 from .search import LocatedObject, SegmentPrediction, find_objects, predict_segments
 from .segmentation import SceneSegmenter, segment_labels, segment_purity
 from .simulate import make_indoor_scenes
+from .stacking import SceneGraphStacker
 
 __all__ = [
     "__version__",
@@ -30,6 +31,7 @@ __all__ = [
     "NodeFeaturizer",
     "SceneGraphBinner",
     "QuantileStumpBinner",
+    "SceneGraphStacker",
     "segment_labels",
     "segment_purity",
     "EdgeGraphBuilder",

@@ -31,10 +31,12 @@ from .datasets.cornell import EDGE_FEATURE_SETS, _with_edge_features
 from .graph import SceneGraph
 from .inference import INFERENCE_METHODS
 from .metrics import fold_average, labelling_scores
+from .stacking import SceneGraphStacker
 
 __all__ = ["PAPER", "ALL_ROWS", "NODE_ROWS", "MRF_ROWS", "COMPARED_INFERENCE", "run_table1",
            "mrf_model", "format_table", "add_arguments", "run_from_args", "feature_columns",
-           "raw_graphs", "binned", "choose_setting", "setting_label", "run_row"]
+           "raw_graphs", "binned", "choose_setting", "setting_label", "run_row",
+           "stacked_scenes", "NODE_STACKING"]
 
 PAPER = {  # (micro P/R, macro P, macro R) for home and office, Table 1
     "home": {"chance": (29.38, 5.88, 5.88), "svm_node_only_image": (38.00, 15.03, 14.50),
@@ -56,6 +58,7 @@ ALL_ROWS = ["chance", *NODE_ROWS, *MRF_ROWS, "inference"]
 #: The backends of the ``inference`` row (PuLP's MIP is ``"mip"`` in another solver).
 COMPARED_INFERENCE = tuple(m for m in INFERENCE_METHODS if m != "pulp")
 LOSSES = ("micro", "macro")
+NODE_STACKING = ("none", "forest")
 IMAGE_PREFIXES = ("H_hist", "S_hist", "V_hist", "HAvg", "SAvg", "VAvg", "HOG")
 
 
@@ -93,7 +96,9 @@ def binned(graphs, cols, train_idx):
                        scene_id=g.scene_id) for g in graphs], binner
 
 
-def _fit_score(make, setting, train, test, one_job):
+def _fit_score(make, setting, train, test, one_job, prepare=None):
+    if prepare is not None:
+        train, test = prepare(setting, train, test)
     clf = make(setting)
     if one_job:  # the fits are the parallel tasks: no nested workers
         clf.set_params(n_jobs=None)
@@ -107,13 +112,15 @@ def setting_label(setting):
                      for k, v in setting.items())
 
 
-def choose_setting(make, data, grid, n_inner=3, n_jobs=None):
+def choose_setting(make, data, grid, n_inner=3, n_jobs=None, prepare=None):
     """Inner GroupKFold over the training scenes: the setting with the best micro recall.
 
     ``grid`` is a list of settings (dicts such as ``{"C": 1.0, "loss": "macro"}``),
     ``make(setting)`` builds the classifier and ``data(setting)`` gives the
     training scenes, the same scenes in the same order for every setting (the
-    edge features may differ).  Ties go to the earlier setting.  The fits run
+    edge features may differ).  ``prepare(setting, train, test)``, if given,
+    returns the two fitted-on-train transformations of the scenes of one split
+    (see :func:`stacked_scenes`).  Ties go to the earlier setting.  The fits run
     in parallel over settings and inner folds (``n_jobs``).  Returns the
     setting and the mean inner score of each (by :func:`setting_label`).
     """
@@ -124,14 +131,14 @@ def choose_setting(make, data, grid, n_inner=3, n_jobs=None):
     splits = list(GroupKFold(n_inner).split(np.zeros(n), groups=np.arange(n)))
     got = Parallel(n_jobs=n_jobs)(
         delayed(_fit_score)(make, s, [sc[i] for i in tr], [sc[i] for i in te],
-                            n_jobs not in (None, 1))
+                            n_jobs not in (None, 1), prepare)
         for s, sc in zip(grid, scenes) for tr, te in splits)
     means = [float(np.mean(got[k * len(splits):(k + 1) * len(splits)])) for k in range(len(grid))]
     # argmax takes the first of equal scores: ties go to the earlier setting
     return grid[int(np.argmax(means))], dict(zip(map(setting_label, grid), means))
 
 
-def run_row(name, make, data, folds, grid, log, inference=None, n_jobs=None):
+def run_row(name, make, data, folds, grid, log, inference=None, n_jobs=None, prepare=None):
     """Cross-validate one row; per inference backend: (backend, scores, s/scene, chosen settings).
 
     ``make``, ``data`` and ``grid`` as :func:`choose_setting` takes them, ``data``
@@ -143,8 +150,11 @@ def run_row(name, make, data, folds, grid, log, inference=None, n_jobs=None):
 
     per_fold, secs, chosen = [], [], []
     for f, (tr, te) in enumerate(folds):
-        setting, inner = choose_setting(make, lambda s: subset(s, tr), grid, n_jobs=n_jobs)
+        setting, inner = choose_setting(make, lambda s: subset(s, tr), grid, n_jobs=n_jobs,
+                                        prepare=prepare)
         train, test = subset(setting, tr), subset(setting, te)
+        if prepare is not None:
+            train, test = prepare(setting, train, test)
         clf = make(setting)
         t = time.perf_counter()
         clf.fit(train)
@@ -175,6 +185,19 @@ def _silent(msg):
     pass
 
 
+def stacked_scenes(setting, train, test):
+    """The scenes of one split with ``setting["node_stacking"]``'s node features.
+
+    ``"forest"``: a :class:`~sklearn_scenecrf.SceneGraphStacker` (its default
+    forest, seed 0) fitted on ``train`` appends its class probabilities,
+    cross-fitted on the training scenes; ``"none"`` leaves both as they are.
+    """
+    if setting.get("node_stacking", "none") == "none":
+        return train, test
+    stacker = SceneGraphStacker(random_state=0)
+    return stacker.fit_transform(train), stacker.transform(test)
+
+
 def mrf_model(C, potentials, object_parts, *, edge_scale=1.0, train_inference="qpbo",
               loss="micro", max_iter=1000, tol=5e-3, stabilization=0.1, time_limit=10.0,
               n_jobs=None):
@@ -188,7 +211,7 @@ def mrf_model(C, potentials, object_parts, *, edge_scale=1.0, train_inference="q
 def run_table1(data, kind="home", rows=None, *, C=None, C_grid=(0.1, 0.3, 1.0, 3.0),
                edge_scale=1.0, train_inference="qpbo", loss="micro", max_iter=1000, tol=5e-3,
                stabilization=0.1, time_limit=10.0, n_jobs=None, edge_features="paper",
-               log=None):
+               node_stacking="none", log=None):
     """Cross-validate the rows of Table 1 on the Cornell features.
 
     Parameters
@@ -233,6 +256,13 @@ def run_table1(data, kind="home", rows=None, *, C=None, C_grid=(0.1, 0.3, 1.0, 3
         (non-associative); or ``"file"``, all 43 of the files with their
         header's split (only the first, a HOG difference, associative).
         Several: the inner search chooses among them.
+    node_stacking : {"none", "forest"} or sequence of them, default="none"
+        Node features of the MRF rows: the files' binned ones (``"none"``),
+        or those and the class probabilities of a random forest on them,
+        cross-fitted on the training scenes (``"forest"``,
+        :class:`~sklearn_scenecrf.SceneGraphStacker`; fitted on the
+        training scenes of every split, inner ones included).  Several: the
+        inner search chooses.
     log : callable, default=None
         Called with one progress line at a time (e.g. printing to stderr).
 
@@ -271,6 +301,7 @@ def run_table1(data, kind="home", rows=None, *, C=None, C_grid=(0.1, 0.3, 1.0, 3
     grid = [float(C)] if C is not None else [float(c) for c in C_grid]
     edge_sets = _candidates(edge_features, "edge_features", EDGE_FEATURE_SETS)
     losses = _candidates(loss, "loss", LOSSES)
+    stackings = _candidates(node_stacking, "node_stacking", NODE_STACKING)
     root = Path(data)
     if not root.is_dir():
         raise ValueError(f"Cornell data directory {root} does not exist")
@@ -341,8 +372,8 @@ def run_table1(data, kind="home", rows=None, *, C=None, C_grid=(0.1, 0.3, 1.0, 3
         log(f"skipping {need_edges}: no svm_struct scenes with edges for {kind}")
     elif need_edges:
         graphs = {e: [_with_edge_features(g, e) for g in bunch.graphs] for e in edge_sets}
-        settings = [{"C": c, "edge_features": e, "loss": lo}
-                    for c in grid for e in edge_sets for lo in losses]
+        settings = [{"C": c, "edge_features": e, "loss": lo, "node_stacking": st}
+                    for c in grid for e in edge_sets for lo in losses for st in stackings]
         for row, pot in MRF_ROWS.items():
             want_inf = row == "svm_mrf_parsimon" and "inference" in rows
             if row not in rows and not want_inf:
@@ -354,14 +385,16 @@ def run_table1(data, kind="home", rows=None, *, C=None, C_grid=(0.1, 0.3, 1.0, 3
                 n_jobs=n_jobs)
             infs = list(COMPARED_INFERENCE) if want_inf else ["mip"]
             for inf, avg, sec, chosen in run_row(row, make, lambda s: graphs[s["edge_features"]],
-                                                 folds, settings, log, infs, n_jobs=n_jobs):
+                                                 folds, settings, log, infs, n_jobs=n_jobs,
+                                                 prepare=stacked_scenes):
                 if inf == "mip" and row in rows:
                     add("image+shape & context", row, "mip", avg, sec, chosen)
                 if want_inf:
                     add("image+shape & context", "svm_mrf_parsimon (inference)", inf, avg, sec,
                         chosen)
     return {"kind": kind, "C_grid": grid, "edge_features": _one_or_all(edge_sets),
-            "loss": _one_or_all(losses), "n_folds": len(folds), "rows": results}
+            "loss": _one_or_all(losses), "node_stacking": _one_or_all(stackings),
+            "n_folds": len(folds), "rows": results}
 
 
 def _one_or_all(names):
@@ -383,7 +416,8 @@ def format_table(table):
     lines = [f"\nTable 1 ({table['kind']} scenes, {table['n_folds']} folds, "
              f"C grid {table['C_grid']}, edge features: "
              f"{_names(table.get('edge_features', 'paper'))}, "
-             f"loss: {_names(table.get('loss', 'micro'))}):",
+             f"loss: {_names(table.get('loss', 'micro'))}, "
+             f"node stacking: {_names(table.get('node_stacking', 'none'))}):",
              f"{'features':24s} {'algorithm':30s} {'inference':14s} {'micro P':>8s} "
              f"{'micro R':>8s} {'macro P':>8s} {'macro R':>8s} {'s/scene':>8s}  "
              "paper (micro, macro P, macro R)"]
@@ -447,6 +481,13 @@ def add_arguments(parser, data_required=True):
                              "associative; the default), paper+occupancy (and the authors' "
                              "occupancy value), or file (all 43, split as the files' header "
                              "says); comma-separated: the inner search chooses")
+    parser.add_argument("--node-stacking",
+                        type=_parse_choices("node_stacking", NODE_STACKING),
+                        default=d["node_stacking"],
+                        help="node features of the MRF rows: the binned ones (none; the "
+                             "default) or those and a random forest's cross-fitted class "
+                             "probabilities (forest); comma-separated: the inner search "
+                             "chooses")
     parser.add_argument("--json", default=None, help="also write the results there")
     return parser
 
@@ -497,7 +538,7 @@ def run_from_args(args, log):
         edge_scale=_parse_edge_scale(args.edge_scale), train_inference=args.train_inference,
         loss=args.loss, max_iter=args.max_iter, tol=args.tol, stabilization=args.stabilization,
         time_limit=args.time_limit, n_jobs=args.n_jobs, edge_features=args.edge_features,
-        log=log)
+        node_stacking=args.node_stacking, log=log)
     print(format_table(table))
     if args.json:
         with open(args.json, "w") as fh:
