@@ -4,7 +4,7 @@
         [--kind home|office] [--rows chance,svm_node_only_image,...] [--C 100]
         [--C-grid 0.1,0.3,1,3] [--edge-scale 1] [--train-inference qpbo] [--loss micro]
         [--max-iter 1000] [--tol 0.005] [--stabilization 0.1] [--time-limit 10] [--n-jobs 2]
-        [--edge-features paper|paper+occupancy|file]
+        [--edge-features paper|paper+occupancy|file] [--node-stacking none|forest]
 
 (the values shown are the defaults, the settings of the README's figures).
 
@@ -16,8 +16,10 @@ binned as the authors did (10 quantile stumps fitted on the training folds).
 The MRF rows use the paper's edge features E1-E8, E1-E2 associative
 (``--edge-features paper+occupancy``: and the authors' occupancy value;
 ``file``: all 43 of the files, split as their header says).  Several
-comma-separated edge-feature sets or losses (``--loss micro,macro``) are
-chosen among by the inner search, with C.
+comma-separated edge-feature sets, losses (``--loss micro,macro``) or node
+features (``--node-stacking none,forest``: the binned bits, or those and a
+random forest's cross-fitted class probabilities) are chosen among by the
+inner search, with C.
 A directory with only raw node features for a kind gets the node-only rows
 with a 4-fold GroupKFold by scene; the rows that need edges are skipped.
 

@@ -10,6 +10,7 @@ and ``TargetEncoder``), otherwise the MRF would learn to trust a model that
 has memorised its training segments.
 """
 
+import warnings
 from numbers import Integral
 
 import numpy as np
@@ -180,7 +181,10 @@ class SceneGraphStacker(TransformerMixin, BaseEstimator):
             cv = GroupKFold(min(int(cv), len(graphs)))
         cv = check_cv(cv)
         idx = np.arange(len(graphs))
-        folds = list(cv.split(idx.reshape(-1, 1), groups=idx))
+        with warnings.catch_warnings():
+            # one graph per group: splitters that ignore groups (KFold) lose nothing
+            warnings.filterwarnings("ignore", "The groups parameter is ignored", UserWarning)
+            folds = list(cv.split(idx.reshape(-1, 1), groups=idx))
         feats = [g.node_features for g in graphs]
         models = Parallel(n_jobs=self.n_jobs)(
             delayed(_fit)(self._estimator(), [feats[i] for i in tr], [labels[i] for i in tr])

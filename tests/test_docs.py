@@ -26,7 +26,8 @@ ROOT = Path(__file__).resolve().parents[1]
 MODULES = [
     "sklearn_scenecrf.scene", "sklearn_scenecrf.io", "sklearn_scenecrf.simulate",
     "sklearn_scenecrf.segmentation", "sklearn_scenecrf.features", "sklearn_scenecrf.hog",
-    "sklearn_scenecrf.binning", "sklearn_scenecrf.graph", "sklearn_scenecrf.metrics",
+    "sklearn_scenecrf.binning", "sklearn_scenecrf.stacking", "sklearn_scenecrf.graph",
+    "sklearn_scenecrf.metrics",
     "sklearn_scenecrf.attributes", "sklearn_scenecrf.energy", "sklearn_scenecrf.potentials",
     "sklearn_scenecrf.datasets.cornell", "sklearn_scenecrf.datasets.synthetic",
     "sklearn_scenecrf.classifier", "sklearn_scenecrf.inference", "sklearn_scenecrf.mip",

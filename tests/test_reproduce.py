@@ -59,7 +59,8 @@ def test_run_table1_checks_its_candidates(tmp_path):
 
     for kw, msg in [({"loss": ["micro", "hamming"]}, "loss must be one or more of micro, macro"),
                     ({"edge_features": "E1-E8"}, "edge_features must be one or more of"),
-                    ({"loss": []}, "loss must be")]:
+                    ({"loss": []}, "loss must be"),
+                    ({"node_stacking": ["none", "svm"]}, "node_stacking must be one or more of")]:
         with pytest.raises(ValueError, match=msg):
             run_table1(tmp_path, rows=["chance"], **kw)
 
@@ -68,5 +69,7 @@ def test_the_table_header_names_the_candidates():
     from sklearn_scenecrf.reproduce import format_table
 
     head = format_table({"kind": "home", "n_folds": 4, "C_grid": [1.0], "rows": [],
-                         "edge_features": ["paper", "paper+occupancy"], "loss": "micro"})
-    assert "edge features: paper or paper+occupancy, loss: micro" in head
+                         "edge_features": ["paper", "paper+occupancy"], "loss": "micro",
+                         "node_stacking": ["none", "forest"]})
+    assert ("edge features: paper or paper+occupancy, loss: micro, "
+            "node stacking: none or forest") in head
