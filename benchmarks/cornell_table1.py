@@ -5,6 +5,7 @@
         [--C-grid 0.1,0.3,1,3] [--edge-scale 1] [--train-inference qpbo] [--loss micro]
         [--max-iter 1000] [--tol 0.005] [--stabilization 0.1] [--time-limit 10] [--n-jobs 2]
         [--edge-features paper|paper+occupancy|file] [--node-stacking none|forest]
+        [--random-state 0]
 
 (the values shown are the defaults, the settings of the README's figures).
 

@@ -19,6 +19,7 @@ import argparse
 import inspect
 import json
 import time
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -185,16 +186,17 @@ def _silent(msg):
     pass
 
 
-def stacked_scenes(setting, train, test):
+def stacked_scenes(setting, train, test, random_state=0):
     """The scenes of one split with ``setting["node_stacking"]``'s node features.
 
     ``"forest"``: a :class:`~sklearn_scenecrf.SceneGraphStacker` (its default
-    forest, seed 0) fitted on ``train`` appends its class probabilities,
-    cross-fitted on the training scenes; ``"none"`` leaves both as they are.
+    forest, seeded by ``random_state``) fitted on ``train`` appends its class
+    probabilities, cross-fitted on the training scenes; ``"none"`` leaves both
+    as they are.
     """
     if setting.get("node_stacking", "none") == "none":
         return train, test
-    stacker = SceneGraphStacker(random_state=0)
+    stacker = SceneGraphStacker(random_state=random_state)
     return stacker.fit_transform(train), stacker.transform(test)
 
 
@@ -211,7 +213,7 @@ def mrf_model(C, potentials, object_parts, *, edge_scale=1.0, train_inference="q
 def run_table1(data, kind="home", rows=None, *, C=None, C_grid=(0.1, 0.3, 1.0, 3.0),
                edge_scale=1.0, train_inference="qpbo", loss="micro", max_iter=1000, tol=5e-3,
                stabilization=0.1, time_limit=10.0, n_jobs=None, edge_features="paper",
-               node_stacking="none", log=None):
+               node_stacking="none", random_state=0, log=None):
     """Cross-validate the rows of Table 1 on the Cornell features.
 
     Parameters
@@ -263,14 +265,16 @@ def run_table1(data, kind="home", rows=None, *, C=None, C_grid=(0.1, 0.3, 1.0, 3
         :class:`~sklearn_scenecrf.SceneGraphStacker`; fitted on the
         training scenes of every split, inner ones included).  Several: the
         inner search chooses.
+    random_state : int, default=0
+        Seed of the stacked forest (the only random choice of the run).
     log : callable, default=None
         Called with one progress line at a time (e.g. printing to stderr).
 
     Returns
     -------
     table : dict
-        ``kind``, ``C_grid``, ``edge_features``, ``loss`` (a name, or the
-        list of candidates), ``n_folds`` and ``rows``: one dict per result with
+        ``kind``, ``C_grid``, ``edge_features``, ``loss``, ``node_stacking``
+        (a name, or the list of candidates), ``random_state``, ``n_folds`` and ``rows``: one dict per result with
         ``features``, ``algorithm``, ``inference``, the four figures in
         percent, ``seconds_per_scene`` and ``settings`` (the setting the
         inner search chose on each fold).
@@ -386,7 +390,8 @@ def run_table1(data, kind="home", rows=None, *, C=None, C_grid=(0.1, 0.3, 1.0, 3
             infs = list(COMPARED_INFERENCE) if want_inf else ["mip"]
             for inf, avg, sec, chosen in run_row(row, make, lambda s: graphs[s["edge_features"]],
                                                  folds, settings, log, infs, n_jobs=n_jobs,
-                                                 prepare=stacked_scenes):
+                                                 prepare=partial(stacked_scenes,
+                                                                 random_state=random_state)):
                 if inf == "mip" and row in rows:
                     add("image+shape & context", row, "mip", avg, sec, chosen)
                 if want_inf:
@@ -394,7 +399,7 @@ def run_table1(data, kind="home", rows=None, *, C=None, C_grid=(0.1, 0.3, 1.0, 3
                         chosen)
     return {"kind": kind, "C_grid": grid, "edge_features": _one_or_all(edge_sets),
             "loss": _one_or_all(losses), "node_stacking": _one_or_all(stackings),
-            "n_folds": len(folds), "rows": results}
+            "random_state": random_state, "n_folds": len(folds), "rows": results}
 
 
 def _one_or_all(names):
@@ -488,6 +493,8 @@ def add_arguments(parser, data_required=True):
                              "default) or those and a random forest's cross-fitted class "
                              "probabilities (forest); comma-separated: the inner search "
                              "chooses")
+    parser.add_argument("--random-state", type=int, default=d["random_state"],
+                        help="seed of the stacked forest (default %(default)s)")
     parser.add_argument("--json", default=None, help="also write the results there")
     return parser
 
@@ -538,7 +545,7 @@ def run_from_args(args, log):
         edge_scale=_parse_edge_scale(args.edge_scale), train_inference=args.train_inference,
         loss=args.loss, max_iter=args.max_iter, tol=args.tol, stabilization=args.stabilization,
         time_limit=args.time_limit, n_jobs=args.n_jobs, edge_features=args.edge_features,
-        node_stacking=args.node_stacking, log=log)
+        node_stacking=args.node_stacking, random_state=args.random_state, log=log)
     print(format_table(table))
     if args.json:
         with open(args.json, "w") as fh:
