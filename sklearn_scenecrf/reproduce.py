@@ -274,10 +274,10 @@ def run_table1(data, kind="home", rows=None, *, C=None, C_grid=(0.1, 0.3, 1.0, 3
     -------
     table : dict
         ``kind``, ``C_grid``, ``edge_features``, ``loss``, ``node_stacking``
-        (a name, or the list of candidates), ``random_state``, ``n_folds`` and ``rows``: one dict per result with
-        ``features``, ``algorithm``, ``inference``, the four figures in
-        percent, ``seconds_per_scene`` and ``settings`` (the setting the
-        inner search chose on each fold).
+        (a name, or the list of candidates), ``random_state``, ``n_folds``
+        and ``rows``: one dict per result with ``features``, ``algorithm``,
+        ``inference``, the four figures in percent, ``seconds_per_scene`` and
+        ``settings`` (the setting the inner search chose on each fold).
 
     Raises
     ------
