@@ -11,6 +11,7 @@ has memorised its training segments.
 """
 
 import warnings
+from dataclasses import replace
 from numbers import Integral
 
 import numpy as np
@@ -21,7 +22,7 @@ from sklearn.utils._param_validation import HasMethods, Interval
 from sklearn.utils.parallel import Parallel, delayed
 from sklearn.utils.validation import check_is_fitted
 
-from .graph import SceneGraph, check_graphs
+from .graph import check_graphs
 
 __all__ = ["SceneGraphStacker"]
 
@@ -206,10 +207,7 @@ class SceneGraphStacker(TransformerMixin, BaseEstimator):
 
     @staticmethod
     def _with(g, P):
-        return SceneGraph(np.hstack([g.node_features, P]), edges=g.edges,
-                          edge_features=g.edge_features, labels=g.labels,
-                          attributes=g.attributes, scene_id=g.scene_id,
-                          segment_ids=g.segment_ids, metadata=g.metadata)
+        return replace(g, node_features=np.hstack([g.node_features, P]))
 
     def transform(self, X):
         """Graphs with the fitted classifier's class probabilities appended.
