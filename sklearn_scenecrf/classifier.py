@@ -13,7 +13,7 @@ from sklearn.utils.validation import check_is_fitted
 
 from . import _version
 from .cutting_plane import one_slack_cutting_plane
-from .graph import check_graphs
+from .graph import check_graphs, check_targets
 from .energy import InferenceResult
 from .inference import (_SINGLE_LABEL_ONLY, INFERENCE_METHODS, InferenceFallbackWarning,
                         _named, _run_chain, get_inference)
@@ -439,35 +439,6 @@ class ParsimoniousMRFClassifier(ClassifierMixin, BaseEstimator):
                         "strings or integers")
 
     # -- targets ------------------------------------------------------------------
-    def _targets(self, graphs, y):
-        if y is None:
-            attr = "attributes" if self.multilabel else "labels"
-            y = [getattr(g, attr) for g in graphs]
-            missing = [i for i, v in enumerate(y) if v is None]
-            if missing:
-                raise ValueError(
-                    f"y is None and graphs {missing[:5]} carry no {attr}; pass y "
-                    f"or build the graphs with {attr}")
-        else:
-            if isinstance(y, np.ndarray) and y.ndim == 1 and y.dtype != object \
-                    and len(graphs) != len(y):
-                raise ValueError(
-                    "y must be a list with one label array per graph, got a flat array")
-            y = list(y)
-            if len(y) != len(graphs):
-                raise ValueError(f"X has {len(graphs)} graphs but y has {len(y)} label arrays")
-        out = []
-        for i, (g, v) in enumerate(zip(graphs, y)):
-            v = np.asarray(v)
-            want = (g.n_nodes,) if not self.multilabel else (g.n_nodes, None)
-            if v.ndim != len(want) or v.shape[0] != g.n_nodes:
-                kind = "(n_nodes, n_attributes) indicator matrix" if self.multilabel \
-                    else "(n_nodes,) label array"
-                raise ValueError(
-                    f"y[{i}] has shape {v.shape}, expected a {kind} with n_nodes={g.n_nodes}")
-            out.append(v)
-        return out
-
     def _check_known(self, y_list):
         """True labels against the classes: the wrong kind, or none known, is an error.
 
@@ -565,7 +536,7 @@ class ParsimoniousMRFClassifier(ClassifierMixin, BaseEstimator):
         self._validate_params()
         self._check_structured_params()
         graphs = check_graphs(X)
-        y_list = self._targets(graphs, y)
+        y_list = check_targets(graphs, y, self.multilabel)
         if self.multilabel:
             A = {v.shape[1] for v in y_list}
             if len(A) != 1:
@@ -911,7 +882,7 @@ class ParsimoniousMRFClassifier(ClassifierMixin, BaseEstimator):
         """
         check_is_fitted(self)
         graphs = check_graphs(X)
-        y_list = self._targets(graphs, y)
+        y_list = check_targets(graphs, y, self.multilabel)
         self._check_known(y_list)
         pred = self.predict(graphs)
         if self.multilabel:

@@ -251,3 +251,63 @@ def check_graphs(X, name="X"):
     if len(d) > 1:
         raise ValueError(f"{name}: graphs have different node feature sizes {sorted(d)}")
     return graphs
+
+
+def check_targets(graphs, y, multilabel=False):
+    """One target array per graph: ``y``, or the graphs' own labels when ``y`` is None.
+
+    Parameters
+    ----------
+    graphs : list of SceneGraph
+        Already checked by :func:`check_graphs`.
+    y : list of array-like or None
+        One ``(n_nodes,)`` label array per graph, or in multi-label mode one
+        ``(n_nodes, n_attributes)`` indicator matrix; None takes the graphs'
+        ``labels`` (``attributes``).
+    multilabel : bool, default=False
+
+    Returns
+    -------
+    targets : list of ndarray
+
+    Raises
+    ------
+    ValueError
+        If a graph carries no targets while ``y`` is None, ``y`` is a flat
+        array or has another length than ``graphs``, or a target has the
+        wrong shape.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from sklearn_scenecrf.graph import SceneGraph, check_targets
+    >>> check_targets([SceneGraph(np.ones((2, 3)), labels=[0, 1])], None)[0].tolist()
+    [0, 1]
+    """
+    if y is None:
+        attr = "attributes" if multilabel else "labels"
+        y = [getattr(g, attr) for g in graphs]
+        missing = [i for i, v in enumerate(y) if v is None]
+        if missing:
+            raise ValueError(
+                f"y is None and graphs {missing[:5]} carry no {attr}; pass y "
+                f"or build the graphs with {attr}")
+    else:
+        if isinstance(y, np.ndarray) and y.ndim == 1 and y.dtype != object \
+                and len(graphs) != len(y):
+            raise ValueError(
+                "y must be a list with one label array per graph, got a flat array")
+        y = list(y)
+        if len(y) != len(graphs):
+            raise ValueError(f"X has {len(graphs)} graphs but y has {len(y)} label arrays")
+    out = []
+    for i, (g, v) in enumerate(zip(graphs, y)):
+        v = np.asarray(v)
+        want = (g.n_nodes,) if not multilabel else (g.n_nodes, None)
+        if v.ndim != len(want) or v.shape[0] != g.n_nodes:
+            kind = "(n_nodes, n_attributes) indicator matrix" if multilabel \
+                else "(n_nodes,) label array"
+            raise ValueError(
+                f"y[{i}] has shape {v.shape}, expected a {kind} with n_nodes={g.n_nodes}")
+        out.append(v)
+    return out

@@ -22,7 +22,7 @@ from sklearn.utils._param_validation import HasMethods, Interval
 from sklearn.utils.parallel import Parallel, delayed
 from sklearn.utils.validation import check_is_fitted
 
-from .graph import check_graphs
+from .graph import check_graphs, check_targets
 
 __all__ = ["SceneGraphStacker"]
 
@@ -114,25 +114,6 @@ class SceneGraphStacker(TransformerMixin, BaseEstimator):
         return RandomForestClassifier(n_estimators=300, min_samples_leaf=2,
                                       random_state=self.random_state, n_jobs=self.n_jobs)
 
-    def _targets(self, graphs, y):
-        if y is None:
-            missing = [i for i, g in enumerate(graphs) if g.labels is None]
-            if missing:
-                raise ValueError(f"y is None and graphs {missing[:5]} carry no labels; "
-                                 "the stacker learns from node labels")
-            return [np.asarray(g.labels) for g in graphs]
-        y = list(y)
-        if len(y) != len(graphs):
-            raise ValueError(f"X has {len(graphs)} graphs but y has {len(y)} label arrays")
-        out = []
-        for i, (g, v) in enumerate(zip(graphs, y)):
-            v = np.asarray(v)
-            if v.shape != (g.n_nodes,):
-                raise ValueError(f"y[{i}] has shape {v.shape}, expected a (n_nodes,) label "
-                                 f"array with n_nodes={g.n_nodes}")
-            out.append(v)
-        return out
-
     def fit(self, X, y=None):
         """Fit the segment classifier on every node of the training graphs.
 
@@ -152,7 +133,7 @@ class SceneGraphStacker(TransformerMixin, BaseEstimator):
     def _fit(self, X, y):
         self._validate_params()
         graphs = check_graphs(X)
-        labels = self._targets(graphs, y)
+        labels = check_targets(graphs, y)
         self.n_features_in_ = graphs[0].node_features.shape[1]
         self.classes_ = np.unique(np.concatenate(labels))
         self.estimator_ = _fit(self._estimator(), [g.node_features for g in graphs], labels)
