@@ -27,12 +27,8 @@ from .graph import check_graphs, check_targets
 __all__ = ["SceneGraphStacker"]
 
 
-def _stack(X, y):
-    return np.vstack(X), np.concatenate(y)
-
-
 def _fit(estimator, graphs_X, graphs_y):
-    return clone(estimator).fit(*_stack(graphs_X, graphs_y))
+    return clone(estimator).fit(np.vstack(graphs_X), np.concatenate(graphs_y))
 
 
 class SceneGraphStacker(TransformerMixin, BaseEstimator):
