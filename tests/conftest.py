@@ -3,6 +3,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from sklearn.utils.estimator_checks import (check_get_params_invariance,
+                                            check_no_attributes_set_in_init,
+                                            check_parameters_default_constructible,
+                                            check_set_params)
 
 from sklearn_scenecrf import make_scene_graphs
 from sklearn_scenecrf.datasets import default_data_dir
@@ -27,3 +31,15 @@ def cornell_dir():
 @pytest.fixture
 def rng():
     return np.random.default_rng(0)
+
+
+@pytest.fixture
+def sklearn_api_checks():
+    """scikit-learn's data-free API checks, for estimators whose X is not a 2-D array."""
+    def run(est):
+        name = type(est).__name__
+        check_no_attributes_set_in_init(name, est)
+        check_get_params_invariance(name, est)
+        check_set_params(name, est)
+        check_parameters_default_constructible(name, est)
+    return run

@@ -4,10 +4,6 @@ import numpy as np
 import pytest
 from sklearn.base import clone
 from sklearn.model_selection import GridSearchCV, GroupKFold, cross_val_score
-from sklearn.utils.estimator_checks import (check_get_params_invariance,
-                                            check_no_attributes_set_in_init,
-                                            check_parameters_default_constructible,
-                                            check_set_params)
 
 from sklearn_scenecrf import (SCORERS, Energy, ParsimoniousMRFClassifier, SceneGraph, get_inference,
                               make_scene_graphs)
@@ -95,13 +91,9 @@ def test_fit_returns_self_and_y_can_be_passed(context_graphs):
     assert set(clf.classes_) <= set(np.concatenate(y))
 
 
-def test_sklearn_api_checks():
+def test_sklearn_api_checks(sklearn_api_checks):
     est = ParsimoniousMRFClassifier()
-    name = type(est).__name__
-    check_no_attributes_set_in_init(name, est)
-    check_get_params_invariance(name, est)
-    check_set_params(name, est)
-    check_parameters_default_constructible(name, est)
+    sklearn_api_checks(est)
     assert "C=3" in repr(ParsimoniousMRFClassifier(C=3))
     tags = est.__sklearn_tags__()
     assert tags.input_tags.two_d_array is False

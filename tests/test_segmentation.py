@@ -4,10 +4,6 @@ import numpy as np
 import pytest
 from sklearn.base import clone
 from sklearn.utils._param_validation import InvalidParameterError
-from sklearn.utils.estimator_checks import (check_get_params_invariance,
-                                            check_no_attributes_set_in_init,
-                                            check_parameters_default_constructible,
-                                            check_set_params)
 
 from sklearn_scenecrf.scene import Scene
 from sklearn_scenecrf.segmentation import (SceneSegmenter, _smallest_eigenvector,
@@ -245,16 +241,12 @@ def test_smallest_eigenvector_matches_eigh(rng):
 
 
 # -- scikit-learn API -------------------------------------------------------------
-def test_sklearn_api(corner):
+def test_sklearn_api(corner, sklearn_api_checks):
     seg = SceneSegmenter(radius=0.05, voxel_size=0.01)
     assert clone(seg).get_params() == seg.get_params()
     assert seg.set_params(min_size=10).min_size == 10
     assert "radius=0.05" in repr(seg)
-    name = "SceneSegmenter"
-    check_parameters_default_constructible(name, SceneSegmenter())
-    check_no_attributes_set_in_init(name, SceneSegmenter())
-    check_get_params_invariance(name, SceneSegmenter())
-    check_set_params(name, SceneSegmenter())
+    sklearn_api_checks(SceneSegmenter())
     assert seg.fit([corner]) is seg and seg.is_fitted_
     assert not seg.__sklearn_tags__().requires_fit
     a = SceneSegmenter().fit_transform([corner])[0]

@@ -7,10 +7,6 @@ from sklearn.exceptions import NotFittedError
 from sklearn.model_selection import GridSearchCV, GroupKFold, KFold
 from sklearn.pipeline import Pipeline
 from sklearn.tree import DecisionTreeClassifier
-from sklearn.utils.estimator_checks import (check_get_params_invariance,
-                                            check_no_attributes_set_in_init,
-                                            check_parameters_default_constructible,
-                                            check_set_params)
 
 from sklearn_scenecrf import ParsimoniousMRFClassifier, SceneGraph, SceneGraphStacker
 from sklearn_scenecrf.reproduce import stacked_scenes
@@ -123,13 +119,9 @@ def test_errors(call, err, msg):
         call(noise_graphs())
 
 
-def test_sklearn_api_checks_clone_and_pickle():
+def test_sklearn_api_checks_clone_and_pickle(sklearn_api_checks):
     est = SceneGraphStacker()
-    name = type(est).__name__
-    check_no_attributes_set_in_init(name, est)
-    check_get_params_invariance(name, est)
-    check_set_params(name, est)
-    check_parameters_default_constructible(name, est)
+    sklearn_api_checks(est)
     assert "cv=3" in repr(SceneGraphStacker(cv=3))
     assert est.__sklearn_tags__().input_tags.two_d_array is False
     graphs = noise_graphs()
