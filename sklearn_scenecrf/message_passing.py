@@ -9,7 +9,10 @@ valid upper bound, and the reparametrised scores bound every labelling that
 uses a given class at a node (or a given class pair on an edge).  Classes
 whose bound is below the score of a known labelling cannot be part of a
 better one, so the MIP only has to search what survives: on the Cornell
-home scenes that is often a few per cent of the variables.
+home scenes that is often a few per cent of the variables.  Where cycles are
+frustrated the local polytope is loose and so is the bound; :func:`mplp_triplets`
+then adds triangle clusters (Sontag et al. 2008), which on the hardest home
+scenes take it to the optimum or nearly.
 """
 
 from dataclasses import dataclass
@@ -17,8 +20,11 @@ from dataclasses import dataclass
 import time
 
 import numpy as np
+import scipy.sparse as sp
 
-__all__ = ["MPLPResult", "edge_matchings", "mplp", "prune_labels"]
+from .energy import Energy
+
+__all__ = ["MPLPResult", "edge_matchings", "mplp", "mplp_triplets", "prune_labels"]
 
 
 @dataclass
@@ -40,6 +46,8 @@ class MPLPResult:
         Argmax of the node beliefs, a primal guess.
     n_iter : int
         Sweeps over all edges.
+    n_triplets : int
+        Triangle clusters added by :func:`mplp_triplets` (0 for :func:`mplp`).
     """
 
     bound: float
@@ -48,6 +56,7 @@ class MPLPResult:
     edges: np.ndarray
     labels: np.ndarray
     n_iter: int
+    n_triplets: int = 0
 
 
 def edge_matchings(edges, n_nodes):
@@ -163,6 +172,142 @@ def mplp(energy, *, max_iter=100, tol=1e-7, target=None, check_every=5, deadline
     return MPLPResult(bound=last, node_beliefs=belief, edge_tables=tables, edges=E,
                       labels=np.argmax(belief, axis=1) if K else np.zeros(n, dtype=np.intp),
                       n_iter=it)
+
+
+def _triangles(edges, n_nodes):
+    """Every triangle of a canonical graph as three edge indices (ab, bc, ac), a < b < c."""
+    if not len(edges):
+        return np.zeros((0, 3), dtype=np.intp)
+    a, b = edges[:, 0], edges[:, 1]
+    A = sp.csr_array((np.ones(len(edges)), (a, b)), shape=(n_nodes,) * 2)
+    # c > b adjacent to both ends of edge ab
+    common = A[a].multiply(A[b]).tocoo()
+    ab, c = common.row.astype(np.intp), common.col.astype(np.intp)
+    key = a.astype(np.int64) * n_nodes + b  # sorted: canonical edges are in (i, j) order
+    bc = np.searchsorted(key, b[ab].astype(np.int64) * n_nodes + c)
+    ac = np.searchsorted(key, a[ab].astype(np.int64) * n_nodes + c)
+    return np.stack([ab, bc, ac], axis=1)
+
+
+def _edge_disjoint(triples):
+    """Split clusters (rows of edge indices) into groups in which no edge repeats (greedy)."""
+    used, groups = [], []
+    for q, row in enumerate(triples.tolist()):
+        for g, seen in zip(groups, used):
+            if seen.isdisjoint(row):
+                g.append(q)
+                seen.update(row)
+                break
+        else:
+            groups.append([q])
+            used.append(set(row))
+    return [np.array(g, dtype=np.intp) for g in groups]
+
+
+def mplp_triplets(energy, *, result=None, n_add=40, max_rounds=15, sweeps=5, mplp_iter=100,
+                  target=None, tol=1e-7, deadline=None):
+    """Tighten the MPLP bound with triangle clusters (Sontag et al. 2008).
+
+    The local polytope is loose where cycles are frustrated; on such Cornell
+    home scenes the MIP then branches for seconds.  Each round adds the
+    ``n_add`` triangles whose cluster guarantees the largest decrease of the
+    bound, runs ``sweeps`` MPLP updates of every cluster added so far (the
+    three edge tables are merged into the cluster's table and a third of its
+    max-marginals handed back to each edge), then ``mplp_iter`` sweeps of
+    :func:`mplp` on the nodes and edges.  Every step is a reparametrisation
+    that never raises the bound, so the bound stays valid whenever it stops.
+
+    Parameters
+    ----------
+    energy : Energy
+        Single-label problem to maximise; made canonical first.
+    result : MPLPResult, optional
+        A :func:`mplp` result on the same (canonical) energy to start from.
+    n_add : int, default=40
+        Triangles added per round.
+    max_rounds : int, default=15
+    sweeps : int, default=5
+        Cluster updates per round.
+    mplp_iter : int, default=100
+        Edge sweeps per round.
+    target, tol, deadline
+        As in :func:`mplp`: stop once the bound is within ``tol`` of
+        ``target`` (a known score), or at the first round after ``deadline``.
+
+    Returns
+    -------
+    MPLPResult
+        ``bound`` includes the clusters' tables (their maxima, zero after
+        their last update), so :func:`prune_labels` applies unchanged;
+        ``n_iter`` counts the edge sweeps and ``n_triplets`` the clusters.
+
+    Examples
+    --------
+    A frustrated triangle: every edge wants its two ends to differ, which
+    two classes cannot give all three at once.  The local polytope's bound is
+    3 (all halves); the triangle cluster brings it down to the optimum, 2:
+
+    >>> import numpy as np
+    >>> from sklearn_scenecrf import Energy
+    >>> from sklearn_scenecrf.message_passing import mplp, mplp_triplets
+    >>> differ = np.array([[0.0, 1.0], [1.0, 0.0]])
+    >>> e = Energy(np.zeros((3, 2)), [[0, 1], [1, 2], [0, 2]], np.stack([differ] * 3))
+    >>> round(mplp(e).bound, 6), round(mplp_triplets(e).bound, 6)
+    (3.0, 2.0)
+    """
+    for name, v in (("n_add", n_add), ("max_rounds", max_rounds), ("sweeps", sweeps),
+                    ("mplp_iter", mplp_iter)):
+        if not isinstance(v, (int, np.integer)) or isinstance(v, bool) or v < 1:
+            raise ValueError(f"{name} must be an int >= 1, got {v!r}")
+    e = energy.canonical()
+    n, K = e.unary.shape
+    r = mplp(e, max_iter=mplp_iter, tol=tol, target=target) if result is None else result
+    tri = _triangles(e.edges, n)
+    if not len(tri) or not K:
+        return r
+    U, P = r.node_beliefs.copy(), r.edge_tables.copy()
+    eps = tol * max(1.0, abs(target)) if target is not None else 0.0
+    chosen = np.zeros(len(tri), dtype=bool)
+    ids = np.zeros(0, dtype=np.intp)  # the clusters, as rows of tri
+    T = np.zeros((0, K, K, K))
+    batches = []
+    n_iter = r.n_iter
+    bound = r.bound
+    for _ in range(max_rounds):
+        if target is not None and bound <= target + eps:
+            break
+        if deadline is not None and time.perf_counter() >= deadline:
+            break
+        # guaranteed decrease of each triangle: sum of its edges' maxima minus
+        # the maximum of their sum
+        mx = P.reshape(len(P), -1).max(axis=1)
+        ab, bc, ac = tri[:, 0], tri[:, 1], tri[:, 2]
+        gain = mx[ab] + mx[bc] + mx[ac]
+        for s0 in range(0, len(tri), 256):  # chunks bound the K**3 tables in memory
+            q = slice(s0, s0 + 256)
+            joint = P[ab[q]][:, :, :, None] + P[bc[q]][:, None, :, :] + P[ac[q]][:, :, None, :]
+            gain[q] -= joint.reshape(len(joint), -1).max(axis=1)
+        order = np.argsort(-gain, kind="stable")[:n_add]
+        fresh = order[(gain[order] > 1e-12) & ~chosen[order]]
+        if len(fresh):
+            chosen[fresh] = True
+            ids = np.concatenate([ids, fresh])
+            T = np.concatenate([T, np.zeros((len(fresh), K, K, K))])
+            batches = _edge_disjoint(tri[ids])
+        if not len(ids):
+            break
+        for _ in range(sweeps):
+            for g in batches:  # clusters of a batch share no edge: one update
+                i, j, k = tri[ids[g]].T
+                M = T[g] + P[i][:, :, :, None] + P[j][:, None, :, :] + P[k][:, :, None, :]
+                P[i], P[j], P[k] = M.max(axis=3) / 3, M.max(axis=1) / 3, M.max(axis=2) / 3
+                T[g] = (M - P[i][:, :, :, None] - P[j][:, None, :, :] - P[k][:, :, None, :])
+        r = mplp(Energy(U, e.edges, P), max_iter=mplp_iter, tol=tol)
+        U, P = r.node_beliefs, r.edge_tables.copy()
+        n_iter += r.n_iter
+        bound = r.bound + float(T.reshape(len(T), -1).max(axis=1).sum())
+    return MPLPResult(bound=bound, node_beliefs=U, edge_tables=P, edges=e.edges,
+                      labels=np.argmax(U, axis=1), n_iter=n_iter, n_triplets=len(ids))
 
 
 def prune_labels(result, value, *, atol=1e-9):

@@ -211,6 +211,9 @@ def _highs_model(c, A, lo, hi, integrality=None):
 # Sweeps of MPLP before pruning; on hard home scenes the bound is still
 # falling at 100 and pruning too little, while 300 sweeps cost ~0.4 s there.
 _MPLP_ITER = 300
+# Edge sweeps between rounds of triangle clusters: 20 took the four slow
+# fold-1 home scenes to optimality in 6.7 s against 10.2 s with 100.
+_TRIPLET_MPLP_ITER = 20
 
 
 def _seeded_mip(energy, time_limit, mip_rel_gap, prune):
@@ -225,7 +228,7 @@ def _seeded_mip(energy, time_limit, mip_rel_gap, prune):
 
     Returns ``(labels, optimal, message, gap, info)``.
     """
-    from .message_passing import mplp, prune_labels
+    from .message_passing import mplp, mplp_triplets, prune_labels
     from .qpbo import expansion, icm, solve_qpbo_complete, sum_to_one_reparametrization
 
     t0 = time.perf_counter()
@@ -239,12 +242,20 @@ def _seeded_mip(energy, time_limit, mip_rel_gap, prune):
         # under a time limit the bound may take half of it; HiGHS gets the rest
         deadline = None if time_limit is None else t0 + 0.5 * float(time_limit)
         dual = mplp(energy, target=value, max_iter=_MPLP_ITER, deadline=deadline)
-        guess = expansion(energy, icm(energy, dual.labels))
-        guess_value = energy.score(guess)
-        if guess_value > value:
-            seed, value = guess, guess_value
+        for tighten in (True, False):
+            guess = expansion(energy, icm(energy, dual.labels))
+            guess_value = energy.score(guess)
+            if guess_value > value:
+                seed, value = guess, guess_value
+            if not tighten or dual.bound <= value + 1e-7 * max(1.0, abs(value)):
+                break
+            # a loose local polytope (frustrated cycles): triangle clusters
+            # tighten the bound, so that pruning leaves HiGHS little to do,
+            # and their beliefs often decode to a better labelling
+            dual = mplp_triplets(energy, result=dual, target=value, deadline=deadline,
+                                 mplp_iter=_TRIPLET_MPLP_ITER)
         node_mask, pair_mask = prune_labels(dual, value)
-        info.update(bound=dual.bound, mplp_iter=dual.n_iter,
+        info.update(bound=dual.bound, mplp_iter=dual.n_iter, n_triplets=dual.n_triplets,
                     n_kept=int(node_mask.sum() + pair_mask.sum()))
         if node_mask.sum(axis=1).max() <= 1:
             # only the seed's classes survive: it is optimal

@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 
 from sklearn_scenecrf import Energy
-from sklearn_scenecrf.message_passing import edge_matchings, mplp, prune_labels
+from sklearn_scenecrf.message_passing import (_triangles, edge_matchings, mplp, mplp_triplets,
+                                               prune_labels)
 from sklearn_scenecrf.mip import solve_mip
 
 
@@ -64,6 +65,71 @@ def test_bound_is_tight_on_a_tree(rng):
     e = Energy(rng.normal(size=(n, K)), edges, rng.normal(size=(len(edges), K, K)))
     opt = all_scores(e)[1].max()
     assert np.isclose(mplp(e, max_iter=200, tol=0).bound, opt, atol=1e-6)
+
+
+def test_triangles_of_a_complete_graph():
+    e = random_energy(np.random.default_rng(0), n=6, density=1.0).canonical()
+    tri = _triangles(e.edges, 6)
+    assert len(tri) == 20
+    got = {tuple(int(v) for v in sorted(set(e.edges[t].ravel()))) for t in tri}
+    assert got == set(itertools.combinations(range(6), 3))
+    # (ab, bc, ac) with a < b < c
+    a, b, c = e.edges[tri[:, 0], 0], e.edges[tri[:, 0], 1], e.edges[tri[:, 1], 1]
+    assert np.array_equal(e.edges[tri[:, 1], 0], b) and np.array_equal(e.edges[tri[:, 2]], np.c_[a, c])
+
+
+def test_triangle_clusters_close_the_gap_of_a_frustrated_cycle():
+    # three nodes that all want to differ from each other with two classes:
+    # the local polytope allows 3 (halves everywhere), the best labelling 2
+    differ = np.array([[0.0, 1.0], [1.0, 0.0]])
+    e = Energy(np.zeros((3, 2)), [[0, 1], [1, 2], [0, 2]], np.stack([differ] * 3))
+    assert np.isclose(mplp(e, max_iter=200).bound, 3.0)
+    res = mplp_triplets(e)
+    assert np.isclose(res.bound, 2.0) and res.n_triplets == 1
+
+
+@pytest.mark.parametrize("seed", range(10))
+def test_triplet_bound_is_valid_tighter_and_prunes_safely(seed):
+    rng = np.random.default_rng(200 + seed)
+    e = random_energy(rng, n=6, K=3, density=0.9, scale=3.0).canonical()
+    labs, scores = all_scores(e)
+    opt = scores.max()
+    edge = mplp(e, max_iter=300)
+    res = mplp_triplets(e, result=edge)
+    assert opt - 1e-9 <= res.bound <= edge.bound + 1e-9
+    value = np.quantile(scores, 0.9)
+    node, pair = prune_labels(res, value)
+    good = labs[scores >= value]
+    assert node[np.arange(e.n_nodes), good].all()
+    i, j = e.edges[:, 0], e.edges[:, 1]
+    assert pair[np.arange(len(i)), good[:, i], good[:, j]].all()
+
+
+def test_triplets_tighten_random_frustrated_problems_on_average():
+    # strong random couplings on complete graphs: a loose local polytope
+    gaps = []
+    for seed in range(6):
+        e = random_energy(np.random.default_rng(300 + seed), n=6, K=3, density=1.0,
+                          scale=3.0).canonical()
+        opt = all_scores(e)[1].max()
+        gaps.append((mplp(e, max_iter=300).bound - opt, mplp_triplets(e).bound - opt))
+    edge_gap, tri_gap = np.array(gaps).sum(axis=0)
+    assert edge_gap > 1e-3 and tri_gap < 0.5 * edge_gap
+
+
+@pytest.mark.parametrize("kw", [{"n_add": 0}, {"sweeps": 1.5}, {"max_rounds": True}])
+def test_triplet_parameters_are_checked(kw):
+    e = random_energy(np.random.default_rng(0)).canonical()
+    with pytest.raises(ValueError, match=next(iter(kw))):
+        mplp_triplets(e, **kw)
+
+
+def test_no_triangles_leaves_the_result_as_it_is(rng):
+    n, K = 6, 3
+    edges = np.array([[0, 1], [1, 2], [1, 3], [3, 4], [4, 5]])
+    e = Energy(rng.normal(size=(n, K)), edges, rng.normal(size=(len(edges), K, K)))
+    r = mplp(e)
+    assert mplp_triplets(e, result=r) is r
 
 
 @pytest.mark.parametrize("seed", range(8))
