@@ -22,6 +22,17 @@ def all_scores(e):
     return labs, np.array([e.score(y) for y in labs])
 
 
+def assert_pruning_keeps_the_better_labellings(e, res, labs, scores):
+    # prune against a mediocre labelling: every labelling at least as good
+    # must survive, on its nodes and on its edges
+    value = np.quantile(scores, 0.9)
+    node, pair = prune_labels(res, value)
+    good = labs[scores >= value]
+    assert node[np.arange(e.n_nodes), good].all()
+    i, j = e.edges[:, 0], e.edges[:, 1]
+    assert pair[np.arange(len(i)), good[:, i], good[:, j]].all()
+
+
 def test_matchings_cover_every_edge_once_and_share_no_node(rng):
     e = random_energy(rng, n=12, density=0.6).canonical()
     groups = edge_matchings(e.edges, e.n_nodes)
@@ -41,14 +52,7 @@ def test_bound_is_above_the_optimum_and_pruning_keeps_every_better_labelling(see
     for n_iter in (1, 5, 50):
         res = mplp(e, max_iter=n_iter, tol=0)
         assert res.bound >= opt - 1e-9
-    # prune against a mediocre labelling: every labelling at least as good
-    # must survive, on its nodes and on its edges
-    value = np.quantile(scores, 0.9)
-    node, pair = prune_labels(res, value)
-    good = labs[scores >= value]
-    assert node[np.arange(e.n_nodes), good].all()
-    i, j = e.edges[:, 0], e.edges[:, 1]
-    assert pair[np.arange(len(i)), good[:, i], good[:, j]].all()
+    assert_pruning_keeps_the_better_labellings(e, res, labs, scores)
 
 
 def test_pruning_removes_most_of_a_weakly_coupled_problem(rng):
@@ -97,12 +101,7 @@ def test_triplet_bound_is_valid_tighter_and_prunes_safely(seed):
     edge = mplp(e, max_iter=300)
     res = mplp_triplets(e, result=edge)
     assert opt - 1e-9 <= res.bound <= edge.bound + 1e-9
-    value = np.quantile(scores, 0.9)
-    node, pair = prune_labels(res, value)
-    good = labs[scores >= value]
-    assert node[np.arange(e.n_nodes), good].all()
-    i, j = e.edges[:, 0], e.edges[:, 1]
-    assert pair[np.arange(len(i)), good[:, i], good[:, j]].all()
+    assert_pruning_keeps_the_better_labellings(e, res, labs, scores)
 
 
 def test_triplets_tighten_random_frustrated_problems_on_average():
