@@ -267,6 +267,7 @@ def mplp_triplets(energy, *, result=None, n_add=40, max_rounds=15, sweeps=5, mpl
         return r
     U, P = r.node_beliefs.copy(), r.edge_tables.copy()
     eps = tol * max(1.0, abs(target)) if target is not None else 0.0
+    ab, bc, ac = tri.T  # the triangles' edges, fixed over the rounds
     chosen = np.zeros(len(tri), dtype=bool)
     ids = np.zeros(0, dtype=np.intp)  # the clusters, as rows of tri
     T = np.zeros((0, K, K, K))
@@ -281,7 +282,6 @@ def mplp_triplets(energy, *, result=None, n_add=40, max_rounds=15, sweeps=5, mpl
         # guaranteed decrease of each triangle: sum of its edges' maxima minus
         # the maximum of their sum
         mx = P.reshape(len(P), -1).max(axis=1)
-        ab, bc, ac = tri[:, 0], tri[:, 1], tri[:, 2]
         gain = mx[ab] + mx[bc] + mx[ac]
         for s0 in range(0, len(tri), 256):  # chunks bound the K**3 tables in memory
             q = slice(s0, s0 + 256)
