@@ -59,13 +59,44 @@ class MPLPResult:
     n_triplets: int = 0
 
 
+def _first_fit(rows):
+    """Colour the rows of an int array so that rows of one colour share no entry.
+
+    Greedy first fit in row order: each row takes the lowest colour that none
+    of its entries has yet (a Python int per entry serves as the set of its
+    colours).  A row of width w meets at most w * (deg - 1) coloured rows, so
+    at most that many colours plus one are needed; on the Cornell home graphs
+    edges need the maximum degree or one or two more.
+
+    Returns
+    -------
+    list of ndarray
+        Row indices, one array per colour, covering every row once.
+    """
+    rows = np.asarray(rows, dtype=np.intp)
+    if not len(rows):
+        return []
+    taken = {}
+    colour = np.empty(len(rows), dtype=np.intp)
+    for q, row in enumerate(rows.tolist()):
+        used = 0
+        for v in row:
+            used |= taken.get(v, 0)
+        c = (~used & (used + 1)).bit_length() - 1  # lowest clear bit
+        for v in row:
+            taken[v] = taken.get(v, 0) | (1 << c)
+        colour[q] = c
+    order = np.argsort(colour, kind="stable")
+    return np.split(order, np.flatnonzero(np.diff(colour[order])) + 1)
+
+
 def edge_matchings(edges, n_nodes):
     """Split edges into groups that share no node (a colouring of the edges).
 
     Edges of one group can be updated at once exactly as if one after the
-    other.  Each round takes every edge whose priority is the largest among
-    the remaining edges at both of its nodes; priorities are a fixed
-    bijective hash of the edge index, so the split is deterministic.
+    other, so a sweep costs one vectorised update per group.  Greedy first
+    fit in edge order: deterministic, and on the Cornell home graphs it needs
+    the maximum degree of colours or at most a few more (the lower bound).
 
     Parameters
     ----------
@@ -78,20 +109,13 @@ def edge_matchings(edges, n_nodes):
         Edge indices, one array per group, covering every edge once.
     """
     edges = np.asarray(edges, dtype=np.intp).reshape(-1, 2)
-    # Knuth's multiplicative hash is a bijection on uint32: distinct priorities
+    if len(edges) and (edges.min() < 0 or edges.max() >= n_nodes):
+        raise ValueError(f"edges must index nodes 0..{n_nodes - 1}")
+    # a fixed scrambled order (Knuth's multiplicative hash, a bijection on
+    # uint32): MPLP converged more slowly with the groups of edge order
     pri = (np.arange(len(edges), dtype=np.uint64) * np.uint64(2654435761)) % np.uint64(2**32)
-    pri = pri.astype(np.int64)
-    rest = np.arange(len(edges))
-    groups = []
-    while len(rest):
-        i, j, p = edges[rest, 0], edges[rest, 1], pri[rest]
-        best = np.full(n_nodes, -1, dtype=np.int64)
-        np.maximum.at(best, i, p)
-        np.maximum.at(best, j, p)
-        sel = (best[i] == p) & (best[j] == p)
-        groups.append(rest[sel])
-        rest = rest[~sel]
-    return groups
+    order = np.argsort(pri, kind="stable")
+    return [order[g] for g in _first_fit(edges[order])]
 
 
 def mplp(energy, *, max_iter=100, tol=1e-7, target=None, check_every=5, deadline=None):
@@ -137,12 +161,22 @@ def mplp(energy, *, max_iter=100, tol=1e-7, target=None, check_every=5, deadline
     U, P, E = e.unary, e.pairwise, e.edges
     n, K = U.shape
     belief = U.copy()
+    # edges reordered so that every matching is a contiguous block: the
+    # sweeps then work on views, not on gathered copies
+    groups = edge_matchings(E, n)
+    order = np.concatenate(groups) if groups else np.zeros(0, dtype=np.intp)
+    ends = np.cumsum([0] + [len(g) for g in groups])
+    Po = P[order]
+    # numpy reduces a short last axis far more slowly (per row) than a middle
+    # one: the transposed copy lets both messages reduce over axis 1
+    PoT = np.ascontiguousarray(Po.transpose(0, 2, 1))
     li = np.zeros((len(E), K))  # message of edge e to its first node
     lj = np.zeros((len(E), K))
-    groups = edge_matchings(E, n)
+    blocks = [(slice(a, b), E[g, 0], E[g, 1]) for a, b, g in zip(ends[:-1], ends[1:], groups)]
 
     def bound():
-        tables = P - li[:, :, None] - lj[:, None, :]
+        tables = np.empty_like(P)
+        tables[order] = Po - li[:, :, None] - lj[:, None, :]
         return (float(belief.max(axis=1, initial=-np.inf).sum()
                       + tables.reshape(len(E), K * K).max(axis=1, initial=-np.inf).sum())
                 if K else 0.0), tables
@@ -151,16 +185,14 @@ def mplp(energy, *, max_iter=100, tol=1e-7, target=None, check_every=5, deadline
     it = 0
     while it < max_iter and len(E) and K:
         it += 1
-        for g in groups:
-            i, j = E[g, 0], E[g, 1]
-            bi = belief[i] - li[g]  # node scores without this edge's message
-            bj = belief[j] - lj[g]
-            th = P[g]
-            ni = 0.5 * ((th + bj[:, None, :]).max(axis=2) - bi)
-            nj = 0.5 * ((th + bi[:, :, None]).max(axis=1) - bj)
-            belief[i] += ni - li[g]
-            belief[j] += nj - lj[g]
-            li[g], lj[g] = ni, nj
+        for s, i, j in blocks:
+            bi = belief[i] - li[s]  # node scores without this edge's message
+            bj = belief[j] - lj[s]
+            ni = 0.5 * ((PoT[s] + bj[:, :, None]).max(axis=1) - bi)
+            nj = 0.5 * ((Po[s] + bi[:, :, None]).max(axis=1) - bj)
+            belief[i] = bi + ni
+            belief[j] = bj + nj
+            li[s], lj[s] = ni, nj
         if it % check_every == 0 or it == max_iter:
             b, tables = bound()
             reached = target is not None and b <= target + tol * max(1.0, abs(target))
@@ -189,29 +221,55 @@ def _triangles(edges, n_nodes):
     return np.stack([ab, bc, ac], axis=1)
 
 
-def _edge_disjoint(triples):
-    """Split clusters (rows of edge indices) into groups in which no edge repeats (greedy)."""
-    used, groups = [], []
-    for q, row in enumerate(triples.tolist()):
-        for g, seen in zip(groups, used):
-            if seen.isdisjoint(row):
-                g.append(q)
-                seen.update(row)
-                break
-        else:
-            groups.append([q])
-            used.append(set(row))
-    return [np.array(g, dtype=np.intp) for g in groups]
+def _best_triangles(P, tri, candidate, n_add, min_gain=1e-12):
+    """The ``n_add`` candidate triangles whose cluster guarantees the largest bound decrease.
+
+    A triangle's guaranteed decrease is the sum of its three edge tables'
+    maxima minus the maximum of their sum (a K**3 table).  The joint at one
+    labelling bounds that maximum from below, so that labelling's value
+    bounds the decrease from above at O(K) cost: the exact K**3 maxima are
+    taken in chunks, best bound first, only until no bound left can beat the
+    ``n_add``-th best decrease found.
+    """
+    n_tri, K = len(tri), P.shape[1]
+    flat = P.reshape(len(P), -1)
+    am = flat.argmax(axis=1)
+    mx = flat[np.arange(len(P)), am]
+    r, c = am // K, am % K  # each edge's best class pair
+    ab, bc, ac = tri.T
+    # labellings that complete each edge's best pair with the best third class
+    lo = np.maximum.reduce([
+        mx[ab] + (P[bc, c[ab], :] + P[ac, r[ab], :]).max(axis=1),
+        mx[bc] + (P[ab, :, r[bc]] + P[ac, :, c[bc]]).max(axis=1),
+        mx[ac] + (P[ab, r[ac], :] + P[bc, :, c[ac]]).max(axis=1)])
+    upper = mx[ab] + mx[bc] + mx[ac] - lo
+    cand = np.flatnonzero(candidate & (upper > min_gain))
+    cand = cand[np.argsort(-upper[cand], kind="stable")]
+    found = np.zeros(0, dtype=np.intp)
+    gain = np.zeros(0)
+    for s0 in range(0, len(cand), 128):  # chunks bound the K**3 tables in memory
+        q = cand[s0:s0 + 128]
+        if len(gain) >= n_add and upper[q[0]] <= gain[n_add - 1]:
+            break
+        joint = P[ab[q]][:, :, :, None] + P[bc[q]][:, None, :, :]
+        joint += P[ac[q]][:, :, None, :]
+        g = mx[ab[q]] + mx[bc[q]] + mx[ac[q]] - joint.reshape(len(q), -1).max(axis=1)
+        found = np.concatenate([found, q])
+        gain = np.concatenate([gain, g])
+        keep = np.argsort(-gain, kind="stable")[:n_add]
+        found, gain = found[keep], gain[keep]
+    return found[gain > min_gain]
 
 
 def mplp_triplets(energy, *, result=None, n_add=40, max_rounds=15, sweeps=5, mplp_iter=100,
-                  target=None, tol=1e-7, deadline=None):
+                  target=None, tol=1e-7, deadline=None, decode=None, min_progress=0.0):
     """Tighten the MPLP bound with triangle clusters (Sontag et al. 2008).
 
     The local polytope is loose where cycles are frustrated; on such Cornell
     home scenes the MIP then branches for seconds.  Each round adds the
-    ``n_add`` triangles whose cluster guarantees the largest decrease of the
-    bound, runs ``sweeps`` MPLP updates of every cluster added so far (the
+    ``n_add`` triangles not yet added whose cluster guarantees the largest
+    decrease of the bound (the exact K**3 maxima only for the triangles whose
+    cheap upper estimate can still compete), runs ``sweeps`` MPLP updates of every cluster added so far (the
     three edge tables are merged into the cluster's table and a third of its
     max-marginals handed back to each edge), then ``mplp_iter`` sweeps of
     :func:`mplp` on the nodes and edges.  Every step is a reparametrisation
@@ -233,6 +291,16 @@ def mplp_triplets(energy, *, result=None, n_add=40, max_rounds=15, sweeps=5, mpl
     target, tol, deadline
         As in :func:`mplp`: stop once the bound is within ``tol`` of
         ``target`` (a known score), or at the first round after ``deadline``.
+    decode : callable, optional
+        ``decode(labels) -> labels``, called after every round on the argmax
+        of the node beliefs (for example a local search such as
+        :func:`~sklearn_scenecrf.qpbo.icm`).  A labelling scoring above
+        ``target`` becomes the new target, so the rounds stop as soon as the
+        bound proves it optimal; the best one is returned as ``labels``.
+    min_progress : float, default=0.0
+        With a ``target``: stop after a round that lowered the bound by less
+        than this share of its distance to the target (the clusters have
+        stalled; triangles cannot close every gap).
 
     Returns
     -------
@@ -259,6 +327,8 @@ def mplp_triplets(energy, *, result=None, n_add=40, max_rounds=15, sweeps=5, mpl
                     ("mplp_iter", mplp_iter)):
         if not isinstance(v, (int, np.integer)) or isinstance(v, bool) or v < 1:
             raise ValueError(f"{name} must be an int >= 1, got {v!r}")
+    if not (np.isfinite(min_progress) and 0 <= min_progress < 1):
+        raise ValueError(f"min_progress must be in [0, 1), got {min_progress!r}")
     e = energy.canonical()
     n, K = e.unary.shape
     r = mplp(e, max_iter=mplp_iter, tol=tol, target=target) if result is None else result
@@ -267,11 +337,11 @@ def mplp_triplets(energy, *, result=None, n_add=40, max_rounds=15, sweeps=5, mpl
         return r
     U, P = r.node_beliefs.copy(), r.edge_tables.copy()
     eps = tol * max(1.0, abs(target)) if target is not None else 0.0
-    ab, bc, ac = tri.T  # the triangles' edges, fixed over the rounds
+    decoded = None  # the best labelling decode returned, and its score
     chosen = np.zeros(len(tri), dtype=bool)
     ids = np.zeros(0, dtype=np.intp)  # the clusters, as rows of tri
     T = np.zeros((0, K, K, K))
-    batches = []
+    blocks = []
     n_iter = r.n_iter
     bound = r.bound
     for _ in range(max_rounds):
@@ -279,35 +349,54 @@ def mplp_triplets(energy, *, result=None, n_add=40, max_rounds=15, sweeps=5, mpl
             break
         if deadline is not None and time.perf_counter() >= deadline:
             break
-        # guaranteed decrease of each triangle: sum of its edges' maxima minus
-        # the maximum of their sum
-        mx = P.reshape(len(P), -1).max(axis=1)
-        gain = mx[ab] + mx[bc] + mx[ac]
-        for s0 in range(0, len(tri), 256):  # chunks bound the K**3 tables in memory
-            q = slice(s0, s0 + 256)
-            joint = P[ab[q]][:, :, :, None] + P[bc[q]][:, None, :, :] + P[ac[q]][:, :, None, :]
-            gain[q] -= joint.reshape(len(joint), -1).max(axis=1)
-        order = np.argsort(-gain, kind="stable")[:n_add]
-        fresh = order[(gain[order] > 1e-12) & ~chosen[order]]
+        fresh = _best_triangles(P, tri, ~chosen, n_add)
         if len(fresh):
             chosen[fresh] = True
             ids = np.concatenate([ids, fresh])
             T = np.concatenate([T, np.zeros((len(fresh), K, K, K))])
-            batches = _edge_disjoint(tri[ids])
+            # clusters that share no edge, stored as contiguous blocks so that
+            # their tables are updated in place (faster than building the
+            # K**3 sums afresh from pairwise tables, measured)
+            batches = _first_fit(tri[ids])
+            order = np.concatenate(batches)
+            ids, T = ids[order], T[order]
+            ends = np.cumsum([0] + [len(g) for g in batches])
+            blocks = [(slice(a, b), *tri[ids[a:b]].T) for a, b in zip(ends[:-1], ends[1:])]
         if not len(ids):
             break
         for _ in range(sweeps):
-            for g in batches:  # clusters of a batch share no edge: one update
-                i, j, k = tri[ids[g]].T
-                M = T[g] + P[i][:, :, :, None] + P[j][:, None, :, :] + P[k][:, :, None, :]
-                P[i], P[j], P[k] = M.max(axis=3) / 3, M.max(axis=1) / 3, M.max(axis=2) / 3
-                T[g] = (M - P[i][:, :, :, None] - P[j][:, None, :, :] - P[k][:, :, None, :])
+            for q, i, j, k in blocks:
+                M = T[q]
+                M += P[i][:, :, :, None]
+                M += P[j][:, None, :, :]
+                M += P[k][:, :, None, :]
+                # axis 1 reduces fastest (see mplp): transposed copies for the others
+                pi = np.ascontiguousarray(M.transpose(0, 3, 1, 2)).max(axis=1)
+                pj = M.max(axis=1)
+                pk = np.ascontiguousarray(M.transpose(0, 2, 1, 3)).max(axis=1)
+                pi /= 3
+                pj /= 3
+                pk /= 3
+                M -= pi[:, :, :, None]
+                M -= pj[:, None, :, :]
+                M -= pk[:, :, None, :]
+                P[i], P[j], P[k] = pi, pj, pk
         r = mplp(Energy(U, e.edges, P), max_iter=mplp_iter, tol=tol)
         U, P = r.node_beliefs, r.edge_tables.copy()
         n_iter += r.n_iter
-        bound = r.bound + float(T.reshape(len(T), -1).max(axis=1).sum())
+        before, bound = bound, r.bound + float(T.reshape(len(T), -1).max(axis=1).sum())
+        if decode is not None:
+            guess = np.asarray(decode(np.argmax(U, axis=1)), dtype=np.intp)
+            value = e.score(guess)
+            if decoded is None or value > decoded[1]:
+                decoded = guess, value
+            if target is None or value > target:
+                target, eps = value, tol * max(1.0, abs(value))
+        if target is not None and before - bound < min_progress * (bound - target):
+            break
     return MPLPResult(bound=bound, node_beliefs=U, edge_tables=P, edges=e.edges,
-                      labels=np.argmax(U, axis=1), n_iter=n_iter, n_triplets=len(ids))
+                      labels=np.argmax(U, axis=1) if decoded is None else decoded[0],
+                      n_iter=n_iter, n_triplets=len(ids))
 
 
 def prune_labels(result, value, *, atol=1e-9):

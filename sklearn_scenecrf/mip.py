@@ -208,19 +208,39 @@ def _highs_model(c, A, lo, hi, integrality=None):
     return h
 
 
-# Sweeps of MPLP before pruning; on hard home scenes the bound is still
-# falling at 100 and pruning too little, while 300 sweeps cost ~0.4 s there.
-_MPLP_ITER = 300
-# Edge sweeps between rounds of triangle clusters: 20 took the four slow
-# fold-1 home scenes to optimality in 6.7 s against 10.2 s with 100.
-_TRIPLET_MPLP_ITER = 20
+# Sweeps of MPLP before pruning.  Where the local polytope is tight the
+# bound meets the seed within 5-45 sweeps on the Cornell home scenes; where
+# it is loose, more sweeps gain little that the triangle clusters would not.
+_MPLP_ITER = 50
+# The triangle rounds: edge sweeps and cluster updates per round, and at most
+# this many rounds (on the four hard fold-1 home scenes 10, 3 and 20 took the
+# clustered bound, with pruning, to 0.4-0.5 s per scene against 1.5-2.5 s
+# for 20, 5 and 15 after 300 sweeps).
+_TRIPLET_MPLP_ITER = 10
+_TRIPLET_SWEEPS = 3
+_TRIPLET_ROUNDS = 50
+_TRIPLET_PROGRESS = 0.02
+
+
+def _seed_labelling(energy):
+    """The single-label start of the searches: the ``"expansion"`` backend's labelling.
+
+    ICM from the unary argmax, expansion moves, ICM.  After the MPLP decoding
+    of :func:`_seeded_mip` it starts HiGHS as well as ``"qpbo_complete"``
+    did (every Cornell home scene proved optimal either way) at about a
+    tenth of the cost: 2-5 ms against 20-60 ms on a home scene.
+    """
+    from .qpbo import expansion, icm
+
+    n = energy.unary.shape[0]
+    return icm(energy, expansion(energy, icm(energy, np.full(n, -1))))
 
 
 def _seeded_mip(energy, time_limit, mip_rel_gap, prune):
     """Single-label MIP in HiGHS, started from the best labelling at hand.
 
-    The seed is the better of the graph-cut labelling and the MPLP argmax
-    polished by ICM and expansion moves.  With ``prune``, MPLP's dual bound first removes every
+    The seed is the better of :func:`_seed_labelling` (expansion moves) and
+    the MPLP argmax polished by ICM and expansion moves.  With ``prune``, MPLP's dual bound first removes every
     class (and class pair) that cannot beat the seed, so HiGHS works on what
     is left; when the bound meets the seed's score, no MIP is solved at all.
     The incumbent prunes the search from the start, and a search stopped by
@@ -229,12 +249,12 @@ def _seeded_mip(energy, time_limit, mip_rel_gap, prune):
     Returns ``(labels, optimal, message, gap, info)``.
     """
     from .message_passing import mplp, mplp_triplets, prune_labels
-    from .qpbo import expansion, icm, solve_qpbo_complete, sum_to_one_reparametrization
+    from .qpbo import expansion, icm
 
     t0 = time.perf_counter()
     highspy = _highspy()  # fail before the seed's work when it is missing
     n, K = energy.unary.shape
-    seed = solve_qpbo_complete(sum_to_one_reparametrization(energy)).labels
+    seed = _seed_labelling(energy)
     value = energy.score(seed)
     info = {"n_variables": n * K + len(energy.edges) * K * K}
     node_mask = pair_mask = None
@@ -253,10 +273,13 @@ def _seeded_mip(energy, time_limit, mip_rel_gap, prune):
             # tighten the bound, so that pruning leaves HiGHS little to do,
             # and their beliefs often decode to a better labelling
             dual = mplp_triplets(energy, result=dual, target=value, deadline=deadline,
-                                 mplp_iter=_TRIPLET_MPLP_ITER)
+                                 mplp_iter=_TRIPLET_MPLP_ITER, sweeps=_TRIPLET_SWEEPS,
+                                 max_rounds=_TRIPLET_ROUNDS, min_progress=_TRIPLET_PROGRESS,
+                                 decode=lambda y: icm(energy, y))
         node_mask, pair_mask = prune_labels(dual, value)
         info.update(bound=dual.bound, mplp_iter=dual.n_iter, n_triplets=dual.n_triplets,
-                    n_kept=int(node_mask.sum() + pair_mask.sum()))
+                    n_kept=int(node_mask.sum() + pair_mask.sum()),
+                    bound_seconds=time.perf_counter() - t0)
         if node_mask.sum(axis=1).max() <= 1:
             # only the seed's classes survive: it is optimal
             return seed, True, "optimal (dual bound)", 0.0, info
@@ -264,7 +287,7 @@ def _seeded_mip(energy, time_limit, mip_rel_gap, prune):
         # the seed and the bound used the time up: no search at all
         info["returned"] = "seed"
         return seed, False, ("time limit reached before the MIP search started; the "
-                             "starting labelling (graph cut and expansion moves) is returned"), \
+                             "starting labelling (expansion moves) is returned"), \
             float("inf"), info
     c, A, lo, hi, ny, index = build_program(energy, False, node_mask, pair_mask)
     yi, yk = index[0]
@@ -305,7 +328,7 @@ def _seeded_mip(energy, time_limit, mip_rel_gap, prune):
         what = ("HiGHS found nothing better than" if found is not None
                 else "HiGHS had no incumbent:")
         return seed, False, (f"time limit reached; {what} the starting labelling "
-                             "(graph cut and expansion moves) is returned"), gap, info
+                             "(expansion moves) is returned"), gap, info
     raise RuntimeError(f"HiGHS failed on the labelling program: {status}")
 
 
@@ -358,7 +381,7 @@ def solve_mip(energy, *, multilabel=False, time_limit=None, relax=False,
     Single-label problems go to HiGHS through highspy, which accepts a
     starting solution; multi-label ones through :func:`scipy.optimize.milp`.
     In single-label mode HiGHS starts from the labelling of
-    ``"qpbo_complete"`` (graph cut, expansion moves), so the search prunes
+    ``"expansion"`` (graph-cut moves), so the search prunes
     from its first node and a search stopped by the time limit returns a
     labelling at least as good as that one.  ``info`` reports the dual
     ``bound``, ``n_variables`` of the full program and ``n_kept`` after
@@ -489,15 +512,15 @@ def _pulp_solver(pulp, solver, time_limit):
 def _start_labelling(energy, multilabel):
     """What a stopped PuLP search returns when it has nothing better.
 
-    The labelling ``"qpbo_complete"`` gives (single-label; the seed of
+    The labelling ``"expansion"`` gives (single-label; the seed of
     :func:`solve_mip`), or the roof-dual labelling of QPBO with undecided
     indicators off (multi-label).  Neither needs HiGHS.
     """
-    from .qpbo import solve_qpbo, solve_qpbo_complete, sum_to_one_reparametrization
+    from .qpbo import solve_qpbo
 
     if multilabel:
         return (solve_qpbo(energy, multilabel=True).Y > 0.75).astype(float)
-    return solve_qpbo_complete(sum_to_one_reparametrization(energy)).labels
+    return _seed_labelling(energy)
 
 
 def solve_pulp(energy, *, multilabel=False, time_limit=None, solver=None, relax=False):
@@ -512,7 +535,7 @@ def solve_pulp(energy, *, multilabel=False, time_limit=None, solver=None, relax=
         Seconds for the solver.  A search it stops returns, with an
         :class:`InferenceTimeLimitWarning` and ``optimal=False``, the better
         of the solver's incumbent and the starting labelling (that of
-        ``"qpbo_complete"``; in multi-label mode QPBO's roof-dual
+        ``"expansion"``; in multi-label mode QPBO's roof-dual
         labelling), which is what it gets when the solver found nothing.
     solver : pulp solver or str, default=None
         A PuLP solver object (``pulp.GUROBI_CMD()``, ...) or its name for
@@ -610,8 +633,8 @@ def solve_pulp(energy, *, multilabel=False, time_limit=None, solver=None, relax=
         if R is None or energy.score(start) > energy.score(R):
             R = energy.as_indicator(start) if not multilabel else start
             info["returned"] = "seed"
-            what = ("it had no solution: the starting labelling (graph cut and expansion "
-                    "moves) is returned" if not have else
+            what = ("it had no solution: the starting labelling (expansion moves) is "
+                    "returned" if not have else
                     "its incumbent was no better than the starting labelling, returned instead")
         else:
             info["returned"] = "incumbent"

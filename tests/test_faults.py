@@ -14,7 +14,6 @@ from sklearn_scenecrf import classifier as classifier_module
 from sklearn_scenecrf import inference as inference_module
 from sklearn_scenecrf import mip as mip_module
 from sklearn_scenecrf.cutting_plane import solve_dual_qp
-from sklearn_scenecrf.qpbo import solve_qpbo_complete, sum_to_one_reparametrization
 
 
 def hard_energy(n=20, K=5, seed=3):
@@ -42,7 +41,7 @@ def brute_force(e):
 
 
 def seed_score(e):
-    return e.score(solve_qpbo_complete(sum_to_one_reparametrization(e)).labels)
+    return e.score(mip_module._seed_labelling(e))
 
 
 def caught(fn, *args, **kwargs):
@@ -219,7 +218,6 @@ def test_mip_time_limit_returns_the_best_labelling_with_a_warning():
 @pytest.mark.parametrize("incumbent", [None, "worse", "better"])
 def test_mip_time_limit_with_or_without_an_incumbent(monkeypatch, incumbent):
     highspy = pytest.importorskip("highspy")
-    from sklearn_scenecrf import qpbo
 
     e = small_energy(4, n=5, K=3)
     every = [np.array(y) for y in np.ndindex(*(3,) * 5)]
@@ -227,9 +225,8 @@ def test_mip_time_limit_with_or_without_an_incumbent(monkeypatch, incumbent):
     worst = min(every, key=e.score)
     if incumbent == "better":
         # a poor starting labelling, which HiGHS' incumbent beats
-        monkeypatch.setattr(qpbo, "solve_qpbo_complete",
-                            lambda *a, **k: SimpleNamespace(labels=worst.copy()))
-    seed = qpbo.solve_qpbo_complete(sum_to_one_reparametrization(e)).labels
+        monkeypatch.setattr(mip_module, "_seed_labelling", lambda *a, **k: worst.copy())
+    seed = mip_module._seed_labelling(e)
     labels = {None: None, "worse": worst, "better": best}[incumbent]
 
     def fake_model(c, A, lo, hi, integrality=None):
@@ -292,8 +289,7 @@ def test_pulp_without_a_solution_returns_the_seed(monkeypatch):
     e = small_energy(6)
     res, rec = caught(mip_module.solve_pulp, e, time_limit=1.0)
     assert not res.optimal and res.info["returned"] == "seed"
-    np.testing.assert_array_equal(
-        res.labels, solve_qpbo_complete(sum_to_one_reparametrization(e)).labels)
+    np.testing.assert_array_equal(res.labels, mip_module._seed_labelling(e))
     assert "no solution" in messages(rec, InferenceTimeLimitWarning)[0]
     # without a time limit it is a failure: the chain solves the scene instead
     with pytest.raises(RuntimeError, match="no solution"):

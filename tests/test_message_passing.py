@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 
 from sklearn_scenecrf import Energy
-from sklearn_scenecrf.message_passing import (_triangles, edge_matchings, mplp, mplp_triplets,
+from sklearn_scenecrf.message_passing import (_best_triangles, _first_fit, _triangles,
+                                               edge_matchings, mplp, mplp_triplets,
                                                prune_labels)
 from sklearn_scenecrf.mip import solve_mip
 
@@ -42,6 +43,47 @@ def test_matchings_cover_every_edge_once_and_share_no_node(rng):
         nodes = e.edges[g].ravel()
         assert len(np.unique(nodes)) == len(nodes)
 
+
+
+def test_matchings_of_a_complete_graph_need_few_colours():
+    # K_8 needs 7 colours (its degree); first fit may need a few more, never 2 * 7 - 1
+    i, j = np.nonzero(np.triu(np.ones((8, 8)), 1))
+    groups = edge_matchings(np.column_stack([i, j]), 8)
+    assert 7 <= len(groups) <= 9
+
+
+def test_first_fit_colours_rows_that_share_no_entry(rng):
+    rows = np.argsort(rng.random((200, 30)), axis=1)[:, :3]  # three distinct entries a row
+    groups = _first_fit(rows)
+    assert np.array_equal(np.sort(np.concatenate(groups)), np.arange(len(rows)))
+    for g in groups:
+        assert len(np.unique(rows[g])) == rows[g].size
+
+
+def test_matchings_refuse_edges_outside_the_nodes():
+    with pytest.raises(ValueError, match="index nodes"):
+        edge_matchings([[0, 3]], 3)
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_triangle_choice_is_the_exact_top_of_the_guaranteed_decreases(seed):
+    rng = np.random.default_rng(seed)
+    n, K = 9, 4
+    i, j = np.nonzero(np.triu(np.ones((n, n)), 1))
+    edges = np.column_stack([i, j])
+    tri = _triangles(edges, n)
+    P = rng.normal(size=(len(edges), K, K))
+    ab, bc, ac = tri.T
+    joint = P[ab][:, :, :, None] + P[bc][:, None, :, :] + P[ac][:, :, None, :]
+    mx = P.reshape(len(P), -1).max(axis=1)
+    gain = mx[ab] + mx[bc] + mx[ac] - joint.reshape(len(tri), -1).max(axis=1)
+    candidate = rng.random(len(tri)) < 0.7
+    for n_add in (1, 5, 40, 200):
+        got = _best_triangles(P, tri, candidate, n_add)
+        want = np.flatnonzero(candidate & (gain > 1e-12))
+        want = want[np.argsort(-gain[want], kind="stable")][:n_add]
+        assert np.allclose(np.sort(gain[got]), np.sort(gain[want]))
+        assert candidate[got].all()
 
 @pytest.mark.parametrize("seed", range(10))
 def test_bound_is_above_the_optimum_and_pruning_keeps_every_better_labelling(seed):
@@ -103,6 +145,32 @@ def test_triplet_bound_is_valid_tighter_and_prunes_safely(seed):
     assert opt - 1e-9 <= res.bound <= edge.bound + 1e-9
     assert_pruning_keeps_the_better_labellings(e, res, labs, scores)
 
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_triplet_decoding_raises_the_target_and_returns_the_best_labelling(seed):
+    # frustrated: on a complete graph every pair wants to differ, two classes
+    rng = np.random.default_rng(300 + seed)
+    differ = np.array([[0.0, 1.0], [1.0, 0.0]])
+    i, j = np.nonzero(np.triu(np.ones((5, 5)), 1))
+    P = differ + 0.3 * rng.normal(size=(len(i), 2, 2))
+    e = Energy(0.3 * rng.normal(size=(5, 2)), np.column_stack([i, j]), P).canonical()
+    labs, scores = all_scores(e)
+    best = labs[np.argmax(scores)]
+    seen = []
+
+    def decode(labels):  # an oracle that knows the optimum
+        seen.append(labels.copy())
+        return best
+
+    edge = mplp(e, max_iter=300)
+    low = np.quantile(scores, 0.5)
+    res = mplp_triplets(e, result=edge, target=low, decode=decode)
+    plain = mplp_triplets(e, result=edge, target=low)
+    assert seen and np.array_equal(res.labels, best)
+    # with the optimum as the target the rounds stop no later
+    assert res.n_triplets <= plain.n_triplets and scores.max() - 1e-9 <= res.bound
+    assert_pruning_keeps_the_better_labellings(e, res, labs, scores)
 
 def test_triplets_tighten_random_frustrated_problems_on_average():
     # strong random couplings on complete graphs: a loose local polytope
