@@ -225,15 +225,14 @@ _TRIPLET_PROGRESS = 0.02
 def _seed_labelling(energy):
     """The single-label start of the searches: the ``"expansion"`` backend's labelling.
 
-    ICM from the unary argmax, expansion moves, ICM.  After the MPLP decoding
+    ICM from the unary argmax, expansion moves (small ones enumerated), ICM.  After the MPLP decoding
     of :func:`_seeded_mip` it starts HiGHS as well as ``"qpbo_complete"``
     did (every Cornell home scene proved optimal either way) at about a
     tenth of the cost: 2-5 ms against 20-60 ms on a home scene.
     """
-    from .qpbo import expansion, icm
+    from .inference import _expansion  # imported here: inference imports this module
 
-    n = energy.unary.shape[0]
-    return icm(energy, expansion(energy, icm(energy, np.full(n, -1))))
+    return _expansion(energy).labels
 
 
 def _seeded_mip(energy, time_limit, mip_rel_gap, prune):
