@@ -1,15 +1,16 @@
 """Milliseconds per scene of every inference backend, on the same energies.
 
     python benchmarks/inference_speed.py [--data ../shared/data/cornell] [--C 1]
-        [--methods mip,lp,qpbo,qpbo_complete,mplp,expansion] [--repeat 3]
-        [--time-limit 10] [--n-jobs 2] [--json out.json]
+        [--edge-features paper] [--methods mip,lp,qpbo,qpbo_complete,mplp,expansion]
+        [--repeat 3] [--time-limit 10] [--n-jobs 2] [--json out.json]
 
 With ``--data``: the parsimonious model of Table 1 (``run_table1``'s settings,
-the paper's edge features) is trained on each of the authors' four training
-folds of the home scenes, and every backend labels the energies of that
-fold's seven test scenes.  Without it: synthetic scene graphs
-(``make_scene_graphs``, 40 scenes of 2-5 two-part objects), a model trained
-on the first half, the second half labelled.
+the paper's edge features unless ``--edge-features`` names others) is
+trained on each of the authors' four training folds of the home scenes, and
+every backend labels the energies of that fold's seven test scenes.
+Without it: synthetic scene graphs (``make_scene_graphs``, 40 scenes of 2-5
+two-part objects), a model trained on the first half, the second half
+labelled.
 
 A scene's time is the best of ``--repeat`` runs of the backend on the
 canonical energy, as ``predict`` hands it over (energy construction is not
@@ -44,10 +45,10 @@ def _or_dash(v, suffix=""):
     return "-" if v is None else f"{v}{suffix}"
 
 
-def cornell_folds(data, C, time_limit, n_jobs, log):
+def cornell_folds(data, C, time_limit, n_jobs, log, edge_features="paper"):
     from sklearn_scenecrf.datasets import load_cornell
 
-    b = load_cornell(data, "home", edge_features="paper")
+    b = load_cornell(data, "home", edge_features=edge_features)
     if not b.graphs or not b.folds:
         raise SystemExit(f"{data} holds no Cornell home scenes with fold files")
     parts = [[b.class_names[c] for c in obj] for obj in b.object_parts]
@@ -117,6 +118,8 @@ def main(argv=None):
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--data", default=None, help="the Cornell data directory (else synthetic)")
     p.add_argument("--C", type=float, default=1.0)
+    p.add_argument("--edge-features", default="paper",
+                   help="the Cornell edge features (see load_cornell), with --data")
     p.add_argument("--methods", default=",".join(COMPARED_INFERENCE))
     p.add_argument("--repeat", type=int, default=3)
     p.add_argument("--time-limit", type=float, default=10.0)
@@ -133,10 +136,11 @@ def main(argv=None):
     def log(msg):
         print(msg, file=sys.stderr, flush=True)
 
-    folds = (cornell_folds(a.data, a.C, a.time_limit, a.n_jobs, log) if a.data
+    folds = (cornell_folds(a.data, a.C, a.time_limit, a.n_jobs, log, a.edge_features) if a.data
              else synthetic_folds(a.C, a.time_limit, a.n_jobs, log))
     rows = time_backends(folds, methods, a.repeat, a.time_limit)
-    source = f"Cornell home scenes, authors' 4 folds, C={a.C:g}" if a.data else \
+    source = (f"Cornell home scenes, authors' 4 folds, C={a.C:g}, edge features "
+              f"{a.edge_features}") if a.data else \
         f"synthetic scene graphs, C={a.C:g}"
     print(f"Inference on {source} (ms per scene, best of {a.repeat}):")
     print(f"{'inference':15s} {'median':>8s} {'p90':>8s} {'max':>9s}  {'fold medians':28s} "

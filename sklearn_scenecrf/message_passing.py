@@ -95,8 +95,9 @@ def edge_matchings(edges, n_nodes):
 
     Edges of one group can be updated at once exactly as if one after the
     other, so a sweep costs one vectorised update per group.  Greedy first
-    fit in edge order: deterministic, and on the Cornell home graphs it needs
-    the maximum degree of colours or at most a few more (the lower bound).
+    fit in a fixed scrambled edge order: deterministic, and on the Cornell
+    home graphs it needs the maximum degree of colours (the lower bound) or a
+    few more.
 
     Parameters
     ----------
@@ -231,7 +232,7 @@ def _best_triangles(P, tri, candidate, n_add, min_gain=1e-12):
     taken in chunks, best bound first, only until no bound left can beat the
     ``n_add``-th best decrease found.
     """
-    n_tri, K = len(tri), P.shape[1]
+    K = P.shape[1]
     flat = P.reshape(len(P), -1)
     am = flat.argmax(axis=1)
     mx = flat[np.arange(len(P)), am]
@@ -268,10 +269,11 @@ def mplp_triplets(energy, *, result=None, n_add=40, max_rounds=15, sweeps=5, mpl
     The local polytope is loose where cycles are frustrated; on such Cornell
     home scenes the MIP then branches for seconds.  Each round adds the
     ``n_add`` triangles not yet added whose cluster guarantees the largest
-    decrease of the bound (the exact K**3 maxima only for the triangles whose
-    cheap upper estimate can still compete), runs ``sweeps`` MPLP updates of every cluster added so far (the
-    three edge tables are merged into the cluster's table and a third of its
-    max-marginals handed back to each edge), then ``mplp_iter`` sweeps of
+    decrease of the bound (exact K**3 maxima only for the triangles whose
+    cheap upper estimate can still compete), runs ``sweeps`` MPLP updates of
+    every cluster added so far (the three edge tables are merged into the
+    cluster's table and a third of its max-marginals handed back to each
+    edge), then ``mplp_iter`` sweeps of
     :func:`mplp` on the nodes and edges.  Every step is a reparametrisation
     that never raises the bound, so the bound stays valid whenever it stops.
 

@@ -225,10 +225,11 @@ _TRIPLET_PROGRESS = 0.02
 def _seed_labelling(energy):
     """The single-label start of the searches: the ``"expansion"`` backend's labelling.
 
-    ICM from the unary argmax, expansion moves (small ones enumerated), ICM.  After the MPLP decoding
-    of :func:`_seeded_mip` it starts HiGHS as well as ``"qpbo_complete"``
-    did (every Cornell home scene proved optimal either way) at about a
-    tenth of the cost: 2-5 ms against 20-60 ms on a home scene.
+    ICM from the unary argmax, expansion moves (small ones enumerated), ICM.
+    After the MPLP decoding of :func:`_seeded_mip` it starts HiGHS as well as
+    ``"qpbo_complete"`` did (every Cornell home scene proved optimal either
+    way) at about a tenth of the cost: 1-5 ms against 20-90 ms on a home
+    scene.
     """
     from .inference import _expansion  # imported here: inference imports this module
 
@@ -239,8 +240,9 @@ def _seeded_mip(energy, time_limit, mip_rel_gap, prune):
     """Single-label MIP in HiGHS, started from the best labelling at hand.
 
     The seed is the better of :func:`_seed_labelling` (expansion moves) and
-    the MPLP argmax polished by ICM and expansion moves.  With ``prune``, MPLP's dual bound first removes every
-    class (and class pair) that cannot beat the seed, so HiGHS works on what
+    the MPLP argmax polished by ICM and expansion moves.  With ``prune``,
+    MPLP's dual bound first removes every class (and class pair) that cannot
+    beat the seed, so HiGHS works on what
     is left; when the bound meets the seed's score, no MIP is solved at all.
     The incumbent prunes the search from the start, and a search stopped by
     the time limit can only return something at least as good.

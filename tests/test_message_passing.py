@@ -184,7 +184,9 @@ def test_triplets_tighten_random_frustrated_problems_on_average():
     assert edge_gap > 1e-3 and tri_gap < 0.5 * edge_gap
 
 
-@pytest.mark.parametrize("kw", [{"n_add": 0}, {"sweeps": 1.5}, {"max_rounds": True}])
+@pytest.mark.parametrize("kw", [{"n_add": 0}, {"sweeps": 1.5}, {"max_rounds": True},
+                                {"min_progress": 1.0}, {"min_progress": -0.1},
+                                {"min_progress": float("nan")}])
 def test_triplet_parameters_are_checked(kw):
     e = random_energy(np.random.default_rng(0)).canonical()
     with pytest.raises(ValueError, match=next(iter(kw))):
