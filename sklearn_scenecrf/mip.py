@@ -212,10 +212,11 @@ def _highs_model(c, A, lo, hi, integrality=None):
 # bound meets the seed within 5-45 sweeps on the Cornell home scenes; where
 # it is loose, more sweeps gain little that the triangle clusters would not.
 _MPLP_ITER = 50
-# The triangle rounds: edge sweeps and cluster updates per round, and at most
-# this many rounds (on the four hard fold-1 home scenes 10, 3 and 20 took the
-# clustered bound, with pruning, to 0.4-0.5 s per scene against 1.5-2.5 s
-# for 20, 5 and 15 after 300 sweeps).
+# The triangle rounds: edge sweeps and cluster updates per round, at most so
+# many rounds, stopping after one that gains under this share of the gap.
+# Chosen on the four hard fold-1 home scenes (0.2-0.8 s each against
+# 1.5-2.5 s for 20 and 5 a round, 15 rounds, after 300 sweeps) and checked on
+# the fold models of two other settings (C = 0.1; paper+occupancy).
 _TRIPLET_MPLP_ITER = 10
 _TRIPLET_SWEEPS = 3
 _TRIPLET_ROUNDS = 50
@@ -242,8 +243,8 @@ def _seeded_mip(energy, time_limit, mip_rel_gap, prune):
     The seed is the better of :func:`_seed_labelling` (expansion moves) and
     the MPLP argmax polished by ICM and expansion moves.  With ``prune``,
     MPLP's dual bound first removes every class (and class pair) that cannot
-    beat the seed, so HiGHS works on what
-    is left; when the bound meets the seed's score, no MIP is solved at all.
+    beat the seed, so HiGHS works on what is left; when the bound meets the
+    seed's score, no MIP is solved at all.
     The incumbent prunes the search from the start, and a search stopped by
     the time limit can only return something at least as good.
 
@@ -386,7 +387,8 @@ def solve_mip(energy, *, multilabel=False, time_limit=None, relax=False,
     from its first node and a search stopped by the time limit returns a
     labelling at least as good as that one.  ``info`` reports the dual
     ``bound``, ``n_variables`` of the full program and ``n_kept`` after
-    pruning, and ``returned``: ``"incumbent"`` or ``"seed"``.
+    pruning, ``n_triplets`` (triangle clusters), ``bound_seconds`` (the time
+    before HiGHS), and ``returned``: ``"incumbent"`` or ``"seed"``.
 
     Examples
     --------
