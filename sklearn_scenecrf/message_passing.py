@@ -90,6 +90,13 @@ def _first_fit(rows):
     return np.split(order, np.flatnonzero(np.diff(colour[order])) + 1)
 
 
+def _as_blocks(groups):
+    """An order that makes every group a contiguous run, and the runs as slices of it."""
+    order = np.concatenate(groups) if groups else np.zeros(0, dtype=np.intp)
+    ends = np.cumsum([0] + [len(g) for g in groups])
+    return order, [slice(a, b) for a, b in zip(ends[:-1], ends[1:])]
+
+
 def edge_matchings(edges, n_nodes):
     """Split edges into groups that share no node (a colouring of the edges).
 
@@ -165,15 +172,14 @@ def mplp(energy, *, max_iter=100, tol=1e-7, target=None, check_every=5, deadline
     # edges reordered so that every matching is a contiguous block: the
     # sweeps then work on views, not on gathered copies
     groups = edge_matchings(E, n)
-    order = np.concatenate(groups) if groups else np.zeros(0, dtype=np.intp)
-    ends = np.cumsum([0] + [len(g) for g in groups])
+    order, spans = _as_blocks(groups)
     Po = P[order]
     # numpy reduces a short last axis far more slowly (per row) than a middle
     # one: the transposed copy lets both messages reduce over axis 1
     PoT = np.ascontiguousarray(Po.transpose(0, 2, 1))
     li = np.zeros((len(E), K))  # message of edge e to its first node
     lj = np.zeros((len(E), K))
-    blocks = [(slice(a, b), E[g, 0], E[g, 1]) for a, b, g in zip(ends[:-1], ends[1:], groups)]
+    blocks = [(q, E[order[q], 0], E[order[q], 1]) for q in spans]
 
     def bound():
         tables = np.empty_like(P)
@@ -359,11 +365,9 @@ def mplp_triplets(energy, *, result=None, n_add=40, max_rounds=15, sweeps=5, mpl
             # clusters that share no edge, stored as contiguous blocks so that
             # their tables are updated in place (faster than building the
             # K**3 sums afresh from pairwise tables, measured)
-            batches = _first_fit(tri[ids])
-            order = np.concatenate(batches)
+            order, spans = _as_blocks(_first_fit(tri[ids]))
             ids, T = ids[order], T[order]
-            ends = np.cumsum([0] + [len(g) for g in batches])
-            blocks = [(slice(a, b), *tri[ids[a:b]].T) for a, b in zip(ends[:-1], ends[1:])]
+            blocks = [(q, *tri[ids[q]].T) for q in spans]
         if not len(ids):
             break
         for _ in range(sweeps):
