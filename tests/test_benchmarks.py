@@ -34,3 +34,76 @@ def test_inference_speed_benchmark_refuses_unknown_methods(tmp_path):
                           "--methods", "mip,annealing"], capture_output=True, text=True,
                          cwd=tmp_path, timeout=120, env=dict(os.environ, PYTHONPATH=str(ROOT)))
     assert res.returncode == 2 and "annealing" in res.stderr
+
+
+def _load_benchmark(name):
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(name, ROOT / "benchmarks" / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_pystruct_comparison_exports_the_same_graphs(tmp_path):
+    import numpy as np
+
+    from sklearn_scenecrf import make_scene_graphs
+
+    bench = _load_benchmark("pystruct_comparison")
+    graphs = make_scene_graphs(n_scenes=3, random_state=0)
+    names = sorted({str(c) for g in graphs for c in g.labels})
+    bench._export(tmp_path / "g.npz", graphs[:2], graphs[2:], names)
+    d = np.load(tmp_path / "g.npz")
+    assert int(d["K"]) == len(names) and int(d["train_n"]) == 2 and int(d["test_n"]) == 1
+    g = graphs[2]
+    x, e, f, y = (d[f"test_{k}0"] for k in "xefy")
+    # node and edge features with the constant both sides append, edges and labels as given
+    np.testing.assert_array_equal(x, np.hstack([g.node_features, np.ones((g.n_nodes, 1))]))
+    np.testing.assert_array_equal(e, g.edges)
+    types = sorted(g.edge_features)
+    np.testing.assert_array_equal(f[:, :-1], np.hstack([g.edge_features[t] for t in types]))
+    assert np.all(f[:, -1] == 1)
+    assert [names[k] for k in y] == [str(c) for c in g.labels]
+
+
+def test_pystruct_comparison_runs_with_a_stand_in_interpreter(tmp_path):
+    # pystruct builds only on Python 3.6: a stand-in "interpreter" checks what it is
+    # handed and answers as the runner would, so the plumbing and the table are tested
+    fake = tmp_path / "fake-python"
+    fake.write_text(
+        f"#!{sys.executable}\n"
+        "import json, sys\n"
+        "import numpy as np\n"
+        "runner, npz, cfg = sys.argv[1:]\n"
+        "assert 'OneSlackSSVM' in open(runner).read()\n"
+        "cfg = json.loads(cfg)\n"
+        "assert int(np.load(npz)['train_n']) == 30 and cfg['inference'] == 'ad3'\n"
+        "assert cfg['time_limit'] is None\n"
+        "print(json.dumps({'fit_seconds': 100.0, 'iterations': 7, 'converged': True,"
+        " 'train_micro': 50.0,"
+        " 'test_micro': 40.0, 'C': cfg['C']}))\n")
+    fake.chmod(0o755)
+    res = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "pystruct_comparison.py"),
+                          "--pystruct-python", str(fake), "--json", "cmp.json"],
+                         capture_output=True, text=True, cwd=tmp_path, timeout=300,
+                         env=dict(os.environ, PYTHONPATH=str(ROOT)))
+    assert res.returncode == 0, res.stderr
+    (row,) = json.loads((tmp_path / "cmp.json").read_text())["rows"]
+    assert row["split"] == "synthetic" and row["pystruct"]["fit_seconds"] == 100.0
+    ours = row["qpbo"]
+    assert 0 < ours["fit_seconds"] < 100 and ours["iterations"] >= 1
+    assert ours["train_micro"] > 90  # the synthetic graphs are learnable
+    assert f"{100.0 / ours['fit_seconds']:.2f}" in res.stdout
+
+
+def test_pystruct_comparison_reports_a_failed_pystruct_run(tmp_path):
+    fake = tmp_path / "fake-python"
+    fake.write_text(f"#!{sys.executable}\nimport sys\n"
+                    "sys.exit(\"ModuleNotFoundError: No module named 'pystruct'\")\n")
+    fake.chmod(0o755)
+    res = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "pystruct_comparison.py"),
+                          "--pystruct-python", str(fake)], capture_output=True, text=True,
+                         cwd=tmp_path, timeout=120, env=dict(os.environ, PYTHONPATH=str(ROOT)))
+    assert res.returncode == 1
+    assert "the pystruct run failed" in res.stderr and "No module named 'pystruct'" in res.stderr
