@@ -57,6 +57,7 @@ import warnings
 import numpy as np
 
 from sklearn_scenecrf import ParsimoniousMRFClassifier, make_scene_graphs
+from sklearn_scenecrf.potentials import _edge_block
 
 # Run by the pystruct interpreter: argv = npz of the graphs, JSON settings.
 PYSTRUCT_RUNNER = r'''
@@ -144,18 +145,10 @@ def _export(path, train, test, names):
         for q, g in enumerate(graphs):
             out[f"{prefix}_x{q}"] = np.hstack([g.node_features, np.ones((g.n_nodes, 1))])
             out[f"{prefix}_e{q}"] = np.asarray(g.edges, dtype=np.int64)
-            out[f"{prefix}_f{q}"] = np.hstack(
-                [g.edge_features[t] for t in sorted(g.edge_features)]
-                + [np.ones((g.n_edges, 1))])
+            # the block our non-associative potentials weigh: every type, sorted, and the constant
+            out[f"{prefix}_f{q}"] = _edge_block(g, sorted(g.edge_features))
             out[f"{prefix}_y{q}"] = np.array([index[str(c)] for c in g.labels])
     np.savez(path, **out)
-
-
-def _micro(clf, graphs):
-    pred = clf.predict(graphs)
-    return 100.0 * float(np.mean(np.concatenate(
-        [np.asarray(p).astype(str) == np.asarray(g.labels).astype(str)
-         for p, g in zip(pred, graphs)])))
 
 
 def _ours(train, test, args, train_inference):
@@ -167,10 +160,11 @@ def _ours(train, test, args, train_inference):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         clf.fit(train)
-    fit_seconds = time.perf_counter() - t
-    return {"fit_seconds": fit_seconds, "iterations": int(clf.n_iter_),
-            "converged": bool(clf.converged_),
-            "train_micro": _micro(clf, train), "test_micro": _micro(clf, test)}
+        fit_seconds = time.perf_counter() - t
+        # score: the share of all segments labelled correctly (unseen classes count as errors)
+        return {"fit_seconds": fit_seconds, "iterations": int(clf.n_iter_),
+                "converged": bool(clf.converged_),
+                "train_micro": 100.0 * clf.score(train), "test_micro": 100.0 * clf.score(test)}
 
 
 def _pystruct(train, test, names, args):
