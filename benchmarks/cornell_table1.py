@@ -19,8 +19,9 @@ The MRF rows use the paper's edge features E1-E8, E1-E2 associative
 ``file``: all 43 of the files, split as their header says).  Several
 comma-separated edge-feature sets, losses (``--loss micro,macro``) or node
 features (``--node-stacking none,forest``: the binned bits, or those and a
-random forest's cross-fitted class probabilities) are chosen among by the
-inner search, with C.
+random forest's cross-fitted class probabilities) or cutting-plane
+tolerances (``--tol 0.005,0.02``: a looser one stops the learner sooner) are
+chosen among by the inner search, with C.
 A directory with only raw node features for a kind gets the node-only rows
 with a 4-fold GroupKFold by scene; the rows that need edges are skipped.
 

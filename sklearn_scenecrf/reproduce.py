@@ -241,8 +241,10 @@ def run_table1(data, kind="home", rows=None, *, C=None, C_grid=(0.1, 0.3, 1.0, 3
         Several: the inner search chooses among them, with C and the edge
         features.
     max_iter : int, default=1000
-    tol : float, default=0.005
-        Cutting-plane tolerance of the MRF rows (a share of segments).
+    tol : float or sequence of float, default=0.005
+        Cutting-plane tolerance of the MRF rows (a share of segments).  A
+        looser one stops the learner earlier, which acts as regularisation.
+        Several: the inner search chooses among them, with the other settings.
     stabilization : float, default=0.1
         Where the MRF rows' learner asks its oracle (see
         :class:`~sklearn_scenecrf.ParsimoniousMRFClassifier`).
@@ -306,6 +308,7 @@ def run_table1(data, kind="home", rows=None, *, C=None, C_grid=(0.1, 0.3, 1.0, 3
     edge_sets = _candidates(edge_features, "edge_features", EDGE_FEATURE_SETS)
     losses = _candidates(loss, "loss", LOSSES)
     stackings = _candidates(node_stacking, "node_stacking", NODE_STACKING)
+    tols = _tolerances(tol)
     root = Path(data)
     if not root.is_dir():
         raise ValueError(f"Cornell data directory {root} does not exist")
@@ -376,8 +379,9 @@ def run_table1(data, kind="home", rows=None, *, C=None, C_grid=(0.1, 0.3, 1.0, 3
         log(f"skipping {need_edges}: no svm_struct scenes with edges for {kind}")
     elif need_edges:
         graphs = {e: [_with_edge_features(g, e) for g in bunch.graphs] for e in edge_sets}
-        settings = [{"C": c, "edge_features": e, "loss": lo, "node_stacking": st}
-                    for c in grid for e in edge_sets for lo in losses for st in stackings]
+        settings = [{"C": c, "edge_features": e, "loss": lo, "node_stacking": st, "tol": t}
+                    for c in grid for e in edge_sets for lo in losses for st in stackings
+                    for t in tols]
         for row, pot in MRF_ROWS.items():
             want_inf = row == "svm_mrf_parsimon" and "inference" in rows
             if row not in rows and not want_inf:
@@ -385,7 +389,7 @@ def run_table1(data, kind="home", rows=None, *, C=None, C_grid=(0.1, 0.3, 1.0, 3
             make = lambda s, pot=pot: mrf_model(  # noqa: E731
                 s["C"], pot, object_parts, edge_scale=edge_scale,
                 train_inference=train_inference, loss=s["loss"], max_iter=max_iter,
-                tol=tol, stabilization=stabilization, time_limit=time_limit,
+                tol=s["tol"], stabilization=stabilization, time_limit=time_limit,
                 n_jobs=n_jobs)
             infs = list(COMPARED_INFERENCE) if want_inf else ["mip"]
             for inf, avg, sec, chosen in run_row(row, make, lambda s: graphs[s["edge_features"]],
@@ -399,11 +403,24 @@ def run_table1(data, kind="home", rows=None, *, C=None, C_grid=(0.1, 0.3, 1.0, 3
                         chosen)
     return {"kind": kind, "C_grid": grid, "edge_features": _one_or_all(edge_sets),
             "loss": _one_or_all(losses), "node_stacking": _one_or_all(stackings),
+            "tol": _one_or_all(tols),
             "random_state": random_state, "n_folds": len(folds), "rows": results}
 
 
 def _one_or_all(names):
     return names[0] if len(names) == 1 else names
+
+
+def _tolerances(value):
+    """``tol``'s candidates as a list of distinct positive floats."""
+    vals = [value] if np.ndim(value) == 0 else list(value)
+    try:
+        vals = [float(v) for v in vals]
+    except (TypeError, ValueError):
+        raise TypeError(f"tol must be a number or a sequence of numbers, got {value!r}") from None
+    if not vals or not all(np.isfinite(v) and v > 0 for v in vals):
+        raise ValueError(f"tol must be one or more positive numbers, got {value!r}")
+    return list(dict.fromkeys(vals))
 
 
 def _candidates(value, name, allowed):
@@ -422,7 +439,8 @@ def format_table(table):
              f"C grid {table['C_grid']}, edge features: "
              f"{_names(table.get('edge_features', 'paper'))}, "
              f"loss: {_names(table.get('loss', 'micro'))}, "
-             f"node stacking: {_names(table.get('node_stacking', 'none'))}):",
+             f"node stacking: {_names(table.get('node_stacking', 'none'))}, "
+             f"tol: {_tol_names(table.get('tol', 0.005))}):",
              f"{'features':24s} {'algorithm':30s} {'inference':14s} {'micro P':>8s} "
              f"{'micro R':>8s} {'macro P':>8s} {'macro R':>8s} {'s/scene':>8s}  "
              "paper (micro, macro P, macro R)"]
@@ -441,6 +459,10 @@ def format_table(table):
 
 def _names(v):
     return v if isinstance(v, str) else " or ".join(v)
+
+
+def _tol_names(v):
+    return f"{v:g}" if np.ndim(v) == 0 else " or ".join(f"{t:g}" for t in v)
 
 
 def add_arguments(parser, data_required=True):
@@ -470,9 +492,10 @@ def add_arguments(parser, data_required=True):
                              "weighted by the inverse frequency of its class (macro); "
                              "comma-separated: the inner search chooses (default %(default)s)")
     parser.add_argument("--max-iter", type=int, default=d["max_iter"])
-    parser.add_argument("--tol", type=float, default=d["tol"],
-                        help="cutting-plane tolerance of the MRF rows, a share of segments "
-                             "(default %(default)s)")
+    parser.add_argument("--tol", type=_parse_tol, default=d["tol"],
+                        help="cutting-plane tolerance of the MRF rows, a share of segments; "
+                             "a looser one stops earlier; comma-separated: the inner search "
+                             "chooses (default %(default)s)")
     parser.add_argument("--stabilization", type=float, default=d["stabilization"],
                         help="where the MRF rows' learner asks its oracle, in (0, 1]: "
                              "1 at the working set's optimum, below 1 nearer the best "
@@ -517,6 +540,15 @@ def _parse_choices(name, allowed):
         except ValueError as exc:
             raise argparse.ArgumentTypeError(f"{exc} (comma-separated)") from None
     return parse
+
+
+def _parse_tol(value):
+    """argparse type of ``--tol``: one positive number or comma-separated ones."""
+    try:
+        return _one_or_all(_tolerances([v for v in value.split(",") if v.strip()]))
+    except (TypeError, ValueError):
+        raise argparse.ArgumentTypeError(
+            f"--tol must be comma-separated positive numbers, got {value!r}") from None
 
 
 def _parse_edge_scale(value):

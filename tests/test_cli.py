@@ -312,6 +312,27 @@ def test_reproduce_hands_its_learner_settings_to_the_mrf_rows(cornell_dir, monke
         "stabilization": 0.1, "edge_scale": 1.0, "max_iter": 1000, "potentials": "parsimonious"}
 
 
+def test_reproduce_searches_the_tolerances_it_is_given(cornell_dir, monkeypatch):
+    from sklearn_scenecrf import reproduce
+
+    grids = []
+
+    class Stop(Exception):
+        pass
+
+    def record(make, data, grid, **kw):
+        grids.append(grid)
+        tols = [make(s).tol for s in grid]
+        assert tols == [s["tol"] for s in grid]  # each candidate reaches its classifier
+        raise Stop
+
+    monkeypatch.setattr(reproduce, "choose_setting", record)
+    with pytest.raises(Stop):
+        reproduce.run_table1(cornell_dir, rows=["svm_mrf_parsimon"], C=1, tol=[0.005, 0.05])
+    assert [s["tol"] for s in grids[0]] == [0.005, 0.05]
+    assert {s["C"] for s in grids[0]} == {1.0}
+
+
 def test_a_model_file_of_another_release_or_damaged_is_one_line(work, capsys, monkeypatch,
                                                                tmp_path):
     import joblib

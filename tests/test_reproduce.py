@@ -60,9 +60,27 @@ def test_run_table1_checks_its_candidates(tmp_path):
     for kw, msg in [({"loss": ["micro", "hamming"]}, "loss must be one or more of micro, macro"),
                     ({"edge_features": "E1-E8"}, "edge_features must be one or more of"),
                     ({"loss": []}, "loss must be"),
-                    ({"node_stacking": ["none", "svm"]}, "node_stacking must be one or more of")]:
+                    ({"node_stacking": ["none", "svm"]}, "node_stacking must be one or more of"),
+                    ({"tol": [0.005, 0.0]}, "tol must be one or more positive numbers"),
+                    ({"tol": []}, "tol must be one or more positive numbers"),
+                    ({"tol": float("nan")}, "tol must be one or more positive numbers")]:
         with pytest.raises(ValueError, match=msg):
             run_table1(tmp_path, rows=["chance"], **kw)
+    with pytest.raises(TypeError, match="tol must be a number or a sequence"):
+        run_table1(tmp_path, rows=["chance"], tol=["loose"])
+
+
+def test_tol_is_a_searchable_setting():
+    import argparse
+
+    from sklearn_scenecrf.reproduce import add_arguments
+
+    parser = add_arguments(argparse.ArgumentParser())
+    args = parser.parse_args(["--data", "d", "--tol", "0.005,0.02,0.005"])
+    assert args.tol == [0.005, 0.02]  # duplicates dropped, order kept
+    assert parser.parse_args(["--data", "d", "--tol", "0.01"]).tol == 0.01
+    with pytest.raises(SystemExit):
+        parser.parse_args(["--data", "d", "--tol", "0.01,-1"])
 
 
 def test_the_table_header_names_the_candidates():
@@ -70,6 +88,6 @@ def test_the_table_header_names_the_candidates():
 
     head = format_table({"kind": "home", "n_folds": 4, "C_grid": [1.0], "rows": [],
                          "edge_features": ["paper", "paper+occupancy"], "loss": "micro",
-                         "node_stacking": ["none", "forest"]})
+                         "node_stacking": ["none", "forest"], "tol": [0.005, 0.02]})
     assert ("edge features: paper or paper+occupancy, loss: micro, "
-            "node stacking: none or forest") in head
+            "node stacking: none or forest, tol: 0.005 or 0.02") in head
