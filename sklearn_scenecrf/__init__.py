@@ -12,7 +12,8 @@ from .energy import Energy, InferenceResult
 from .features import EdgeGraphBuilder, NodeFeaturizer
 from .graph import SceneGraph
 from .inference import INFERENCE_METHODS, InferenceFallbackWarning, fallback_chain, get_inference
-from .metrics import SCORERS, attribute_scores, fold_average, labelling_scores
+from .metrics import (SCORERS, attribute_scores, bootstrap_intervals, fold_average,
+                      labelling_scores)
 from .io import read_scene, write_labelled_scene, write_scene
 from .mip import InferenceTimeLimitWarning
 from .persistence import ModelVersionError, check_model_version, load_model, save_model
@@ -50,6 +51,7 @@ __all__ = [
     "labelling_scores",
     "attribute_scores",
     "fold_average",
+    "bootstrap_intervals",
     "SCORERS",
     "read_scene",
     "write_scene",

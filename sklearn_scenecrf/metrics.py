@@ -14,7 +14,7 @@ import numpy as np
 __all__ = [
     "UNLABELLED", "is_unlabelled", "labelling_scores", "micro_precision",
     "micro_recall", "macro_precision", "macro_recall", "attribute_scores",
-    "fold_average", "SCORERS", "get_scorer",
+    "fold_average", "bootstrap_intervals", "SCORERS", "get_scorer",
 ]
 
 #: Marker of a segment left without a label, for integer and for string classes.
@@ -333,6 +333,83 @@ def fold_average(per_fold):
             raise ValueError(f"per_fold[{i}] has keys {sorted(f)}, per_fold[0] {sorted(keys)}")
     return {k: float(np.mean([f[k] for f in per_fold])) for k in keys
             if np.ndim(per_fold[0][k]) == 0}
+
+
+def bootstrap_intervals(y_true, y_pred, *, n_resamples=1000, confidence=0.95,
+                        random_state=None):
+    """Scene-bootstrap intervals of the fold-averaged :func:`labelling_scores`.
+
+    With a few dozen test scenes a figure such as micro recall moves by points
+    with the choice of scenes.  Every resample draws, within each fold, as
+    many scenes as the fold has, with replacement, and scores it as the
+    paper does (per fold, then the mean over folds); the interval holds the
+    central ``confidence`` share of the resampled figures (percentiles).
+    Scenes, not segments, are drawn: segments of one scene are not
+    independent.  The macro figures average over the classes present in
+    each resample, and a resample often lacks a rare class, so their
+    intervals lean towards the scores of the common classes and need not
+    hold the figure itself (chance on the Cornell home scenes: macro recall
+    6.16, its interval from 6.26 up, since majority-class recall is one over
+    the classes present).
+
+    Parameters
+    ----------
+    y_true, y_pred : list of list of array-like
+        One list per fold of the per-scene label arrays (true and
+        predicted), as :func:`labelling_scores` takes them.
+    n_resamples : int, default=1000
+    confidence : float, default=0.95
+        In (0, 1).
+    random_state : int, RandomState instance or None, default=None
+        Seed of the resampling.
+
+    Returns
+    -------
+    intervals : dict of str to tuple of float
+        ``(low, high)`` (fractions) for every key of :func:`labelling_scores`.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from sklearn_scenecrf.metrics import bootstrap_intervals
+    >>> truth = [[np.array([0, 1]), np.array([1, 1])], [np.array([0, 0, 1])]]
+    >>> pred = [[np.array([0, 1]), np.array([1, 0])], [np.array([0, 1, 1])]]
+    >>> low, high = bootstrap_intervals(truth, pred, n_resamples=200,
+    ...                                 random_state=0)["micro_recall"]
+    >>> bool(0.0 <= low <= high <= 1.0)
+    True
+    """
+    from numbers import Integral, Real
+
+    from sklearn.utils import check_random_state
+
+    if not isinstance(n_resamples, Integral) or isinstance(n_resamples, bool) or n_resamples < 1:
+        raise ValueError(f"n_resamples must be a positive integer, got {n_resamples!r}")
+    if not isinstance(confidence, Real) or not 0 < confidence < 1:
+        raise ValueError(f"confidence must lie in (0, 1), got {confidence!r}")
+    y_true, y_pred = list(y_true), list(y_pred)
+    if len(y_true) != len(y_pred) or not y_true:
+        raise ValueError(f"y_true and y_pred must hold the same number (>= 1) of folds, got "
+                         f"{len(y_true)} and {len(y_pred)}")
+    folds = []
+    for f, (t, p) in enumerate(zip(y_true, y_pred)):
+        t, p = list(t), list(p)
+        if len(t) != len(p) or not t:
+            raise ValueError(f"fold {f} has {len(t)} true and {len(p)} predicted scenes "
+                             "(the same number, at least one, is needed)")
+        labelling_scores(t, p)  # every scene checked once, with its own error
+        folds.append((t, p))
+    rng = check_random_state(random_state)
+    draws = []
+    for _ in range(n_resamples):
+        per = []
+        for t, p in folds:
+            idx = rng.randint(0, len(t), len(t))
+            per.append(labelling_scores([t[i] for i in idx], [p[i] for i in idx]))
+        draws.append(fold_average(per))
+    tail = 100 * (1 - confidence) / 2
+    return {k: tuple(float(v) for v in np.percentile([d[k] for d in draws], [tail, 100 - tail]))
+            for k in draws[0]}
 
 
 def _true_labels(X, y):

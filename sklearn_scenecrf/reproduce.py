@@ -31,7 +31,7 @@ from .classifier import ParsimoniousMRFClassifier
 from .datasets.cornell import EDGE_FEATURE_SETS, _with_edge_features
 from .graph import SceneGraph
 from .inference import INFERENCE_METHODS
-from .metrics import fold_average, labelling_scores
+from .metrics import bootstrap_intervals, fold_average, labelling_scores
 from .stacking import SceneGraphStacker
 
 __all__ = ["PAPER", "ALL_ROWS", "NODE_ROWS", "MRF_ROWS", "COMPARED_INFERENCE", "run_table1",
@@ -59,6 +59,9 @@ ALL_ROWS = ["chance", *NODE_ROWS, *MRF_ROWS, "inference"]
 #: The backends of the ``inference`` row (PuLP's MIP is ``"mip"`` in another solver).
 COMPARED_INFERENCE = tuple(m for m in INFERENCE_METHODS if m != "pulp")
 LOSSES = ("micro", "macro")
+#: The figures of a row, as :func:`~sklearn_scenecrf.metrics.labelling_scores` names them.
+FIGURES = ("micro_precision", "micro_recall", "macro_precision", "macro_recall")
+_SHORT = dict(zip(FIGURES, ("micro P", "micro R", "macro P", "macro R")))
 NODE_STACKING = ("none", "forest")
 IMAGE_PREFIXES = ("H_hist", "S_hist", "V_hist", "HAvg", "SAvg", "VAvg", "HOG")
 
@@ -140,7 +143,10 @@ def choose_setting(make, data, grid, n_inner=3, n_jobs=None, prepare=None):
 
 
 def run_row(name, make, data, folds, grid, log, inference=None, n_jobs=None, prepare=None):
-    """Cross-validate one row; per inference backend: (backend, scores, s/scene, chosen settings).
+    """Cross-validate one row; per inference backend: (backend, scores, s/scene, chosen, labels).
+
+    ``chosen`` is the setting of every fold, ``labels`` a ``(true, predicted)``
+    pair of per-scene label lists for every fold.
 
     ``make``, ``data`` and ``grid`` as :func:`choose_setting` takes them, ``data``
     giving all the scenes of which ``folds`` index the training and test ones.
@@ -149,7 +155,7 @@ def run_row(name, make, data, folds, grid, log, inference=None, n_jobs=None, pre
         scenes = data(s)
         return [scenes[i] for i in idx]
 
-    per_fold, secs, chosen = [], [], []
+    per_fold, secs, chosen, labels = [], [], [], []
     for f, (tr, te) in enumerate(folds):
         setting, inner = choose_setting(make, lambda s: subset(s, tr), grid, n_jobs=n_jobs,
                                         prepare=prepare)
@@ -168,6 +174,7 @@ def run_row(name, make, data, folds, grid, log, inference=None, n_jobs=None, pre
             pred = clf._decode(runs)
             s = labelling_scores([g.labels for g in test], pred)
             per_fold.append((inf, s))
+            labels.append((inf, ([g.labels for g in test], list(pred))))
             secs.append((inf, np.nanmedian(sec) if np.isfinite(sec).any() else
                          (time.perf_counter() - t) / len(test)))
             log(f"  {name} fold {f + 1} {setting_label(setting)} inference={inf or clf.inference}: "
@@ -178,7 +185,8 @@ def run_row(name, make, data, folds, grid, log, inference=None, n_jobs=None, pre
     out = []
     for inf in inference or [None]:
         avg = fold_average([s for i, s in per_fold if i == inf])
-        out.append((inf, avg, float(np.median([t for i, t in secs if i == inf])), chosen))
+        out.append((inf, avg, float(np.median([t for i, t in secs if i == inf])), chosen,
+                    [lab for i, lab in labels if i == inf]))
     return out
 
 
@@ -213,7 +221,7 @@ def mrf_model(C, potentials, object_parts, *, edge_scale=1.0, train_inference="q
 def run_table1(data, kind="home", rows=None, *, C=None, C_grid=(0.1, 0.3, 1.0, 3.0),
                edge_scale=1.0, train_inference="qpbo", loss="micro", max_iter=1000, tol=5e-3,
                stabilization=0.1, time_limit=10.0, n_jobs=None, edge_features="paper",
-               node_stacking="none", random_state=0, log=None):
+               node_stacking="none", random_state=0, bootstrap=0, log=None):
     """Cross-validate the rows of Table 1 on the Cornell features.
 
     Parameters
@@ -268,18 +276,26 @@ def run_table1(data, kind="home", rows=None, *, C=None, C_grid=(0.1, 0.3, 1.0, 3
         training scenes of every split, inner ones included).  Several: the
         inner search chooses.
     random_state : int, default=0
-        Seed of the stacked forest (the only random choice of the run).
+        Seed of the stacked forest and of the bootstrap (the only random
+        choices of the run).
+    bootstrap : int, default=0
+        Scene resamples for 95 % intervals of every row's figures
+        (:func:`~sklearn_scenecrf.metrics.bootstrap_intervals`; the test
+        scenes of each fold drawn with replacement); 0 for none.
     log : callable, default=None
         Called with one progress line at a time (e.g. printing to stderr).
 
     Returns
     -------
     table : dict
-        ``kind``, ``C_grid``, ``edge_features``, ``loss``, ``node_stacking``
-        (a name, or the list of candidates), ``random_state``, ``n_folds``
+        ``kind``, ``C_grid``, ``edge_features``, ``loss``, ``node_stacking``,
+        ``tol`` (a name or value, or the list of candidates), ``bootstrap``,
+        ``random_state``, ``n_folds``
         and ``rows``: one dict per result with ``features``, ``algorithm``,
-        ``inference``, the four figures in percent, ``seconds_per_scene`` and
-        ``settings`` (the setting the inner search chose on each fold).
+        ``inference``, the four figures in percent, ``seconds_per_scene``,
+        ``settings`` (the setting the inner search chose on each fold) and,
+        with ``bootstrap``, ``intervals`` (each figure's 95 % interval, in
+        percent).
 
     Raises
     ------
@@ -309,6 +325,9 @@ def run_table1(data, kind="home", rows=None, *, C=None, C_grid=(0.1, 0.3, 1.0, 3
     losses = _candidates(loss, "loss", LOSSES)
     stackings = _candidates(node_stacking, "node_stacking", NODE_STACKING)
     tols = _tolerances(tol)
+    if isinstance(bootstrap, bool) or not isinstance(bootstrap, (int, np.integer)) \
+            or bootstrap < 0:
+        raise ValueError(f"bootstrap must be a number of resamples >= 0, got {bootstrap!r}")
     root = Path(data)
     if not root.is_dir():
         raise ValueError(f"Cornell data directory {root} does not exist")
@@ -323,13 +342,15 @@ def run_table1(data, kind="home", rows=None, *, C=None, C_grid=(0.1, 0.3, 1.0, 3
         folds = None
     results = []
 
-    def add(features, algorithm, inference, s, sec, settings=None):
-        results.append({"features": features, "algorithm": algorithm, "inference": inference,
-                        "micro_precision": 100 * s["micro_precision"],
-                        "micro_recall": 100 * s["micro_recall"],
-                        "macro_precision": 100 * s["macro_precision"],
-                        "macro_recall": 100 * s["macro_recall"],
-                        "seconds_per_scene": sec, "settings": settings or []})
+    def add(features, algorithm, inference, s, sec, settings=None, labels=None):
+        row = {"features": features, "algorithm": algorithm, "inference": inference,
+               **{k: 100 * s[k] for k in FIGURES},
+               "seconds_per_scene": sec, "settings": settings or []}
+        if bootstrap and labels:
+            ci = bootstrap_intervals([t for t, _ in labels], [p for _, p in labels],
+                                     n_resamples=int(bootstrap), random_state=random_state)
+            row["intervals"] = {k: [100 * ci[k][0], 100 * ci[k][1]] for k in FIGURES}
+        results.append(row)
 
     graphs_raw = raw_graphs(bunch) if bunch.raw is not None else None
     if folds is None:
@@ -338,14 +359,15 @@ def run_table1(data, kind="home", rows=None, *, C=None, C_grid=(0.1, 0.3, 1.0, 3
     base = bunch.graphs or graphs_raw
 
     if "chance" in rows:
-        per = []
+        per, labels = [], []
         for tr, te in folds:
             lab = np.concatenate([base[i].labels for i in tr])
             vals, cnt = np.unique(lab, return_counts=True)
             top = vals[np.argmax(cnt)]
-            per.append(labelling_scores([base[i].labels for i in te],
-                                        [np.full(base[i].n_nodes, top) for i in te]))
-        add("none", "chance", None, fold_average(per), 0.0)
+            labels.append(([base[i].labels for i in te],
+                           [np.full(base[i].n_nodes, top) for i in te]))
+            per.append(labelling_scores(*labels[-1]))
+        add("none", "chance", None, fold_average(per), 0.0, labels=labels)
 
     for row, subset in NODE_ROWS.items():
         if row not in rows:
@@ -354,7 +376,7 @@ def run_table1(data, kind="home", rows=None, *, C=None, C_grid=(0.1, 0.3, 1.0, 3
             log(f"skipping {row}: no raw node features")
             continue
         cols = feature_columns(bunch.raw.feature_names, subset)
-        per, chosen = [], []
+        per, chosen, labels = [], [], []
         for f, (tr, te) in enumerate(folds):
             gb, _ = binned(graphs_raw, cols, tr)
             make = lambda s: ParsimoniousMRFClassifier(  # noqa: E731
@@ -363,7 +385,8 @@ def run_table1(data, kind="home", rows=None, *, C=None, C_grid=(0.1, 0.3, 1.0, 3
                           [{"C": c} for c in grid], log, n_jobs=n_jobs)
             per.append(res[0][1])
             chosen += res[0][3]
-        add(subset, "svm_node_only", None, fold_average(per), 0.0, chosen)
+            labels += res[0][4]
+        add(subset, "svm_node_only", None, fold_average(per), 0.0, chosen, labels)
 
     if bunch.graphs and graphs_raw is not None and "svm_node_only" in rows:
         # how close is our binning to the shipped bits (stumps fitted on all segments)?
@@ -392,18 +415,18 @@ def run_table1(data, kind="home", rows=None, *, C=None, C_grid=(0.1, 0.3, 1.0, 3
                 tol=s["tol"], stabilization=stabilization, time_limit=time_limit,
                 n_jobs=n_jobs)
             infs = list(COMPARED_INFERENCE) if want_inf else ["mip"]
-            for inf, avg, sec, chosen in run_row(row, make, lambda s: graphs[s["edge_features"]],
-                                                 folds, settings, log, infs, n_jobs=n_jobs,
-                                                 prepare=partial(stacked_scenes,
-                                                                 random_state=random_state)):
+            for inf, avg, sec, chosen, labels in run_row(
+                    row, make, lambda s: graphs[s["edge_features"]], folds, settings, log,
+                    infs, n_jobs=n_jobs, prepare=partial(stacked_scenes,
+                                                         random_state=random_state)):
                 if inf == "mip" and row in rows:
-                    add("image+shape & context", row, "mip", avg, sec, chosen)
+                    add("image+shape & context", row, "mip", avg, sec, chosen, labels)
                 if want_inf:
                     add("image+shape & context", "svm_mrf_parsimon (inference)", inf, avg, sec,
-                        chosen)
+                        chosen, labels)
     return {"kind": kind, "C_grid": grid, "edge_features": _one_or_all(edge_sets),
             "loss": _one_or_all(losses), "node_stacking": _one_or_all(stackings),
-            "tol": _one_or_all(tols),
+            "tol": _one_or_all(tols), "bootstrap": int(bootstrap),
             "random_state": random_state, "n_folds": len(folds), "rows": results}
 
 
@@ -454,6 +477,11 @@ def format_table(table):
             f"{r['features']:24s} {r['algorithm']:30s} {str(r['inference'] or '-'):14s} "
             f"{r['micro_precision']:8.2f} {r['micro_recall']:8.2f} {r['macro_precision']:8.2f} "
             f"{r['macro_recall']:8.2f} {r['seconds_per_scene']:8.4f}{ref_s}")
+        if r.get("intervals"):
+            ci = r["intervals"]
+            lines.append(f"{'':24s} 95 % interval, {table.get('bootstrap', '')} scene "
+                         "resamples: " + ", ".join(
+                             f"{_SHORT[k]} {ci[k][0]:.2f}-{ci[k][1]:.2f}" for k in FIGURES))
     return "\n".join(lines)
 
 
@@ -517,7 +545,12 @@ def add_arguments(parser, data_required=True):
                              "probabilities (forest); comma-separated: the inner search "
                              "chooses")
     parser.add_argument("--random-state", type=int, default=d["random_state"],
-                        help="seed of the stacked forest (default %(default)s)")
+                        help="seed of the stacked forest and of the bootstrap "
+                             "(default %(default)s)")
+    parser.add_argument("--bootstrap", type=_nonnegative_int, default=d["bootstrap"],
+                        help="scene resamples for a 95 %% interval of every figure (the "
+                             "test scenes of each fold drawn with replacement); 0 for none "
+                             "(default %(default)s)")
     parser.add_argument("--json", default=None, help="also write the results there")
     return parser
 
@@ -540,6 +573,16 @@ def _parse_choices(name, allowed):
         except ValueError as exc:
             raise argparse.ArgumentTypeError(f"{exc} (comma-separated)") from None
     return parse
+
+
+def _nonnegative_int(value):
+    try:
+        n = int(value)
+    except ValueError:
+        n = -1
+    if n < 0:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 0, got {value!r}")
+    return n
 
 
 def _parse_tol(value):
@@ -577,7 +620,8 @@ def run_from_args(args, log):
         edge_scale=_parse_edge_scale(args.edge_scale), train_inference=args.train_inference,
         loss=args.loss, max_iter=args.max_iter, tol=args.tol, stabilization=args.stabilization,
         time_limit=args.time_limit, n_jobs=args.n_jobs, edge_features=args.edge_features,
-        node_stacking=args.node_stacking, random_state=args.random_state, log=log)
+        node_stacking=args.node_stacking, random_state=args.random_state,
+        bootstrap=args.bootstrap, log=log)
     print(format_table(table))
     if args.json:
         with open(args.json, "w") as fh:

@@ -267,7 +267,8 @@ def test_reproduce_without_the_data_fails_clearly(tmp_path, capsys):
 def test_reproduce_quick_rows_on_the_cornell_data(cornell_dir, tmp_path):
     # chance, and node-only on image features with two rounds (a smoke test of the path,
     # not of the figure: the full rows take minutes)
-    quick = ["--rows", "chance,svm_node_only_image", "--C", "1", "--max-iter", "2"]
+    quick = ["--rows", "chance,svm_node_only_image", "--C", "1", "--max-iter", "2",
+             "--bootstrap", "50"]
     res = run("reproduce", "--data", cornell_dir, *quick, "--json", "t.json", cwd=tmp_path)
     assert res.returncode == 0, res.stderr
     line = next(ln for ln in res.stdout.splitlines() if " chance " in ln)
@@ -280,6 +281,13 @@ def test_reproduce_quick_rows_on_the_cornell_data(cornell_dir, tmp_path):
     assert [r["algorithm"] for r in rows] == ["chance", "svm_node_only"]
     assert 20 < rows[0]["micro_precision"] < 40  # the majority class's share
     assert all(0 <= r["macro_recall"] <= 100 for r in rows)
+    assert table["bootstrap"] == 50
+    for r in rows:
+        assert all(lo <= hi for lo, hi in r["intervals"].values())
+        for k in ("micro_precision", "micro_recall"):  # (macro figures may lie outside)
+            lo, hi = r["intervals"][k]
+            assert lo <= r[k] <= hi, (r["algorithm"], k)
+    assert "95 % interval, 50 scene resamples: micro P" in res.stdout
     # the benchmark script is a thin wrapper: the same table
     bench = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "cornell_table1.py"),
                             "--data", str(cornell_dir), *quick],

@@ -1,8 +1,8 @@
 import numpy as np
 import pytest
 
-from sklearn_scenecrf.metrics import (attribute_scores, fold_average, get_scorer,
-                                      is_unlabelled, labelling_scores)
+from sklearn_scenecrf.metrics import (attribute_scores, bootstrap_intervals, fold_average,
+                                      get_scorer, is_unlabelled, labelling_scores)
 
 
 def test_micro_precision_and_recall_with_unlabelled_segments():
@@ -48,3 +48,52 @@ def test_attribute_scores_count_attributes():
 
 def test_fold_average():
     assert fold_average([{"a": 1.0}, {"a": 3.0}]) == {"a": 2.0}
+
+
+def _scenes(rng, n, n_nodes, hit):
+    truth = [rng.integers(0, 3, n_nodes) for _ in range(n)]
+    pred = [np.where(rng.random(n_nodes) < hit, t, (t + 1) % 3) for t in truth]
+    return truth, pred
+
+
+def test_bootstrap_intervals_hold_the_figure_and_narrow_with_more_scenes():
+    rng = np.random.default_rng(0)
+    widths = []
+    for n in (4, 64):
+        folds = [_scenes(rng, n, 20, 0.7) for _ in range(2)]
+        truth, pred = [t for t, _ in folds], [p for _, p in folds]
+        ci = bootstrap_intervals(truth, pred, n_resamples=300, random_state=0)
+        point = fold_average([labelling_scores(t, p) for t, p in folds])
+        assert set(ci) == set(point)
+        for k in ("micro_recall", "macro_precision"):
+            assert ci[k][0] <= point[k] <= ci[k][1]
+        widths.append(ci["micro_recall"][1] - ci["micro_recall"][0])
+    assert widths[1] < widths[0] / 2  # sixteen times the scenes: about a quarter the width
+    # the seed decides the draws
+    again = bootstrap_intervals(truth, pred, n_resamples=300, random_state=0)
+    assert again == ci
+    assert bootstrap_intervals(truth, pred, n_resamples=300, random_state=1) != ci
+
+
+def test_bootstrap_intervals_of_perfect_labels_are_a_point():
+    truth = [[np.array([0, 1, 1]), np.array([2, 0])]]
+    ci = bootstrap_intervals(truth, truth, n_resamples=50, random_state=0)
+    assert ci["micro_recall"] == (1.0, 1.0) and ci["macro_recall"] == (1.0, 1.0)
+
+
+def test_bootstrap_intervals_refuse_bad_input():
+    t = [[np.array([0, 1])]]
+    for kw, msg in [({"n_resamples": 0}, "n_resamples must be a positive integer"),
+                    ({"n_resamples": 2.0}, "n_resamples must be a positive integer"),
+                    ({"confidence": 1.0}, "confidence must lie in"),
+                    ({"confidence": 0}, "confidence must lie in")]:
+        with pytest.raises(ValueError, match=msg):
+            bootstrap_intervals(t, t, **kw)
+    with pytest.raises(ValueError, match="same number"):
+        bootstrap_intervals(t, t + t)
+    with pytest.raises(ValueError, match="fold 0 has 1 true and 2 predicted"):
+        bootstrap_intervals(t, [[np.array([0, 1]), np.array([1])]])
+    with pytest.raises(ValueError, match="fold 0 has 0 true"):
+        bootstrap_intervals([[]], [[]])
+    with pytest.raises(ValueError):  # a scene whose sizes differ: labelling_scores says which
+        bootstrap_intervals(t, [[np.array([0, 1, 1])]])

@@ -3,6 +3,7 @@
 import pytest
 
 from sklearn_scenecrf import ParsimoniousMRFClassifier
+from sklearn_scenecrf.metrics import fold_average, labelling_scores
 from sklearn_scenecrf.reproduce import choose_setting, run_row, setting_label
 
 
@@ -46,10 +47,15 @@ def test_run_row_reports_the_chosen_setting_per_fold(context_graphs):
     folds = [(list(range(12)), list(range(12, 18))), (list(range(6, 18)), list(range(6)))]
     grid = [{"C": 1.0, "potentials": "node_only"}, {"C": 1.0, "potentials": "parsimonious"}]
     lines = []
-    [(inf, avg, sec, chosen)] = run_row("row", _make(parts), lambda s: graphs, folds, grid,
-                                        lines.append)
+    [(inf, avg, sec, chosen, labels)] = run_row("row", _make(parts), lambda s: graphs, folds,
+                                                grid, lines.append)
     assert chosen == [grid[1], grid[1]]
     assert avg["micro_recall"] > 0.9
+    # the labels of every fold's test scenes, which the figures were computed from
+    assert [len(t) for t, _ in labels] == [6, 6]
+    assert [list(t[0]) for t, _ in labels] == [list(graphs[12].labels), list(graphs[0].labels)]
+    again = fold_average([labelling_scores(t, p) for t, p in labels])
+    assert again == avg
     assert len(lines) == 2 and all("potentials=parsimonious" in ln for ln in lines)
     assert setting_label({"C": 0.3, "loss": "macro"}) == "C=0.3, loss=macro"
 
@@ -63,7 +69,9 @@ def test_run_table1_checks_its_candidates(tmp_path):
                     ({"node_stacking": ["none", "svm"]}, "node_stacking must be one or more of"),
                     ({"tol": [0.005, 0.0]}, "tol must be one or more positive numbers"),
                     ({"tol": []}, "tol must be one or more positive numbers"),
-                    ({"tol": float("nan")}, "tol must be one or more positive numbers")]:
+                    ({"tol": float("nan")}, "tol must be one or more positive numbers"),
+                    ({"bootstrap": -1}, "bootstrap must be a number of resamples"),
+                    ({"bootstrap": 2.5}, "bootstrap must be a number of resamples")]:
         with pytest.raises(ValueError, match=msg):
             run_table1(tmp_path, rows=["chance"], **kw)
     with pytest.raises(TypeError, match="tol must be a number or a sequence"):
@@ -91,3 +99,19 @@ def test_the_table_header_names_the_candidates():
                          "node_stacking": ["none", "forest"], "tol": [0.005, 0.02]})
     assert ("edge features: paper or paper+occupancy, loss: micro, "
             "node stacking: none or forest, tol: 0.005 or 0.02") in head
+
+
+def test_the_table_prints_the_intervals_it_has():
+    from sklearn_scenecrf.reproduce import format_table
+
+    row = {"features": "none", "algorithm": "chance", "inference": None,
+           "micro_precision": 29.4, "micro_recall": 29.4, "macro_precision": 1.8,
+           "macro_recall": 6.2, "seconds_per_scene": 0.0}
+    text = format_table({"kind": "home", "n_folds": 4, "C_grid": [1.0], "rows": [row]})
+    assert "interval" not in text
+    row["intervals"] = {"micro_precision": [25.0, 33.5], "micro_recall": [25.0, 33.5],
+                        "macro_precision": [1.5, 2.1], "macro_recall": [5.9, 6.6]}
+    text = format_table({"kind": "home", "n_folds": 4, "C_grid": [1.0], "rows": [row],
+                         "bootstrap": 500})
+    assert ("95 % interval, 500 scene resamples: micro P 25.00-33.50, micro R 25.00-33.50, "
+            "macro P 1.50-2.10, macro R 5.90-6.60") in text
