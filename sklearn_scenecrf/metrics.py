@@ -6,10 +6,14 @@ segment gets one label, and a segment left unlabelled (as QPBO may leave it)
 lowers recall but not precision.  Macro precision and recall average the
 per-class values over the classes present in the ground truth (a class that
 is never predicted has precision 0).  The paper averages every figure over
-the cross-validation folds: :func:`fold_average` does that.
+the cross-validation folds: :func:`fold_average` does that, and
+:func:`bootstrap_intervals` says how far the test scenes' choice moves it.
 """
 
+from numbers import Integral, Real
+
 import numpy as np
+from sklearn.utils import check_random_state
 
 __all__ = [
     "UNLABELLED", "is_unlabelled", "labelling_scores", "micro_precision",
@@ -379,10 +383,6 @@ def bootstrap_intervals(y_true, y_pred, *, n_resamples=1000, confidence=0.95,
     >>> bool(0.0 <= low <= high <= 1.0)
     True
     """
-    from numbers import Integral, Real
-
-    from sklearn.utils import check_random_state
-
     if not isinstance(n_resamples, Integral) or isinstance(n_resamples, bool) or n_resamples < 1:
         raise ValueError(f"n_resamples must be a positive integer, got {n_resamples!r}")
     if not isinstance(confidence, Real) or not 0 < confidence < 1:
