@@ -1,6 +1,15 @@
-"""Input checks shared by the data classes."""
+"""Input checks shared by the data classes and functions."""
+
+import numbers
 
 import numpy as np
+
+
+def check_int(name, value, low):
+    """``value`` as an int; ValueError unless it is an integer (not a bool) >= ``low``."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < low:
+        raise ValueError(f"{name} must be an integer >= {low}, got {value!r}")
+    return int(value)
 
 
 def numeric_float_array(name, value):

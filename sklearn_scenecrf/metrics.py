@@ -10,10 +10,12 @@ the cross-validation folds: :func:`fold_average` does that, and
 :func:`bootstrap_intervals` says how far the test scenes' choice moves it.
 """
 
-from numbers import Integral, Real
+from numbers import Real
 
 import numpy as np
 from sklearn.utils import check_random_state
+
+from ._checks import check_int
 
 __all__ = [
     "UNLABELLED", "is_unlabelled", "labelling_scores", "micro_precision",
@@ -383,8 +385,7 @@ def bootstrap_intervals(y_true, y_pred, *, n_resamples=1000, confidence=0.95,
     >>> bool(0.0 <= low <= high <= 1.0)
     True
     """
-    if not isinstance(n_resamples, Integral) or isinstance(n_resamples, bool) or n_resamples < 1:
-        raise ValueError(f"n_resamples must be a positive integer, got {n_resamples!r}")
+    n_resamples = check_int("n_resamples", n_resamples, 1)
     if not isinstance(confidence, Real) or not 0 < confidence < 1:
         raise ValueError(f"confidence must lie in (0, 1), got {confidence!r}")
     y_true, y_pred = list(y_true), list(y_pred)

@@ -26,6 +26,7 @@ import numpy as np
 from sklearn.model_selection import GroupKFold
 from sklearn.utils.parallel import Parallel, delayed
 
+from ._checks import check_int
 from .binning import QuantileStumpBinner
 from .classifier import ParsimoniousMRFClassifier
 from .datasets.cornell import EDGE_FEATURE_SETS, _with_edge_features
@@ -172,9 +173,10 @@ def run_row(name, make, data, folds, grid, log, inference=None, n_jobs=None, pre
             runs = clf._infer(test, inf)
             sec = [r[3] if r[3] is not None else np.nan for r in runs]
             pred = clf._decode(runs)
-            s = labelling_scores([g.labels for g in test], pred)
+            truth = [g.labels for g in test]
+            s = labelling_scores(truth, pred)
             per_fold.append((inf, s))
-            labels.append((inf, ([g.labels for g in test], list(pred))))
+            labels.append((inf, (truth, list(pred))))
             secs.append((inf, np.nanmedian(sec) if np.isfinite(sec).any() else
                          (time.perf_counter() - t) / len(test)))
             log(f"  {name} fold {f + 1} {setting_label(setting)} inference={inf or clf.inference}: "
@@ -325,9 +327,7 @@ def run_table1(data, kind="home", rows=None, *, C=None, C_grid=(0.1, 0.3, 1.0, 3
     losses = _candidates(loss, "loss", LOSSES)
     stackings = _candidates(node_stacking, "node_stacking", NODE_STACKING)
     tols = _tolerances(tol)
-    if isinstance(bootstrap, bool) or not isinstance(bootstrap, (int, np.integer)) \
-            or bootstrap < 0:
-        raise ValueError(f"bootstrap must be a number of resamples >= 0, got {bootstrap!r}")
+    bootstrap = check_int("bootstrap", bootstrap, 0)
     root = Path(data)
     if not root.is_dir():
         raise ValueError(f"Cornell data directory {root} does not exist")
@@ -348,7 +348,7 @@ def run_table1(data, kind="home", rows=None, *, C=None, C_grid=(0.1, 0.3, 1.0, 3
                "seconds_per_scene": sec, "settings": settings or []}
         if bootstrap and labels:
             ci = bootstrap_intervals([t for t, _ in labels], [p for _, p in labels],
-                                     n_resamples=int(bootstrap), random_state=random_state)
+                                     n_resamples=bootstrap, random_state=random_state)
             row["intervals"] = {k: [100 * ci[k][0], 100 * ci[k][1]] for k in FIGURES}
         results.append(row)
 
@@ -426,7 +426,7 @@ def run_table1(data, kind="home", rows=None, *, C=None, C_grid=(0.1, 0.3, 1.0, 3
                         chosen, labels)
     return {"kind": kind, "C_grid": grid, "edge_features": _one_or_all(edge_sets),
             "loss": _one_or_all(losses), "node_stacking": _one_or_all(stackings),
-            "tol": _one_or_all(tols), "bootstrap": int(bootstrap),
+            "tol": _one_or_all(tols), "bootstrap": bootstrap,
             "random_state": random_state, "n_folds": len(folds), "rows": results}
 
 
@@ -463,7 +463,7 @@ def format_table(table):
              f"{_names(table.get('edge_features', 'paper'))}, "
              f"loss: {_names(table.get('loss', 'micro'))}, "
              f"node stacking: {_names(table.get('node_stacking', 'none'))}, "
-             f"tol: {_tol_names(table.get('tol', 0.005))}):",
+             f"tol: {_names(table.get('tol', 0.005), '{:g}'.format)}):",
              f"{'features':24s} {'algorithm':30s} {'inference':14s} {'micro P':>8s} "
              f"{'micro R':>8s} {'macro P':>8s} {'macro R':>8s} {'s/scene':>8s}  "
              "paper (micro, macro P, macro R)"]
@@ -485,12 +485,9 @@ def format_table(table):
     return "\n".join(lines)
 
 
-def _names(v):
-    return v if isinstance(v, str) else " or ".join(v)
-
-
-def _tol_names(v):
-    return f"{v:g}" if np.ndim(v) == 0 else " or ".join(f"{t:g}" for t in v)
+def _names(v, fmt=str):
+    """One candidate, or several joined by "or", each through ``fmt``."""
+    return fmt(v) if isinstance(v, str) or np.ndim(v) == 0 else " or ".join(map(fmt, v))
 
 
 def add_arguments(parser, data_required=True):
@@ -547,6 +544,8 @@ def add_arguments(parser, data_required=True):
     parser.add_argument("--random-state", type=int, default=d["random_state"],
                         help="seed of the stacked forest and of the bootstrap "
                              "(default %(default)s)")
+    from .cli import _nonnegative_int  # the CLI's argument types; cli imports this lazily
+
     parser.add_argument("--bootstrap", type=_nonnegative_int, default=d["bootstrap"],
                         help="scene resamples for a 95 %% interval of every figure (the "
                              "test scenes of each fold drawn with replacement); 0 for none "
@@ -573,16 +572,6 @@ def _parse_choices(name, allowed):
         except ValueError as exc:
             raise argparse.ArgumentTypeError(f"{exc} (comma-separated)") from None
     return parse
-
-
-def _nonnegative_int(value):
-    try:
-        n = int(value)
-    except ValueError:
-        n = -1
-    if n < 0:
-        raise argparse.ArgumentTypeError(f"must be an integer >= 0, got {value!r}")
-    return n
 
 
 def _parse_tol(value):

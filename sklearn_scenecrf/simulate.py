@@ -14,10 +14,9 @@ heights and colours drawn from shared, overlapping ranges, so that only the
 context of a segment tells them apart.
 """
 
-import numbers
-
 import numpy as np
 
+from ._checks import check_int
 from ._voxels import voxel_keys
 from .scene import Scene
 
@@ -856,12 +855,6 @@ def _simulate(rng, kind, index, n_views, width, height, n_points):
     return scene, box
 
 
-def _check_int(name, value, low):
-    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < low:
-        raise ValueError(f"{name} must be an integer >= {low}, got {value!r}")
-    return int(value)
-
-
 def make_indoor_scenes(n_scenes=4, *, kind="office", n_views=8, image_size=(160, 120),
                        n_points=None, random_state=None):
     """Simulated Kinect scans of randomly furnished offices or homes, labelled per point.
@@ -928,17 +921,17 @@ def make_indoor_scenes(n_scenes=4, *, kind="office", n_views=8, image_size=(160,
     >>> set(scene.labels) <= set(OFFICE_CLASSES)
     True
     """
-    n_scenes = _check_int("n_scenes", n_scenes, 1)
+    n_scenes = check_int("n_scenes", n_scenes, 1)
     if kind not in _CLASSES:
         raise ValueError(f"kind must be 'office' or 'home', got {kind!r}")
-    n_views = _check_int("n_views", n_views, 1)
+    n_views = check_int("n_views", n_views, 1)
     try:
         width, height = image_size
     except (TypeError, ValueError):
         raise ValueError(f"image_size must be (width, height), got {image_size!r}") from None
-    width = _check_int("image_size width", width, 2)
-    height = _check_int("image_size height", height, 2)
+    width = check_int("image_size width", width, 2)
+    height = check_int("image_size height", height, 2)
     if n_points is not None:
-        n_points = _check_int("n_points", n_points, 1)
+        n_points = check_int("n_points", n_points, 1)
     rng = np.random.default_rng(random_state)
     return [_simulate(rng, kind, i, n_views, width, height, n_points)[0] for i in range(n_scenes)]

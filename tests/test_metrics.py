@@ -83,8 +83,8 @@ def test_bootstrap_intervals_of_perfect_labels_are_a_point():
 
 def test_bootstrap_intervals_refuse_bad_input():
     t = [[np.array([0, 1])]]
-    for kw, msg in [({"n_resamples": 0}, "n_resamples must be a positive integer"),
-                    ({"n_resamples": 2.0}, "n_resamples must be a positive integer"),
+    for kw, msg in [({"n_resamples": 0}, "n_resamples must be an integer >= 1"),
+                    ({"n_resamples": 2.0}, "n_resamples must be an integer >= 1"),
                     ({"confidence": 1.0}, "confidence must lie in"),
                     ({"confidence": 0}, "confidence must lie in")]:
         with pytest.raises(ValueError, match=msg):

@@ -70,8 +70,8 @@ def test_run_table1_checks_its_candidates(tmp_path):
                     ({"tol": [0.005, 0.0]}, "tol must be one or more positive numbers"),
                     ({"tol": []}, "tol must be one or more positive numbers"),
                     ({"tol": float("nan")}, "tol must be one or more positive numbers"),
-                    ({"bootstrap": -1}, "bootstrap must be a number of resamples"),
-                    ({"bootstrap": 2.5}, "bootstrap must be a number of resamples")]:
+                    ({"bootstrap": -1}, "bootstrap must be an integer >= 0"),
+                    ({"bootstrap": 2.5}, "bootstrap must be an integer >= 0")]:
         with pytest.raises(ValueError, match=msg):
             run_table1(tmp_path, rows=["chance"], **kw)
     with pytest.raises(TypeError, match="tol must be a number or a sequence"):
