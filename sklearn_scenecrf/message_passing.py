@@ -269,7 +269,8 @@ def _best_triangles(P, tri, candidate, n_add, min_gain=1e-12):
 
 
 def mplp_triplets(energy, *, result=None, n_add=40, max_rounds=15, sweeps=5, mplp_iter=100,
-                  target=None, tol=1e-7, deadline=None, decode=None, min_progress=0.0):
+                  target=None, tol=1e-7, deadline=None, decode=None, min_progress=0.0,
+                  stop=None):
     """Tighten the MPLP bound with triangle clusters (Sontag et al. 2008).
 
     The local polytope is loose where cycles are frustrated; on such Cornell
@@ -309,6 +310,10 @@ def mplp_triplets(energy, *, result=None, n_add=40, max_rounds=15, sweeps=5, mpl
         With a ``target``: stop after a round that lowered the bound by less
         than this share of its distance to the target (the clusters have
         stalled; triangles cannot close every gap).
+    stop : callable, optional
+        ``stop(result) -> bool``, called after every round with the result so
+        far (an :class:`MPLPResult` as returned); True ends the rounds, for
+        example once :func:`prune_labels` leaves an exact solver little to do.
 
     Returns
     -------
@@ -352,6 +357,12 @@ def mplp_triplets(energy, *, result=None, n_add=40, max_rounds=15, sweeps=5, mpl
     blocks = []
     n_iter = r.n_iter
     bound = r.bound
+
+    def _result():
+        return MPLPResult(bound=bound, node_beliefs=U, edge_tables=P, edges=e.edges,
+                          labels=np.argmax(U, axis=1) if decoded is None else decoded[0],
+                          n_iter=n_iter, n_triplets=len(ids))
+
     for _ in range(max_rounds):
         if target is not None and bound <= target + eps:
             break
@@ -400,9 +411,9 @@ def mplp_triplets(energy, *, result=None, n_add=40, max_rounds=15, sweeps=5, mpl
                 target, eps = value, tol * max(1.0, abs(value))
         if target is not None and before - bound < min_progress * (bound - target):
             break
-    return MPLPResult(bound=bound, node_beliefs=U, edge_tables=P, edges=e.edges,
-                      labels=np.argmax(U, axis=1) if decoded is None else decoded[0],
-                      n_iter=n_iter, n_triplets=len(ids))
+        if stop is not None and stop(_result()):
+            break
+    return _result()
 
 
 def prune_labels(result, value, *, atol=1e-9):

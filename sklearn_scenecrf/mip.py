@@ -221,6 +221,8 @@ _TRIPLET_MPLP_ITER = 10
 _TRIPLET_SWEEPS = 3
 _TRIPLET_ROUNDS = 50
 _TRIPLET_PROGRESS = 0.02
+# ... and once pruning would leave HiGHS at most this many variables.
+_TRIPLET_KEEP = 1000
 
 
 def _seed_labelling(energy):
@@ -235,6 +237,13 @@ def _seed_labelling(energy):
     from .inference import _expansion  # imported here: inference imports this module
 
     return _expansion(energy).labels
+
+
+def _n_kept(result, value):
+    from .message_passing import prune_labels
+
+    node_mask, pair_mask = prune_labels(result, value)
+    return int(node_mask.sum() + pair_mask.sum())
 
 
 def _seeded_mip(energy, time_limit, mip_rel_gap, prune):
@@ -277,7 +286,8 @@ def _seeded_mip(energy, time_limit, mip_rel_gap, prune):
             dual = mplp_triplets(energy, result=dual, target=value, deadline=deadline,
                                  mplp_iter=_TRIPLET_MPLP_ITER, sweeps=_TRIPLET_SWEEPS,
                                  max_rounds=_TRIPLET_ROUNDS, min_progress=_TRIPLET_PROGRESS,
-                                 decode=lambda y: icm(energy, y))
+                                 decode=lambda y: icm(energy, y),
+                                 stop=lambda r: _n_kept(r, value) <= _TRIPLET_KEEP)
         node_mask, pair_mask = prune_labels(dual, value)
         info.update(bound=dual.bound, mplp_iter=dual.n_iter, n_triplets=dual.n_triplets,
                     n_kept=int(node_mask.sum() + pair_mask.sum()),

@@ -172,6 +172,32 @@ def test_triplet_decoding_raises_the_target_and_returns_the_best_labelling(seed)
     assert res.n_triplets <= plain.n_triplets and scores.max() - 1e-9 <= res.bound
     assert_pruning_keeps_the_better_labellings(e, res, labs, scores)
 
+@pytest.mark.parametrize("seed", range(4))
+def test_triplet_stop_ends_the_rounds_with_a_valid_result(seed):
+    # on a frustrated complete graph: a stop after the first round gives that
+    # round's result (one round's clusters), still a valid bound that prunes safely
+    rng = np.random.default_rng(400 + seed)
+    differ = np.array([[0.0, 1.0], [1.0, 0.0]])
+    i, j = np.nonzero(np.triu(np.ones((6, 6)), 1))
+    P = differ + 0.3 * rng.normal(size=(len(i), 2, 2))
+    e = Energy(0.3 * rng.normal(size=(6, 2)), np.column_stack([i, j]), P).canonical()
+    labs, scores = all_scores(e)
+    edge = mplp(e, max_iter=300)
+    calls = []
+
+    def stop(r):
+        calls.append(r.n_triplets)
+        return True
+
+    res = mplp_triplets(e, result=edge, n_add=2, stop=stop)
+    one = mplp_triplets(e, result=edge, n_add=2, max_rounds=1)
+    full = mplp_triplets(e, result=edge, n_add=2)
+    assert calls == [res.n_triplets] == [one.n_triplets]
+    assert np.isclose(res.bound, one.bound) and full.n_triplets > res.n_triplets
+    assert scores.max() - 1e-9 <= res.bound
+    assert_pruning_keeps_the_better_labellings(e, res, labs, scores)
+
+
 def test_triplets_tighten_random_frustrated_problems_on_average():
     # strong random couplings on complete graphs: a loose local polytope
     gaps = []
