@@ -23,7 +23,7 @@ from functools import partial
 from pathlib import Path
 
 import numpy as np
-from sklearn.model_selection import GroupKFold
+from sklearn.model_selection import GroupKFold, KFold
 from sklearn.utils.parallel import Parallel, delayed
 
 from ._checks import check_int
@@ -117,7 +117,17 @@ def setting_label(setting):
                      for k, v in setting.items())
 
 
-def choose_setting(make, data, grid, n_inner=3, n_jobs=None, prepare=None):
+def _inner_splits(n, n_inner, n_repeats, random_state):
+    """Folds of ``n`` scenes: GroupKFold, then ``n_repeats - 1`` shuffled KFolds."""
+    splits = list(GroupKFold(n_inner).split(np.zeros(n), groups=np.arange(n)))
+    for r in range(1, n_repeats):
+        # one scene a group, so a KFold over scenes is a GroupKFold by scene
+        splits += KFold(n_inner, shuffle=True, random_state=random_state + r).split(np.zeros(n))
+    return splits
+
+
+def choose_setting(make, data, grid, n_inner=3, n_jobs=None, prepare=None, n_repeats=1,
+                   random_state=0):
     """Inner GroupKFold over the training scenes: the setting with the best micro recall.
 
     ``grid`` is a list of settings (dicts such as ``{"C": 1.0, "loss": "macro"}``),
@@ -125,15 +135,20 @@ def choose_setting(make, data, grid, n_inner=3, n_jobs=None, prepare=None):
     training scenes, the same scenes in the same order for every setting (the
     edge features may differ).  ``prepare(setting, train, test)``, if given,
     returns the two fitted-on-train transformations of the scenes of one split
-    (see :func:`stacked_scenes`).  Ties go to the earlier setting.  The fits run
-    in parallel over settings and inner folds (``n_jobs``).  Returns the
-    setting and the mean inner score of each (by :func:`setting_label`).
+    (see :func:`stacked_scenes`).  With ``n_repeats`` > 1 the inner CV is
+    repeated on shuffled folds (seeded by ``random_state``) and every setting
+    scored by its mean over all of them: with a few scenes per inner fold the
+    scores of close settings swap from one split to the next, and the mean of
+    several splits chooses more steadily.  Ties go to the earlier setting.
+    The fits run in parallel over settings and inner folds (``n_jobs``).
+    Returns the setting and the mean inner score of each (by
+    :func:`setting_label`).
     """
     if len(grid) == 1:
         return grid[0], {}
     scenes = [data(s) for s in grid]
     n = len(scenes[0])
-    splits = list(GroupKFold(n_inner).split(np.zeros(n), groups=np.arange(n)))
+    splits = _inner_splits(n, n_inner, n_repeats, random_state)
     got = Parallel(n_jobs=n_jobs)(
         delayed(_fit_score)(make, s, [sc[i] for i in tr], [sc[i] for i in te],
                             n_jobs not in (None, 1), prepare)
@@ -143,14 +158,16 @@ def choose_setting(make, data, grid, n_inner=3, n_jobs=None, prepare=None):
     return grid[int(np.argmax(means))], dict(zip(map(setting_label, grid), means))
 
 
-def run_row(name, make, data, folds, grid, log, inference=None, n_jobs=None, prepare=None):
+def run_row(name, make, data, folds, grid, log, inference=None, n_jobs=None, prepare=None,
+            n_repeats=1, random_state=0):
     """Cross-validate one row; per inference backend: (backend, scores, s/scene, chosen, labels).
 
     ``chosen`` is the setting of every fold, ``labels`` a ``(true, predicted)``
     pair of per-scene label lists for every fold.
 
-    ``make``, ``data`` and ``grid`` as :func:`choose_setting` takes them, ``data``
-    giving all the scenes of which ``folds`` index the training and test ones.
+    ``make``, ``data``, ``grid``, ``n_repeats`` and ``random_state`` as
+    :func:`choose_setting` takes them, ``data`` giving all the scenes of which
+    ``folds`` index the training and test ones.
     """
     def subset(s, idx):
         scenes = data(s)
@@ -159,7 +176,8 @@ def run_row(name, make, data, folds, grid, log, inference=None, n_jobs=None, pre
     per_fold, secs, chosen, labels = [], [], [], []
     for f, (tr, te) in enumerate(folds):
         setting, inner = choose_setting(make, lambda s: subset(s, tr), grid, n_jobs=n_jobs,
-                                        prepare=prepare)
+                                        prepare=prepare, n_repeats=n_repeats,
+                                        random_state=random_state)
         train, test = subset(setting, tr), subset(setting, te)
         if prepare is not None:
             train, test = prepare(setting, train, test)
@@ -223,7 +241,7 @@ def mrf_model(C, potentials, object_parts, *, edge_scale=1.0, train_inference="q
 def run_table1(data, kind="home", rows=None, *, C=None, C_grid=(0.1, 0.3, 1.0, 3.0),
                edge_scale=1.0, train_inference="qpbo", loss="micro", max_iter=1000, tol=5e-3,
                stabilization=0.1, time_limit=10.0, n_jobs=None, edge_features="paper",
-               node_stacking="none", random_state=0, bootstrap=0, log=None):
+               node_stacking="none", random_state=0, bootstrap=0, inner_repeats=1, log=None):
     """Cross-validate the rows of Table 1 on the Cornell features.
 
     Parameters
@@ -284,6 +302,10 @@ def run_table1(data, kind="home", rows=None, *, C=None, C_grid=(0.1, 0.3, 1.0, 3
         Scene resamples for 95 % intervals of every row's figures
         (:func:`~sklearn_scenecrf.metrics.bootstrap_intervals`; the test
         scenes of each fold drawn with replacement); 0 for none.
+    inner_repeats : int, default=1
+        Repeats of the inner 3-fold CV (the first as before, the others on
+        shuffled folds seeded by ``random_state``): every candidate setting
+        is scored by its mean over all of them (see :func:`choose_setting`).
     log : callable, default=None
         Called with one progress line at a time (e.g. printing to stderr).
 
@@ -292,7 +314,7 @@ def run_table1(data, kind="home", rows=None, *, C=None, C_grid=(0.1, 0.3, 1.0, 3
     table : dict
         ``kind``, ``C_grid``, ``edge_features``, ``loss``, ``node_stacking``,
         ``tol`` (a name or value, or the list of candidates), ``bootstrap``,
-        ``random_state``, ``n_folds``
+        ``inner_repeats``, ``random_state``, ``n_folds``
         and ``rows``: one dict per result with ``features``, ``algorithm``,
         ``inference``, the four figures in percent, ``seconds_per_scene``,
         ``settings`` (the setting the inner search chose on each fold) and,
@@ -328,6 +350,8 @@ def run_table1(data, kind="home", rows=None, *, C=None, C_grid=(0.1, 0.3, 1.0, 3
     stackings = _candidates(node_stacking, "node_stacking", NODE_STACKING)
     tols = _tolerances(tol)
     bootstrap = check_int("bootstrap", bootstrap, 0)
+    inner_repeats = check_int("inner_repeats", inner_repeats, 1)
+    inner = {"n_repeats": inner_repeats, "random_state": random_state}
     root = Path(data)
     if not root.is_dir():
         raise ValueError(f"Cornell data directory {root} does not exist")
@@ -382,7 +406,7 @@ def run_table1(data, kind="home", rows=None, *, C=None, C_grid=(0.1, 0.3, 1.0, 3
             make = lambda s: ParsimoniousMRFClassifier(  # noqa: E731
                 C=s["C"], potentials="node_only", max_iter=max_iter, n_jobs=n_jobs)
             res = run_row(f"{row} [fold {f + 1}]", make, lambda s, gb=gb: gb, [(tr, te)],
-                          [{"C": c} for c in grid], log, n_jobs=n_jobs)
+                          [{"C": c} for c in grid], log, n_jobs=n_jobs, **inner)
             per.append(res[0][1])
             chosen += res[0][3]
             labels += res[0][4]
@@ -418,7 +442,8 @@ def run_table1(data, kind="home", rows=None, *, C=None, C_grid=(0.1, 0.3, 1.0, 3
             for inf, avg, sec, chosen, labels in run_row(
                     row, make, lambda s: graphs[s["edge_features"]], folds, settings, log,
                     infs, n_jobs=n_jobs, prepare=partial(stacked_scenes,
-                                                         random_state=random_state)):
+                                                         random_state=random_state),
+                    **inner):
                 if inf == "mip" and row in rows:
                     add("image+shape & context", row, "mip", avg, sec, chosen, labels)
                 if want_inf:
@@ -426,7 +451,7 @@ def run_table1(data, kind="home", rows=None, *, C=None, C_grid=(0.1, 0.3, 1.0, 3
                         chosen, labels)
     return {"kind": kind, "C_grid": grid, "edge_features": _one_or_all(edge_sets),
             "loss": _one_or_all(losses), "node_stacking": _one_or_all(stackings),
-            "tol": _one_or_all(tols), "bootstrap": bootstrap,
+            "tol": _one_or_all(tols), "bootstrap": bootstrap, "inner_repeats": inner_repeats,
             "random_state": random_state, "n_folds": len(folds), "rows": results}
 
 
@@ -463,7 +488,9 @@ def format_table(table):
              f"{_names(table.get('edge_features', 'paper'))}, "
              f"loss: {_names(table.get('loss', 'micro'))}, "
              f"node stacking: {_names(table.get('node_stacking', 'none'))}, "
-             f"tol: {_names(table.get('tol', 0.005), '{:g}'.format)}):",
+             f"tol: {_names(table.get('tol', 0.005), '{:g}'.format)}"
+             + (f", inner CV repeated {table['inner_repeats']} times"
+                if table.get("inner_repeats", 1) > 1 else "") + "):",
              f"{'features':24s} {'algorithm':30s} {'inference':14s} {'micro P':>8s} "
              f"{'micro R':>8s} {'macro P':>8s} {'macro R':>8s} {'s/scene':>8s}  "
              "paper (micro, macro P, macro R)"]
@@ -544,11 +571,15 @@ def add_arguments(parser, data_required=True):
     parser.add_argument("--random-state", type=int, default=d["random_state"],
                         help="seed of the stacked forest and of the bootstrap "
                              "(default %(default)s)")
-    from .cli import _nonnegative_int  # the CLI's argument types; cli imports this lazily
+    from .cli import _nonnegative_int, _positive_int  # cli imports this module lazily
 
     parser.add_argument("--bootstrap", type=_nonnegative_int, default=d["bootstrap"],
                         help="scene resamples for a 95 %% interval of every figure (the "
                              "test scenes of each fold drawn with replacement); 0 for none "
+                             "(default %(default)s)")
+    parser.add_argument("--inner-repeats", type=_positive_int, default=d["inner_repeats"],
+                        help="repeats of the inner 3-fold CV, the later ones on shuffled "
+                             "folds; every candidate is scored by its mean over all "
                              "(default %(default)s)")
     parser.add_argument("--json", default=None, help="also write the results there")
     return parser
@@ -610,7 +641,7 @@ def run_from_args(args, log):
         loss=args.loss, max_iter=args.max_iter, tol=args.tol, stabilization=args.stabilization,
         time_limit=args.time_limit, n_jobs=args.n_jobs, edge_features=args.edge_features,
         node_stacking=args.node_stacking, random_state=args.random_state,
-        bootstrap=args.bootstrap, log=log)
+        bootstrap=args.bootstrap, inner_repeats=args.inner_repeats, log=log)
     print(format_table(table))
     if args.json:
         with open(args.json, "w") as fh:

@@ -330,13 +330,15 @@ def test_reproduce_searches_the_tolerances_it_is_given(cornell_dir, monkeypatch)
 
     def record(make, data, grid, **kw):
         grids.append(grid)
+        assert kw["n_repeats"] == 2 and kw["random_state"] == 3  # --inner-repeats, seeded
         tols = [make(s).tol for s in grid]
         assert tols == [s["tol"] for s in grid]  # each candidate reaches its classifier
         raise Stop
 
     monkeypatch.setattr(reproduce, "choose_setting", record)
     with pytest.raises(Stop):
-        reproduce.run_table1(cornell_dir, rows=["svm_mrf_parsimon"], C=1, tol=[0.005, 0.05])
+        reproduce.run_table1(cornell_dir, rows=["svm_mrf_parsimon"], C=1, tol=[0.005, 0.05],
+                             inner_repeats=2, random_state=3)
     assert [s["tol"] for s in grids[0]] == [0.005, 0.05]
     assert {s["C"] for s in grids[0]} == {1.0}
 

@@ -42,6 +42,52 @@ def test_the_inner_search_gives_each_setting_its_own_scenes(context_graphs):
     assert choose_setting(make, lambda s: graphs, grid[:1]) == (grid[0], {})
 
 
+def test_repeated_inner_folds_partition_the_scenes_each_time():
+    import numpy as np
+    from sklearn.model_selection import GroupKFold
+
+    from sklearn_scenecrf.reproduce import _inner_splits
+
+    one = _inner_splits(14, 3, 1, 0)
+    first = list(GroupKFold(3).split(np.zeros(14), groups=np.arange(14)))
+    assert [list(te) for _, te in one] == [list(te) for _, te in first]
+    three = _inner_splits(14, 3, 3, 0)
+    assert len(three) == 9
+    assert [list(te) for _, te in three[:3]] == [list(te) for _, te in one]
+    for r in range(3):  # every repeat: three folds that hold each scene once
+        tests = np.concatenate([te for _, te in three[3 * r:3 * r + 3]])
+        assert sorted(tests) == list(range(14))
+        assert all(set(tr).isdisjoint(te) for tr, te in three[3 * r:3 * r + 3])
+    # the repeats differ from the first folds and from each other, and are seeded
+    folds = [{frozenset(te) for _, te in three[3 * r:3 * r + 3]} for r in range(3)]
+    assert folds[0] != folds[1] != folds[2] != folds[0]
+    assert [list(te) for _, te in _inner_splits(14, 3, 3, 0)] == [list(te) for _, te in three]
+    other = _inner_splits(14, 3, 3, 5)
+    assert [list(te) for _, te in other[3:]] != [list(te) for _, te in three[3:]]
+
+
+def test_repeated_inner_search_scores_the_mean_over_every_split(context_graphs, monkeypatch):
+    from sklearn_scenecrf import reproduce
+
+    graphs, parts = context_graphs
+    grid = [{"C": 1.0, "potentials": "node_only"}, {"C": 1.0, "potentials": "parsimonious"}]
+    seen = []
+    real = reproduce._fit_score
+
+    def spy(make, setting, train, test, one_job, prepare=None):
+        score = real(make, setting, train, test, one_job, prepare)
+        seen.append((setting_label(setting), len(test), score))
+        return score
+
+    monkeypatch.setattr(reproduce, "_fit_score", spy)
+    best, scores = choose_setting(_make(parts), lambda s: graphs[:12], grid, n_repeats=2)
+    assert best == grid[1]
+    assert len(seen) == 2 * 6 and all(n == 4 for _, n, _ in seen)
+    for name, mean in scores.items():
+        got = [sc for lab, _, sc in seen if lab == name]
+        assert len(got) == 6 and mean == pytest.approx(sum(got) / 6)
+
+
 def test_run_row_reports_the_chosen_setting_per_fold(context_graphs):
     graphs, parts = context_graphs
     folds = [(list(range(12)), list(range(12, 18))), (list(range(6, 18)), list(range(6)))]
@@ -71,7 +117,8 @@ def test_run_table1_checks_its_candidates(tmp_path):
                     ({"tol": []}, "tol must be one or more positive numbers"),
                     ({"tol": float("nan")}, "tol must be one or more positive numbers"),
                     ({"bootstrap": -1}, "bootstrap must be an integer >= 0"),
-                    ({"bootstrap": 2.5}, "bootstrap must be an integer >= 0")]:
+                    ({"bootstrap": 2.5}, "bootstrap must be an integer >= 0"),
+                    ({"inner_repeats": 0}, "inner_repeats must be an integer >= 1")]:
         with pytest.raises(ValueError, match=msg):
             run_table1(tmp_path, rows=["chance"], **kw)
     with pytest.raises(TypeError, match="tol must be a number or a sequence"):
@@ -89,6 +136,10 @@ def test_tol_is_a_searchable_setting():
     assert parser.parse_args(["--data", "d", "--tol", "0.01"]).tol == 0.01
     with pytest.raises(SystemExit):
         parser.parse_args(["--data", "d", "--tol", "0.01,-1"])
+    assert parser.parse_args(["--data", "d"]).inner_repeats == 1
+    assert parser.parse_args(["--data", "d", "--inner-repeats", "3"]).inner_repeats == 3
+    with pytest.raises(SystemExit):
+        parser.parse_args(["--data", "d", "--inner-repeats", "0"])
 
 
 def test_the_table_header_names_the_candidates():
@@ -98,7 +149,10 @@ def test_the_table_header_names_the_candidates():
                          "edge_features": ["paper", "paper+occupancy"], "loss": "micro",
                          "node_stacking": ["none", "forest"], "tol": [0.005, 0.02]})
     assert ("edge features: paper or paper+occupancy, loss: micro, "
-            "node stacking: none or forest, tol: 0.005 or 0.02") in head
+            "node stacking: none or forest, tol: 0.005 or 0.02):") in head
+    head = format_table({"kind": "home", "n_folds": 4, "C_grid": [1.0], "rows": [],
+                         "inner_repeats": 3})
+    assert "tol: 0.005, inner CV repeated 3 times):" in head
 
 
 def test_the_table_prints_the_intervals_it_has():
