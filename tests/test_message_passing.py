@@ -146,15 +146,17 @@ def test_triplet_bound_is_valid_tighter_and_prunes_safely(seed):
     assert_pruning_keeps_the_better_labellings(e, res, labs, scores)
 
 
+def frustrated_complete_graph(rng, n):
+    """Two classes on a complete graph where every pair wants to differ, plus noise."""
+    differ = np.array([[0.0, 1.0], [1.0, 0.0]])
+    i, j = np.nonzero(np.triu(np.ones((n, n)), 1))
+    P = differ + 0.3 * rng.normal(size=(len(i), 2, 2))
+    return Energy(0.3 * rng.normal(size=(n, 2)), np.column_stack([i, j]), P).canonical()
+
 
 @pytest.mark.parametrize("seed", range(4))
 def test_triplet_decoding_raises_the_target_and_returns_the_best_labelling(seed):
-    # frustrated: on a complete graph every pair wants to differ, two classes
-    rng = np.random.default_rng(300 + seed)
-    differ = np.array([[0.0, 1.0], [1.0, 0.0]])
-    i, j = np.nonzero(np.triu(np.ones((5, 5)), 1))
-    P = differ + 0.3 * rng.normal(size=(len(i), 2, 2))
-    e = Energy(0.3 * rng.normal(size=(5, 2)), np.column_stack([i, j]), P).canonical()
+    e = frustrated_complete_graph(np.random.default_rng(300 + seed), 5)
     labs, scores = all_scores(e)
     best = labs[np.argmax(scores)]
     seen = []
@@ -172,15 +174,12 @@ def test_triplet_decoding_raises_the_target_and_returns_the_best_labelling(seed)
     assert res.n_triplets <= plain.n_triplets and scores.max() - 1e-9 <= res.bound
     assert_pruning_keeps_the_better_labellings(e, res, labs, scores)
 
+
 @pytest.mark.parametrize("seed", range(4))
 def test_triplet_stop_ends_the_rounds_with_a_valid_result(seed):
-    # on a frustrated complete graph: a stop after the first round gives that
-    # round's result (one round's clusters), still a valid bound that prunes safely
-    rng = np.random.default_rng(400 + seed)
-    differ = np.array([[0.0, 1.0], [1.0, 0.0]])
-    i, j = np.nonzero(np.triu(np.ones((6, 6)), 1))
-    P = differ + 0.3 * rng.normal(size=(len(i), 2, 2))
-    e = Energy(0.3 * rng.normal(size=(6, 2)), np.column_stack([i, j]), P).canonical()
+    # a stop after the first round gives that round's result (one round's
+    # clusters), still a valid bound that prunes safely
+    e = frustrated_complete_graph(np.random.default_rng(400 + seed), 6)
     labs, scores = all_scores(e)
     edge = mplp(e, max_iter=300)
     calls = []
