@@ -239,13 +239,6 @@ def _seed_labelling(energy):
     return _expansion(energy).labels
 
 
-def _n_kept(result, value):
-    from .message_passing import prune_labels
-
-    node_mask, pair_mask = prune_labels(result, value)
-    return int(node_mask.sum() + pair_mask.sum())
-
-
 def _seeded_mip(energy, time_limit, mip_rel_gap, prune):
     """Single-label MIP in HiGHS, started from the best labelling at hand.
 
@@ -261,6 +254,9 @@ def _seeded_mip(energy, time_limit, mip_rel_gap, prune):
     """
     from .message_passing import mplp, mplp_triplets, prune_labels
     from .qpbo import expansion, icm
+
+    def n_kept(masks):
+        return int(sum(m.sum() for m in masks))
 
     t0 = time.perf_counter()
     highspy = _highspy()  # fail before the seed's work when it is missing
@@ -287,10 +283,10 @@ def _seeded_mip(energy, time_limit, mip_rel_gap, prune):
                                  mplp_iter=_TRIPLET_MPLP_ITER, sweeps=_TRIPLET_SWEEPS,
                                  max_rounds=_TRIPLET_ROUNDS, min_progress=_TRIPLET_PROGRESS,
                                  decode=lambda y: icm(energy, y),
-                                 stop=lambda r: _n_kept(r, value) <= _TRIPLET_KEEP)
+                                 stop=lambda r: n_kept(prune_labels(r, value)) <= _TRIPLET_KEEP)
         node_mask, pair_mask = prune_labels(dual, value)
         info.update(bound=dual.bound, mplp_iter=dual.n_iter, n_triplets=dual.n_triplets,
-                    n_kept=int(node_mask.sum() + pair_mask.sum()),
+                    n_kept=n_kept((node_mask, pair_mask)),
                     bound_seconds=time.perf_counter() - t0)
         if node_mask.sum(axis=1).max() <= 1:
             # only the seed's classes survive: it is optimal
