@@ -241,7 +241,8 @@ def mrf_model(C, potentials, object_parts, *, edge_scale=1.0, train_inference="q
 def run_table1(data, kind="home", rows=None, *, C=None, C_grid=(0.1, 0.3, 1.0, 3.0),
                edge_scale=1.0, train_inference="qpbo", loss="micro", max_iter=1000, tol=5e-3,
                stabilization=0.1, time_limit=10.0, n_jobs=None, edge_features="paper",
-               node_stacking="none", random_state=0, bootstrap=0, inner_repeats=1, log=None):
+               node_stacking="none", random_state=0, bootstrap=0, inner_repeats=1,
+               outer_shuffle=None, log=None):
     """Cross-validate the rows of Table 1 on the Cornell features.
 
     Parameters
@@ -306,6 +307,10 @@ def run_table1(data, kind="home", rows=None, *, C=None, C_grid=(0.1, 0.3, 1.0, 3
         Repeats of the inner 3-fold CV (the first as before, the others on
         shuffled folds seeded by ``random_state``): every candidate setting
         is scored by its mean over all of them (see :func:`choose_setting`).
+    outer_shuffle : int, default=None
+        Seed of a shuffled outer 4-fold split of the scenes, in place of the
+        authors' split (or of the unshuffled ``GroupKFold`` where the data
+        has no fold files): how much a figure owes to the one split.
     log : callable, default=None
         Called with one progress line at a time (e.g. printing to stderr).
 
@@ -314,7 +319,7 @@ def run_table1(data, kind="home", rows=None, *, C=None, C_grid=(0.1, 0.3, 1.0, 3
     table : dict
         ``kind``, ``C_grid``, ``edge_features``, ``loss``, ``node_stacking``,
         ``tol`` (a name or value, or the list of candidates), ``bootstrap``,
-        ``inner_repeats``, ``random_state``, ``n_folds``
+        ``inner_repeats``, ``random_state``, ``outer_shuffle``, ``n_folds``
         and ``rows``: one dict per result with ``features``, ``algorithm``,
         ``inference``, the four figures in percent, ``seconds_per_scene``,
         ``settings`` (the setting the inner search chose on each fold) and,
@@ -352,6 +357,8 @@ def run_table1(data, kind="home", rows=None, *, C=None, C_grid=(0.1, 0.3, 1.0, 3
     bootstrap = check_int("bootstrap", bootstrap, 0)
     inner_repeats = check_int("inner_repeats", inner_repeats, 1)
     inner = {"n_repeats": inner_repeats, "random_state": random_state}
+    if outer_shuffle is not None:
+        outer_shuffle = check_int("outer_shuffle", outer_shuffle, 0)
     root = Path(data)
     if not root.is_dir():
         raise ValueError(f"Cornell data directory {root} does not exist")
@@ -377,10 +384,14 @@ def run_table1(data, kind="home", rows=None, *, C=None, C_grid=(0.1, 0.3, 1.0, 3
         results.append(row)
 
     graphs_raw = raw_graphs(bunch) if bunch.raw is not None else None
-    if folds is None:
+    base = bunch.graphs or graphs_raw
+    if outer_shuffle is not None:
+        # one scene per group, so KFold over scenes is a group split
+        log(f"shuffled outer 4-fold split of the scenes (seed {outer_shuffle})")
+        folds = list(KFold(4, shuffle=True, random_state=outer_shuffle).split(base))
+    elif folds is None:
         groups = np.arange(len(graphs_raw))
         folds = list(GroupKFold(4).split(graphs_raw, groups=groups))
-    base = bunch.graphs or graphs_raw
 
     if "chance" in rows:
         per, labels = [], []
@@ -452,7 +463,8 @@ def run_table1(data, kind="home", rows=None, *, C=None, C_grid=(0.1, 0.3, 1.0, 3
     return {"kind": kind, "C_grid": grid, "edge_features": _one_or_all(edge_sets),
             "loss": _one_or_all(losses), "node_stacking": _one_or_all(stackings),
             "tol": _one_or_all(tols), "bootstrap": bootstrap, "inner_repeats": inner_repeats,
-            "random_state": random_state, "n_folds": len(folds), "rows": results}
+            "random_state": random_state, "outer_shuffle": outer_shuffle,
+            "n_folds": len(folds), "rows": results}
 
 
 def _one_or_all(names):
@@ -490,7 +502,9 @@ def format_table(table):
              f"node stacking: {_names(table.get('node_stacking', 'none'))}, "
              f"tol: {_names(table.get('tol', 0.005), '{:g}'.format)}"
              + (f", inner CV repeated {table['inner_repeats']} times"
-                if table.get("inner_repeats", 1) > 1 else "") + "):",
+                if table.get("inner_repeats", 1) > 1 else "")
+             + (f", shuffled outer folds (seed {table['outer_shuffle']})"
+                if table.get("outer_shuffle") is not None else "") + "):",
              f"{'features':24s} {'algorithm':30s} {'inference':14s} {'micro P':>8s} "
              f"{'micro R':>8s} {'macro P':>8s} {'macro R':>8s} {'s/scene':>8s}  "
              "paper (micro, macro P, macro R)"]
@@ -581,6 +595,10 @@ def add_arguments(parser, data_required=True):
                         help="repeats of the inner 3-fold CV, the later ones on shuffled "
                              "folds; every candidate is scored by its mean over all "
                              "(default %(default)s)")
+    parser.add_argument("--outer-shuffle", type=_nonnegative_int, default=d["outer_shuffle"],
+                        metavar="SEED",
+                        help="a shuffled outer 4-fold split of the scenes with this seed, "
+                             "in place of the authors' split")
     parser.add_argument("--json", default=None, help="also write the results there")
     return parser
 
@@ -641,7 +659,8 @@ def run_from_args(args, log):
         loss=args.loss, max_iter=args.max_iter, tol=args.tol, stabilization=args.stabilization,
         time_limit=args.time_limit, n_jobs=args.n_jobs, edge_features=args.edge_features,
         node_stacking=args.node_stacking, random_state=args.random_state,
-        bootstrap=args.bootstrap, inner_repeats=args.inner_repeats, log=log)
+        bootstrap=args.bootstrap, inner_repeats=args.inner_repeats,
+        outer_shuffle=args.outer_shuffle, log=log)
     print(format_table(table))
     if args.json:
         with open(args.json, "w") as fh:

@@ -118,7 +118,8 @@ def test_run_table1_checks_its_candidates(tmp_path):
                     ({"tol": float("nan")}, "tol must be one or more positive numbers"),
                     ({"bootstrap": -1}, "bootstrap must be an integer >= 0"),
                     ({"bootstrap": 2.5}, "bootstrap must be an integer >= 0"),
-                    ({"inner_repeats": 0}, "inner_repeats must be an integer >= 1")]:
+                    ({"inner_repeats": 0}, "inner_repeats must be an integer >= 1"),
+                    ({"outer_shuffle": -1}, "outer_shuffle must be an integer >= 0")]:
         with pytest.raises(ValueError, match=msg):
             run_table1(tmp_path, rows=["chance"], **kw)
     with pytest.raises(TypeError, match="tol must be a number or a sequence"):
@@ -140,6 +141,10 @@ def test_tol_is_a_searchable_setting():
     assert parser.parse_args(["--data", "d", "--inner-repeats", "3"]).inner_repeats == 3
     with pytest.raises(SystemExit):
         parser.parse_args(["--data", "d", "--inner-repeats", "0"])
+    assert parser.parse_args(["--data", "d"]).outer_shuffle is None
+    assert parser.parse_args(["--data", "d", "--outer-shuffle", "1001"]).outer_shuffle == 1001
+    with pytest.raises(SystemExit):
+        parser.parse_args(["--data", "d", "--outer-shuffle", "-1"])
 
 
 def test_the_table_header_names_the_candidates():
@@ -153,6 +158,9 @@ def test_the_table_header_names_the_candidates():
     head = format_table({"kind": "home", "n_folds": 4, "C_grid": [1.0], "rows": [],
                          "inner_repeats": 3})
     assert "tol: 0.005, inner CV repeated 3 times):" in head
+    head = format_table({"kind": "home", "n_folds": 4, "C_grid": [1.0], "rows": [],
+                         "outer_shuffle": 1001})
+    assert "tol: 0.005, shuffled outer folds (seed 1001)):" in head
 
 
 def test_the_table_prints_the_intervals_it_has():
@@ -169,3 +177,36 @@ def test_the_table_prints_the_intervals_it_has():
                          "bootstrap": 500})
     assert ("95 % interval, 500 scene resamples: micro P 25.00-33.50, micro R 25.00-33.50, "
             "macro P 1.50-2.10, macro R 5.90-6.60") in text
+
+
+def test_outer_shuffle_replaces_the_authors_split(cornell_dir, monkeypatch):
+    import numpy as np
+
+    from sklearn_scenecrf import reproduce
+    from sklearn_scenecrf.datasets import load_cornell
+
+    seen = []
+
+    class Stop(Exception):
+        pass
+
+    def record(name, make, data, folds, *a, **kw):
+        seen.append([(np.asarray(tr), np.asarray(te)) for tr, te in folds])
+        raise Stop
+
+    monkeypatch.setattr(reproduce, "run_row", record)
+    for shuffle in [None, 5, 5, 6]:
+        with pytest.raises(Stop):
+            reproduce.run_table1(cornell_dir, rows=["svm_mrf_parsimon"], C=1,
+                                 outer_shuffle=shuffle)
+    authors = load_cornell(cornell_dir).folds
+    n = len(load_cornell(cornell_dir).graphs)
+    assert all(np.array_equal(a[1], np.asarray(b[1])) for a, b in zip(seen[0], authors))
+    for folds in seen[1:]:  # a partition of the scenes into 4 test folds, train the rest
+        tests = np.concatenate([te for _, te in folds])
+        assert sorted(tests) == list(range(n))
+        assert all(sorted(np.concatenate([tr, te])) == list(range(n)) for tr, te in folds)
+        assert {len(te) for _, te in folds} <= {n // 4, n // 4 + 1}
+    as_sets = [[frozenset(te.tolist()) for _, te in f] for f in seen]
+    assert as_sets[1] == as_sets[2]  # seeded
+    assert as_sets[1] != as_sets[3] and set(as_sets[1]) != set(as_sets[0])
