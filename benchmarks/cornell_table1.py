@@ -5,7 +5,7 @@
         [--C-grid 0.1,0.3,1,3] [--edge-scale 1] [--train-inference qpbo] [--loss micro]
         [--max-iter 1000] [--tol 0.005] [--stabilization 0.1] [--time-limit 10] [--n-jobs 2]
         [--edge-features paper|paper+occupancy|file] [--node-stacking none|forest]
-        [--random-state 0] [--bootstrap 0]
+        [--random-state 0] [--bootstrap 0] [--inner-repeats 1] [--outer-shuffle SEED]
 
 (the values shown are the defaults, the settings of the README's figures).
 
@@ -23,7 +23,9 @@ random forest's cross-fitted class probabilities) or cutting-plane
 tolerances (``--tol 0.005,0.02``: a looser one stops the learner sooner) are
 chosen among by the inner search, with C.
 ``--bootstrap N`` adds a 95 % interval to every figure, from N resamples of
-each fold's test scenes (with replacement).
+each fold's test scenes (with replacement).  ``--inner-repeats N`` repeats the
+inner CV on shuffled folds; ``--outer-shuffle SEED`` replaces the authors' split
+by a shuffled 4-fold split of the scenes.
 A directory with only raw node features for a kind gets the node-only rows
 with a 4-fold GroupKFold by scene; the rows that need edges are skipped.
 
@@ -47,7 +49,10 @@ def main(argv=None):
     def log(msg):
         print(msg, file=sys.stderr, flush=True)
 
-    return run_from_args(args, log)["rows"]
+    try:
+        return run_from_args(args, log)["rows"]
+    except ValueError as exc:  # bad data or settings: one line, as the CLI gives
+        sys.exit(f"error: {exc}")
 
 
 if __name__ == "__main__":
