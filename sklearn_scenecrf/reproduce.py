@@ -366,7 +366,6 @@ def run_table1(data, kind="home", rows=None, *, C=None, C_grid=(0.1, 0.3, 1.0, 3
     if not bunch.graphs and bunch.raw is None:
         raise ValueError(f"{root} holds no Cornell {kind} scenes (expected {kind}/datas_*.txt "
                          f"or {kind}_data_nodefeats.txt)")
-    folds = bunch.folds or None
     results = []
 
     def add(features, algorithm, inference, s, sec, settings=None, labels=None):
@@ -385,7 +384,9 @@ def run_table1(data, kind="home", rows=None, *, C=None, C_grid=(0.1, 0.3, 1.0, 3
         # one scene per group, so KFold over scenes is a group split
         log(f"shuffled outer 4-fold split of the scenes (seed {outer_shuffle})")
         folds = list(KFold(4, shuffle=True, random_state=outer_shuffle).split(base))
-    elif folds is None:
+    elif bunch.folds:
+        folds = bunch.folds
+    else:
         log(f"no fold files for {kind}: 4-fold GroupKFold by scene")
         groups = np.arange(len(graphs_raw))
         folds = list(GroupKFold(4).split(graphs_raw, groups=groups))

@@ -110,16 +110,14 @@ def test_pystruct_comparison_reports_a_failed_pystruct_run(tmp_path):
 
 
 def test_table1_benchmark_reports_bad_data_in_one_line(tmp_path):
-    for extra in [[], ["--outer-shuffle", "3"]]:
+    missing = f"error: {tmp_path} holds neither home/datas_*.txt nor home_data_nodefeats.txt"
+    for extra, code in [([], 1), (["--outer-shuffle", "3"], 1), (["--outer-shuffle", "-2"], 2)]:
         res = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "cornell_table1.py"),
                               "--data", str(tmp_path), "--rows", "chance", *extra],
                              capture_output=True, text=True, cwd=tmp_path, timeout=120,
                              env=dict(os.environ, PYTHONPATH=str(ROOT)))
-        assert res.returncode == 1
-        assert res.stderr.strip().splitlines() == [
-            f"error: {tmp_path} holds neither home/datas_*.txt nor home_data_nodefeats.txt"]
-    res = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "cornell_table1.py"),
-                          "--data", str(tmp_path), "--outer-shuffle", "-2"],
-                         capture_output=True, text=True, cwd=tmp_path, timeout=120,
-                         env=dict(os.environ, PYTHONPATH=str(ROOT)))
-    assert res.returncode == 2 and "--outer-shuffle" in res.stderr
+        assert res.returncode == code
+        if code == 1:
+            assert res.stderr.strip().splitlines() == [missing]
+        else:  # argparse refuses the seed
+            assert "--outer-shuffle" in res.stderr

@@ -199,9 +199,9 @@ def test_outer_shuffle_replaces_the_authors_split(cornell_dir, monkeypatch):
         with pytest.raises(Stop):
             reproduce.run_table1(cornell_dir, rows=["svm_mrf_parsimon"], C=1,
                                  outer_shuffle=shuffle)
-    authors = load_cornell(cornell_dir).folds
-    n = len(load_cornell(cornell_dir).graphs)
-    assert all(np.array_equal(a[1], np.asarray(b[1])) for a, b in zip(seen[0], authors))
+    bunch = load_cornell(cornell_dir)
+    n = len(bunch.graphs)
+    assert all(np.array_equal(a[1], np.asarray(b[1])) for a, b in zip(seen[0], bunch.folds))
     for folds in seen[1:]:  # a partition of the scenes into 4 test folds, train the rest
         tests = np.concatenate([te for _, te in folds])
         assert sorted(tests) == list(range(n))
