@@ -366,6 +366,10 @@ def run_table1(data, kind="home", rows=None, *, C=None, C_grid=(0.1, 0.3, 1.0, 3
     if not bunch.graphs and bunch.raw is None:
         raise ValueError(f"{root} holds no Cornell {kind} scenes (expected {kind}/datas_*.txt "
                          f"or {kind}_data_nodefeats.txt)")
+    if not bunch.graphs and "labels" not in bunch.raw:
+        raise ValueError(f"{root}: {kind}_data_nodefeats.txt has no class labels without "
+                         f"svm_struct scenes; it needs meta/{kind}_labelmap.txt and "
+                         "meta/labels.txt")
     results = []
 
     def add(features, algorithm, inference, s, sec, settings=None, labels=None):

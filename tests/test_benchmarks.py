@@ -121,3 +121,17 @@ def test_table1_benchmark_reports_bad_data_in_one_line(tmp_path):
             assert res.stderr.strip().splitlines() == [missing]
         else:  # argparse refuses the seed
             assert "--outer-shuffle" in res.stderr
+
+
+def test_table1_benchmark_needs_labels_for_raw_features_alone(tmp_path):
+    # raw node features without the label map: a one-line error, not a traceback
+    head = "#scene\n#segment\n#label\n#f1\n@DATA\n"
+    (tmp_path / "home_data_nodefeats.txt").write_text(head + "1 1 3 0.5\n1 2 4 0.7\n")
+    res = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "cornell_table1.py"),
+                          "--data", str(tmp_path), "--rows", "chance"],
+                         capture_output=True, text=True, cwd=tmp_path, timeout=120,
+                         env=dict(os.environ, PYTHONPATH=str(ROOT)))
+    assert res.returncode == 1
+    assert res.stderr.strip().splitlines() == [
+        f"error: {tmp_path}: home_data_nodefeats.txt has no class labels without svm_struct "
+        "scenes; it needs meta/home_labelmap.txt and meta/labels.txt"]
