@@ -5,7 +5,7 @@
         [--C-grid 0.1,0.3,1,3] [--edge-scale 1] [--train-inference qpbo] [--loss micro]
         [--max-iter 1000] [--tol 0.005] [--stabilization 0.1] [--time-limit 10] [--n-jobs 2]
         [--edge-features paper|paper+occupancy|file] [--node-stacking none|forest]
-        [--random-state 0] [--bootstrap 0] [--inner-repeats 1] [--outer-shuffle SEED]
+        [--random-state 0] [--bootstrap 0] [--inner-repeats 1] [--outer-shuffle SEED[,SEED...]]
 
 (the values shown are the defaults, the settings of the README's figures).
 
@@ -25,7 +25,8 @@ chosen among by the inner search, with C.
 ``--bootstrap N`` adds a 95 % interval to every figure, from N resamples of
 each fold's test scenes (with replacement).  ``--inner-repeats N`` repeats the
 inner CV on shuffled folds; ``--outer-shuffle SEED`` replaces the authors' split
-by a shuffled 4-fold split of the scenes.
+by a shuffled 4-fold split of the scenes, and several comma-separated seeds
+give the table averaged over their splits, with the spread.
 A directory with only raw node features for a kind gets the node-only rows
 with a 4-fold GroupKFold by scene; the rows that need edges are skipped.
 

@@ -18,6 +18,7 @@ Used by ``scenecrf reproduce`` and ``benchmarks/cornell_table1.py``.
 import argparse
 import inspect
 import json
+import numbers
 import time
 from functools import partial
 from pathlib import Path
@@ -36,7 +37,7 @@ from .metrics import bootstrap_intervals, fold_average, labelling_scores
 from .stacking import SceneGraphStacker
 
 __all__ = ["PAPER", "ALL_ROWS", "NODE_ROWS", "MRF_ROWS", "COMPARED_INFERENCE", "run_table1",
-           "mrf_model", "format_table", "add_arguments", "run_from_args", "feature_columns",
+           "mrf_model", "mean_table", "format_table", "add_arguments", "run_from_args", "feature_columns",
            "raw_graphs", "binned", "choose_setting", "setting_label", "run_row",
            "stacked_scenes", "NODE_STACKING"]
 
@@ -307,10 +308,12 @@ def run_table1(data, kind="home", rows=None, *, C=None, C_grid=(0.1, 0.3, 1.0, 3
         Repeats of the inner 3-fold CV (the first as before, the others on
         shuffled folds seeded by ``random_state``): every candidate setting
         is scored by its mean over all of them (see :func:`choose_setting`).
-    outer_shuffle : int, default=None
+    outer_shuffle : int or sequence of int, default=None
         Seed of a shuffled outer 4-fold split of the scenes, in place of the
         authors' split (or of the unshuffled ``GroupKFold`` where the data
         has no fold files): how much a figure owes to the one split.
+        Several distinct seeds run the table on each split and return the
+        mean (:func:`mean_table`), not with ``bootstrap``.
     log : callable, default=None
         Called with one progress line at a time (e.g. printing to stderr).
 
@@ -324,7 +327,9 @@ def run_table1(data, kind="home", rows=None, *, C=None, C_grid=(0.1, 0.3, 1.0, 3
         ``inference``, the four figures in percent, ``seconds_per_scene``,
         ``settings`` (the setting the inner search chose on each fold) and,
         with ``bootstrap``, ``intervals`` (each figure's 95 % interval, in
-        percent).
+        percent).  With several ``outer_shuffle`` seeds, ``outer_shuffle``
+        is their list, the figures are means over the splits, and every row
+        has ``per_split`` (each figure's list, one value per split).
 
     Raises
     ------
@@ -357,6 +362,20 @@ def run_table1(data, kind="home", rows=None, *, C=None, C_grid=(0.1, 0.3, 1.0, 3
     bootstrap = check_int("bootstrap", bootstrap, 0)
     inner_repeats = check_int("inner_repeats", inner_repeats, 1)
     inner = {"n_repeats": inner_repeats, "random_state": random_state}
+    if outer_shuffle is not None and not isinstance(outer_shuffle, numbers.Integral):
+        seeds = _seeds(outer_shuffle)
+        if len(seeds) > 1:
+            if bootstrap:
+                raise ValueError("bootstrap intervals are per outer split; give one "
+                                 "outer_shuffle seed with bootstrap")
+            return mean_table([run_table1(
+                data, kind, rows, C=C, C_grid=C_grid, edge_scale=edge_scale,
+                train_inference=train_inference, loss=loss, max_iter=max_iter, tol=tol,
+                stabilization=stabilization, time_limit=time_limit, n_jobs=n_jobs,
+                edge_features=edge_features, node_stacking=node_stacking,
+                random_state=random_state, inner_repeats=inner_repeats, outer_shuffle=s,
+                log=log) for s in seeds])
+        outer_shuffle = seeds[0]
     if outer_shuffle is not None:
         outer_shuffle = check_int("outer_shuffle", outer_shuffle, 0)
     root = Path(data)
@@ -469,6 +488,38 @@ def run_table1(data, kind="home", rows=None, *, C=None, C_grid=(0.1, 0.3, 1.0, 3
             "n_folds": len(folds), "rows": results}
 
 
+def _seeds(value):
+    """Distinct outer-split seeds (integers >= 0) from a sequence, in order."""
+    try:
+        seeds = [check_int("outer_shuffle", v, 0) for v in value]
+    except TypeError:
+        raise ValueError(f"outer_shuffle must be an integer >= 0 or a sequence of them, "
+                         f"got {value!r}") from None
+    if not seeds or len(set(seeds)) != len(seeds):
+        raise ValueError(f"outer_shuffle must be one or more distinct seeds, got {value!r}")
+    return seeds
+
+
+def mean_table(tables):
+    """Tables of the same rows on several outer splits, averaged row by row.
+
+    Every figure is the mean over the splits; ``per_split`` holds each
+    split's, ``outer_shuffle`` the seeds, ``settings`` every fold's choice.
+    """
+    if len({tuple((r["features"], r["algorithm"], r["inference"]) for r in t["rows"])
+            for t in tables}) != 1:
+        raise ValueError("the tables hold different rows")
+    rows = []
+    for group in zip(*(t["rows"] for t in tables)):
+        row = {k: group[0][k] for k in ("features", "algorithm", "inference")}
+        row.update({k: float(np.mean([r[k] for r in group])) for k in FIGURES})
+        row["seconds_per_scene"] = float(np.mean([r["seconds_per_scene"] for r in group]))
+        row["settings"] = [s for r in group for s in r["settings"]]
+        row["per_split"] = {k: [r[k] for r in group] for k in FIGURES}
+        rows.append(row)
+    return {**tables[0], "outer_shuffle": [t["outer_shuffle"] for t in tables], "rows": rows}
+
+
 def _one_or_all(names):
     return names[0] if len(names) == 1 else names
 
@@ -505,8 +556,7 @@ def format_table(table):
              f"tol: {_names(table.get('tol', 0.005), '{:g}'.format)}"
              + (f", inner CV repeated {table['inner_repeats']} times"
                 if table.get("inner_repeats", 1) > 1 else "")
-             + (f", shuffled outer folds (seed {table['outer_shuffle']})"
-                if table.get("outer_shuffle") is not None else "") + "):",
+             + _outer_split(table.get("outer_shuffle")) + "):",
              f"{'features':24s} {'algorithm':30s} {'inference':14s} {'micro P':>8s} "
              f"{'micro R':>8s} {'macro P':>8s} {'macro R':>8s} {'s/scene':>8s}  "
              "paper (micro, macro P, macro R)"]
@@ -520,12 +570,26 @@ def format_table(table):
             f"{r['features']:24s} {r['algorithm']:30s} {str(r['inference'] or '-'):14s} "
             f"{r['micro_precision']:8.2f} {r['micro_recall']:8.2f} {r['macro_precision']:8.2f} "
             f"{r['macro_recall']:8.2f} {r['seconds_per_scene']:8.4f}{ref_s}")
+        if r.get("per_split"):
+            ps = r["per_split"]
+            lines.append(f"{'':24s} sd over {len(ps['micro_precision'])} splits: " + ", ".join(
+                f"{_SHORT[k]} {np.std(ps[k], ddof=1):.2f}" for k in FIGURES)
+                + "; micro P per split: " + ", ".join(f"{v:.2f}" for v in ps["micro_precision"]))
         if r.get("intervals"):
             ci = r["intervals"]
             lines.append(f"{'':24s} 95 % interval, {table.get('bootstrap', '')} scene "
                          "resamples: " + ", ".join(
                              f"{_SHORT[k]} {ci[k][0]:.2f}-{ci[k][1]:.2f}" for k in FIGURES))
     return "\n".join(lines)
+
+
+def _outer_split(seeds):
+    if seeds is None:
+        return ""
+    if isinstance(seeds, numbers.Integral):
+        return f", shuffled outer folds (seed {seeds})"
+    return (f", mean over {len(seeds)} shuffled outer splits "
+            f"(seeds {', '.join(map(str, seeds))})")
 
 
 def _names(v, fmt=str):
@@ -597,10 +661,11 @@ def add_arguments(parser, data_required=True):
                         help="repeats of the inner 3-fold CV, the later ones on shuffled "
                              "folds; every candidate is scored by its mean over all "
                              "(default %(default)s)")
-    parser.add_argument("--outer-shuffle", type=_nonnegative_int, default=d["outer_shuffle"],
-                        metavar="SEED",
+    parser.add_argument("--outer-shuffle", type=_parse_seeds, default=d["outer_shuffle"],
+                        metavar="SEED[,SEED...]",
                         help="a shuffled outer 4-fold split of the scenes with this seed, "
-                             "in place of the authors' split")
+                             "in place of the authors' split; several seeds: the table "
+                             "averaged over their splits, with the spread")
     parser.add_argument("--json", default=None, help="also write the results there")
     return parser
 
@@ -623,6 +688,17 @@ def _parse_choices(name, allowed):
         except ValueError as exc:
             raise argparse.ArgumentTypeError(f"{exc} (comma-separated)") from None
     return parse
+
+
+def _parse_seeds(value):
+    """argparse type of ``--outer-shuffle``: one seed, or several distinct ones as a list."""
+    try:
+        seeds = _seeds([int(v) for v in value.split(",") if v.strip()])
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            "--outer-shuffle must be one or more distinct integers >= 0, comma-separated, "
+            f"got {value!r}") from None
+    return seeds[0] if len(seeds) == 1 else seeds
 
 
 def _parse_tol(value):

@@ -119,7 +119,13 @@ def test_run_table1_checks_its_candidates(tmp_path):
                     ({"bootstrap": -1}, "bootstrap must be an integer >= 0"),
                     ({"bootstrap": 2.5}, "bootstrap must be an integer >= 0"),
                     ({"inner_repeats": 0}, "inner_repeats must be an integer >= 1"),
-                    ({"outer_shuffle": -1}, "outer_shuffle must be an integer >= 0")]:
+                    ({"outer_shuffle": -1}, "outer_shuffle must be an integer >= 0"),
+                    ({"outer_shuffle": [3, -1]}, "outer_shuffle must be an integer >= 0"),
+                    ({"outer_shuffle": 2.5}, "outer_shuffle must be an integer >= 0 or a"),
+                    ({"outer_shuffle": [3, 3]}, "one or more distinct seeds"),
+                    ({"outer_shuffle": []}, "one or more distinct seeds"),
+                    ({"outer_shuffle": [3, 4], "bootstrap": 10},
+                     "bootstrap intervals are per outer split")]:
         with pytest.raises(ValueError, match=msg):
             run_table1(tmp_path, rows=["chance"], **kw)
     with pytest.raises(TypeError, match="tol must be a number or a sequence"):
@@ -145,6 +151,11 @@ def test_tol_is_a_searchable_setting():
     assert parser.parse_args(["--data", "d", "--outer-shuffle", "1001"]).outer_shuffle == 1001
     with pytest.raises(SystemExit):
         parser.parse_args(["--data", "d", "--outer-shuffle", "-1"])
+    args = parser.parse_args(["--data", "d", "--outer-shuffle", "1001,1002"])
+    assert args.outer_shuffle == [1001, 1002]
+    for bad in ["3,3", "3,-1", "3,x", ","]:
+        with pytest.raises(SystemExit):
+            parser.parse_args(["--data", "d", "--outer-shuffle", bad])
 
 
 def test_the_table_header_names_the_candidates():
@@ -161,6 +172,58 @@ def test_the_table_header_names_the_candidates():
     head = format_table({"kind": "home", "n_folds": 4, "C_grid": [1.0], "rows": [],
                          "outer_shuffle": 1001})
     assert "tol: 0.005, shuffled outer folds (seed 1001)):" in head
+    head = format_table({"kind": "home", "n_folds": 4, "C_grid": [1.0], "rows": [],
+                         "outer_shuffle": [1001, 1002]})
+    assert "tol: 0.005, mean over 2 shuffled outer splits (seeds 1001, 1002)):" in head
+
+
+def _row(algorithm, micro, macro_p, macro_r, settings):
+    return {"features": "image+shape & context", "algorithm": algorithm, "inference": "mip",
+            "micro_precision": micro, "micro_recall": micro, "macro_precision": macro_p,
+            "macro_recall": macro_r, "seconds_per_scene": 0.01, "settings": settings}
+
+
+def test_mean_table_averages_the_splits_row_by_row():
+    import numpy as np
+
+    from sklearn_scenecrf.reproduce import format_table, mean_table
+
+    one = {"kind": "home", "n_folds": 4, "C_grid": [1.0], "outer_shuffle": 5,
+           "rows": [_row("svm_mrf_assoc", 64.0, 40.0, 41.0, [{"C": 1}]),
+                    _row("svm_mrf_parsimon", 74.0, 58.0, 57.0, [{"C": 1}])]}
+    two = {**one, "outer_shuffle": 6,
+           "rows": [_row("svm_mrf_assoc", 66.0, 44.0, 42.0, [{"C": 3}]),
+                    _row("svm_mrf_parsimon", 72.0, 56.0, 59.0, [{"C": 3}])]}
+    mean = mean_table([one, two])
+    assert mean["outer_shuffle"] == [5, 6]
+    par = mean["rows"][1]
+    assert (par["algorithm"], par["micro_precision"], par["macro_precision"],
+            par["macro_recall"]) == ("svm_mrf_parsimon", 73.0, 57.0, 58.0)
+    assert par["per_split"]["micro_precision"] == [74.0, 72.0]
+    assert par["settings"] == [{"C": 1}, {"C": 3}]
+    text = format_table(mean)
+    sd = np.std([74.0, 72.0], ddof=1)
+    assert (f"sd over 2 splits: micro P {sd:.2f}, micro R {sd:.2f}, macro P {sd:.2f}, "
+            f"macro R {sd:.2f}; micro P per split: 74.00, 72.00") in text
+    two["rows"] = two["rows"][:1]
+    with pytest.raises(ValueError, match="different rows"):
+        mean_table([one, two])
+
+
+def test_several_outer_seeds_give_the_mean_of_their_tables(cornell_dir):
+    import numpy as np
+
+    from sklearn_scenecrf.reproduce import FIGURES, run_table1
+
+    single = [run_table1(cornell_dir, rows=["chance"], outer_shuffle=s) for s in (3, 4)]
+    both = run_table1(cornell_dir, rows=["chance"], outer_shuffle=[3, 4])
+    assert both["outer_shuffle"] == [3, 4]
+    row = both["rows"][0]
+    for k in FIGURES:
+        vals = [t["rows"][0][k] for t in single]
+        assert row["per_split"][k] == vals
+        assert row[k] == pytest.approx(np.mean(vals))
+    assert single[0]["rows"][0]["micro_precision"] != single[1]["rows"][0]["micro_precision"]
 
 
 def test_the_table_prints_the_intervals_it_has():
