@@ -37,9 +37,9 @@ from .metrics import bootstrap_intervals, fold_average, labelling_scores
 from .stacking import SceneGraphStacker
 
 __all__ = ["PAPER", "ALL_ROWS", "NODE_ROWS", "MRF_ROWS", "COMPARED_INFERENCE", "run_table1",
-           "mrf_model", "mean_table", "format_table", "add_arguments", "run_from_args", "feature_columns",
-           "raw_graphs", "binned", "choose_setting", "setting_label", "run_row",
-           "stacked_scenes", "NODE_STACKING"]
+           "mrf_model", "mean_table", "format_table", "add_arguments", "run_from_args",
+           "feature_columns", "raw_graphs", "binned", "choose_setting", "setting_label",
+           "run_row", "stacked_scenes", "NODE_STACKING"]
 
 PAPER = {  # (micro P/R, macro P, macro R) for home and office, Table 1
     "home": {"chance": (29.38, 5.88, 5.88), "svm_node_only_image": (38.00, 15.03, 14.50),
