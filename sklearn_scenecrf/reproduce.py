@@ -345,6 +345,7 @@ def run_table1(data, kind="home", rows=None, *, C=None, C_grid=(0.1, 0.3, 1.0, 3
     >>> if data is not None:  # the Cornell data is not shipped
     ...     print(format_table(run_table1(data, rows=["chance"])))  # doctest: +SKIP
     """
+    arguments = dict(locals())  # for one run per split of several outer_shuffle seeds
     from .datasets import load_cornell
 
     log = log or _silent
@@ -362,22 +363,16 @@ def run_table1(data, kind="home", rows=None, *, C=None, C_grid=(0.1, 0.3, 1.0, 3
     bootstrap = check_int("bootstrap", bootstrap, 0)
     inner_repeats = check_int("inner_repeats", inner_repeats, 1)
     inner = {"n_repeats": inner_repeats, "random_state": random_state}
-    if outer_shuffle is not None and not isinstance(outer_shuffle, numbers.Integral):
-        seeds = _seeds(outer_shuffle)
+    if outer_shuffle is not None:
+        seeds = _seeds([outer_shuffle] if isinstance(outer_shuffle, numbers.Integral)
+                       else outer_shuffle)
         if len(seeds) > 1:
             if bootstrap:
                 raise ValueError("bootstrap intervals are per outer split; give one "
                                  "outer_shuffle seed with bootstrap")
-            return mean_table([run_table1(
-                data, kind, rows, C=C, C_grid=C_grid, edge_scale=edge_scale,
-                train_inference=train_inference, loss=loss, max_iter=max_iter, tol=tol,
-                stabilization=stabilization, time_limit=time_limit, n_jobs=n_jobs,
-                edge_features=edge_features, node_stacking=node_stacking,
-                random_state=random_state, inner_repeats=inner_repeats, outer_shuffle=s,
-                log=log) for s in seeds])
+            return mean_table([run_table1(**{**arguments, "outer_shuffle": s})
+                               for s in seeds])
         outer_shuffle = seeds[0]
-    if outer_shuffle is not None:
-        outer_shuffle = check_int("outer_shuffle", outer_shuffle, 0)
     root = Path(data)
     if not root.is_dir():
         raise ValueError(f"Cornell data directory {root} does not exist")
