@@ -109,13 +109,17 @@ def test_pystruct_comparison_reports_a_failed_pystruct_run(tmp_path):
     assert "the pystruct run failed" in res.stderr and "No module named 'pystruct'" in res.stderr
 
 
+def _table1_benchmark(data, *extra):
+    return subprocess.run([sys.executable, str(ROOT / "benchmarks" / "cornell_table1.py"),
+                           "--data", str(data), "--rows", "chance", *extra],
+                          capture_output=True, text=True, cwd=data, timeout=120,
+                          env=dict(os.environ, PYTHONPATH=str(ROOT)))
+
+
 def test_table1_benchmark_reports_bad_data_in_one_line(tmp_path):
     missing = f"error: {tmp_path} holds neither home/datas_*.txt nor home_data_nodefeats.txt"
     for extra, code in [([], 1), (["--outer-shuffle", "3"], 1), (["--outer-shuffle", "-2"], 2)]:
-        res = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "cornell_table1.py"),
-                              "--data", str(tmp_path), "--rows", "chance", *extra],
-                             capture_output=True, text=True, cwd=tmp_path, timeout=120,
-                             env=dict(os.environ, PYTHONPATH=str(ROOT)))
+        res = _table1_benchmark(tmp_path, *extra)
         assert res.returncode == code
         if code == 1:
             assert res.stderr.strip().splitlines() == [missing]
@@ -127,10 +131,7 @@ def test_table1_benchmark_needs_labels_for_raw_features_alone(tmp_path):
     # raw node features without the label map: a one-line error, not a traceback
     head = "#scene\n#segment\n#label\n#f1\n@DATA\n"
     (tmp_path / "home_data_nodefeats.txt").write_text(head + "1 1 3 0.5\n1 2 4 0.7\n")
-    res = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "cornell_table1.py"),
-                          "--data", str(tmp_path), "--rows", "chance"],
-                         capture_output=True, text=True, cwd=tmp_path, timeout=120,
-                         env=dict(os.environ, PYTHONPATH=str(ROOT)))
+    res = _table1_benchmark(tmp_path)
     assert res.returncode == 1
     assert res.stderr.strip().splitlines() == [
         f"error: {tmp_path}: home_data_nodefeats.txt has no class labels without svm_struct "
