@@ -3,7 +3,8 @@
     python benchmarks/cornell_table1.py --data ../shared/data/cornell [--json out.json]
         [--kind home|office] [--rows chance,svm_node_only_image,...] [--C 100]
         [--C-grid 0.1,0.3,1,3] [--edge-scale 1] [--train-inference qpbo] [--loss micro]
-        [--max-iter 1000] [--tol 0.005] [--stabilization 0.1] [--time-limit 10] [--n-jobs 2]
+        [--max-iter 1000] [--tol 0.005] [--stabilization 0.1] [--time-limit 10]
+        [--pairwise-scale 1] [--n-jobs 2]
         [--edge-features paper|paper+occupancy|file] [--node-stacking none|forest]
         [--random-state 0] [--bootstrap 0] [--inner-repeats 1] [--outer-shuffle SEED[,SEED...]]
 

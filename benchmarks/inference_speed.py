@@ -2,7 +2,7 @@
 
     python benchmarks/inference_speed.py [--data ../shared/data/cornell] [--C 1]
         [--edge-features paper] [--methods mip,lp,qpbo,qpbo_complete,mplp,expansion]
-        [--repeat 3] [--time-limit 10] [--n-jobs 2] [--json out.json]
+        [--repeat 3] [--time-limit 10] [--pairwise-scale 1] [--n-jobs 2] [--json out.json]
 
 With ``--data``: the parsimonious model of Table 1 (``run_table1``'s settings,
 the paper's edge features unless ``--edge-features`` names others) is
@@ -45,7 +45,7 @@ def _or_dash(v, suffix=""):
     return "-" if v is None else f"{v}{suffix}"
 
 
-def cornell_folds(data, C, time_limit, n_jobs, log, edge_features="paper"):
+def cornell_folds(data, C, time_limit, n_jobs, log, edge_features="paper", pairwise_scale=1.0):
     from sklearn_scenecrf.datasets import load_cornell
 
     b = load_cornell(data, "home", edge_features=edge_features)
@@ -54,16 +54,18 @@ def cornell_folds(data, C, time_limit, n_jobs, log, edge_features="paper"):
     parts = [[b.class_names[c] for c in obj] for obj in b.object_parts]
     for f, (tr, te) in enumerate(b.folds):
         t = time.perf_counter()
-        clf = mrf_model(C, "parsimonious", parts, time_limit=time_limit, n_jobs=n_jobs)
+        clf = mrf_model(C, "parsimonious", parts, time_limit=time_limit,
+                        pairwise_scale=pairwise_scale, n_jobs=n_jobs)
         clf.fit([b.graphs[i] for i in tr])
         log(f"fold {f + 1}: trained in {time.perf_counter() - t:.1f} s")
         yield clf, [b.graphs[i] for i in te]
 
 
-def synthetic_folds(C, time_limit, n_jobs, log):
+def synthetic_folds(C, time_limit, n_jobs, log, pairwise_scale=1.0):
     graphs, parts = make_scene_graphs(40, n_object_types=3, random_state=0,
                                       return_object_parts=True)
-    clf = mrf_model(C, "parsimonious", parts, time_limit=time_limit, n_jobs=n_jobs)
+    clf = mrf_model(C, "parsimonious", parts, time_limit=time_limit,
+                    pairwise_scale=pairwise_scale, n_jobs=n_jobs)
     clf.fit(graphs[:20])
     log("synthetic scene graphs: trained on 20, labelling 20")
     yield clf, graphs[20:]
@@ -123,6 +125,9 @@ def main(argv=None):
     p.add_argument("--methods", default=",".join(COMPARED_INFERENCE))
     p.add_argument("--repeat", type=int, default=3)
     p.add_argument("--time-limit", type=float, default=10.0)
+    p.add_argument("--pairwise-scale", type=float, default=1.0,
+                   help="factor on the pairwise scores of the trained models (see "
+                        "ParsimoniousMRFClassifier)")
     p.add_argument("--n-jobs", type=int, default=2)
     p.add_argument("--json", default=None)
     a = p.parse_args(argv)
@@ -136,12 +141,17 @@ def main(argv=None):
     def log(msg):
         print(msg, file=sys.stderr, flush=True)
 
-    folds = (cornell_folds(a.data, a.C, a.time_limit, a.n_jobs, log, a.edge_features) if a.data
-             else synthetic_folds(a.C, a.time_limit, a.n_jobs, log))
+    if not a.pairwise_scale >= 0 or not np.isfinite(a.pairwise_scale):
+        p.error("--pairwise-scale must be a finite number >= 0")
+    folds = (cornell_folds(a.data, a.C, a.time_limit, a.n_jobs, log, a.edge_features,
+                           a.pairwise_scale) if a.data
+             else synthetic_folds(a.C, a.time_limit, a.n_jobs, log, a.pairwise_scale))
     rows = time_backends(folds, methods, a.repeat, a.time_limit)
     source = (f"Cornell home scenes, authors' 4 folds, C={a.C:g}, edge features "
               f"{a.edge_features}") if a.data else \
         f"synthetic scene graphs, C={a.C:g}"
+    if a.pairwise_scale != 1:
+        source += f", pairwise scale {a.pairwise_scale:g}"
     print(f"Inference on {source} (ms per scene, best of {a.repeat}):")
     print(f"{'inference':15s} {'median':>8s} {'p90':>8s} {'max':>9s}  {'fold medians':28s} "
           f"{'labelled':>9s} {'correct':>8s} {'at best':>8s} {'proved':>7s}")

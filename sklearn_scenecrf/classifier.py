@@ -7,7 +7,7 @@ from numbers import Integral, Real
 
 import numpy as np
 from sklearn.base import BaseEstimator, ClassifierMixin
-from sklearn.utils._param_validation import Interval, StrOptions
+from sklearn.utils._param_validation import Interval, StrOptions, validate_parameter_constraints
 from sklearn.utils.parallel import Parallel, delayed
 from sklearn.utils.validation import check_is_fitted
 
@@ -275,6 +275,17 @@ class ParsimoniousMRFClassifier(ClassifierMixin, BaseEstimator):
         used and an :class:`~sklearn_scenecrf.mip.InferenceTimeLimitWarning`
         is issued (see :mod:`~sklearn_scenecrf.inference`).  The warm-started LP of learning runs
         without a limit, since only an optimal LP certifies convergence.
+    pairwise_scale : float >= 0, default=1.0
+        Factor on the pairwise scores in :meth:`predict` and
+        :meth:`energies` (not while learning), so it can be changed with
+        ``set_params`` after fitting.  Learning with a relaxed oracle keeps
+        the pairwise weights small, since a fractional labelling can exploit
+        strong ones, and exact inference then gains from stronger pairwise
+        terms: with ``train_inference="qpbo"`` on the Cornell home scenes,
+        ``1.5`` raised the micro accuracy over ``1`` on six of six shuffled
+        4-fold splits, by 1.83 points on average, and on the authors' split
+        from 72.76 to 74.28 (the README gives the protocol).  ``0`` predicts
+        from the node scores alone.
     n_jobs : int, default=None
         Scenes solved in parallel, through ``sklearn.utils.parallel``.  The
         rounds of ``train_inference="qpbo"`` run in one process: a max-flow
@@ -349,6 +360,7 @@ class ParsimoniousMRFClassifier(ClassifierMixin, BaseEstimator):
         "max_iter": [Interval(Integral, 1, None, closed="left")],
         "stabilization": [Interval(Real, 0, 1, closed="right")],
         "time_limit": [Interval(Real, 0, None, closed="neither"), None],
+        "pairwise_scale": [Interval(Real, 0, None, closed="left")],
         # joblib gives 0 no meaning; -1 all cores, -2 all but one, ...
         "n_jobs": [Interval(Integral, None, -1, closed="right"),
                    Interval(Integral, 1, None, closed="left"), None],
@@ -359,7 +371,8 @@ class ParsimoniousMRFClassifier(ClassifierMixin, BaseEstimator):
     def __init__(self, *, C=1.0, potentials="parsimonious", object_parts=None,
                  inference="mip", train_inference="lp", edge_scale="auto", loss="micro",
                  multilabel=False, tol=1e-3, max_iter=300, stabilization=1.0,
-                 time_limit=None, n_jobs=None, verbose=0, random_state=None):
+                 time_limit=None, pairwise_scale=1.0, n_jobs=None, verbose=0,
+                 random_state=None):
         self.C = C
         self.potentials = potentials
         self.object_parts = object_parts
@@ -372,6 +385,7 @@ class ParsimoniousMRFClassifier(ClassifierMixin, BaseEstimator):
         self.max_iter = max_iter
         self.stabilization = stabilization
         self.time_limit = time_limit
+        self.pairwise_scale = pairwise_scale
         self.n_jobs = n_jobs
         self.verbose = verbose
         self.random_state = random_state
@@ -390,6 +404,7 @@ class ParsimoniousMRFClassifier(ClassifierMixin, BaseEstimator):
         version = state.pop("_scenecrf_version", None)
         if version is not None:  # pickles from before 0.1.0 carry none
             check_model_version(version, what=f"this pickled {type(self).__name__}")
+        state.setdefault("pairwise_scale", 1.0)  # models pickled before the parameter
         super().__setstate__(state)
 
     def __sklearn_tags__(self):
@@ -801,7 +816,8 @@ class ParsimoniousMRFClassifier(ClassifierMixin, BaseEstimator):
         self._check_mode("inference", method)
         preps = [self._prepare(g) for g in graphs]
         chunks = _chunks(len(graphs), self._n_workers())
-        args = [(self.feature_map_, [preps[i] for i in c], self.coef_, method,
+        w = self._prediction_coef()
+        args = [(self.feature_map_, [preps[i] for i in c], w, method,
                  self.multilabel, self.time_limit, c.tolist()) for c in chunks]
         if len(chunks) == 1:
             res = [_predict_chunk(*args[0])]
@@ -863,7 +879,21 @@ class ParsimoniousMRFClassifier(ClassifierMixin, BaseEstimator):
             What :meth:`predict` hands to the inference backend, scene by scene.
         """
         graphs = self._check_X(X)
-        return [self.feature_map_.energy(self._prepare(g), self.coef_) for g in graphs]
+        w = self._prediction_coef()
+        return [self.feature_map_.energy(self._prepare(g), w) for g in graphs]
+
+    def _prediction_coef(self):
+        """``coef_`` with the edge weights times ``pairwise_scale`` (checked here: it may be
+        set after fitting)."""
+        validate_parameter_constraints(
+            {"pairwise_scale": self._parameter_constraints["pairwise_scale"]},
+            {"pairwise_scale": self.pairwise_scale}, caller_name=type(self).__name__)
+        w = self.coef_
+        if self.pairwise_scale != 1:
+            # the pairwise scores are linear in the edge weights
+            w = w.copy()
+            w[self.feature_map_.node_size:] *= self.pairwise_scale
+        return w
 
     def score(self, X, y=None):
         """Micro accuracy: the share of all segments labelled correctly.

@@ -231,17 +231,19 @@ def stacked_scenes(setting, train, test, random_state=0):
 
 def mrf_model(C, potentials, object_parts, *, edge_scale=1.0, train_inference="qpbo",
               loss="micro", max_iter=1000, tol=5e-3, stabilization=0.1, time_limit=10.0,
-              n_jobs=None):
+              pairwise_scale=1.0, n_jobs=None):
     """The classifier of the MRF rows of Table 1, with :func:`run_table1`'s defaults."""
     return ParsimoniousMRFClassifier(
         C=C, potentials=potentials, object_parts=object_parts, edge_scale=edge_scale,
         train_inference=train_inference, loss=loss, max_iter=max_iter, tol=tol,
-        stabilization=stabilization, time_limit=time_limit, n_jobs=n_jobs)
+        stabilization=stabilization, time_limit=time_limit, pairwise_scale=pairwise_scale,
+        n_jobs=n_jobs)
 
 
 def run_table1(data, kind="home", rows=None, *, C=None, C_grid=(0.1, 0.3, 1.0, 3.0),
                edge_scale=1.0, train_inference="qpbo", loss="micro", max_iter=1000, tol=5e-3,
-               stabilization=0.1, time_limit=10.0, n_jobs=None, edge_features="paper",
+               stabilization=0.1, time_limit=10.0, pairwise_scale=1.0, n_jobs=None,
+               edge_features="paper",
                node_stacking="none", random_state=0, bootstrap=0, inner_repeats=1,
                outer_shuffle=None, log=None):
     """Cross-validate the rows of Table 1 on the Cornell features.
@@ -280,6 +282,10 @@ def run_table1(data, kind="home", rows=None, *, C=None, C_grid=(0.1, 0.3, 1.0, 3
         :class:`~sklearn_scenecrf.ParsimoniousMRFClassifier`).
     time_limit : float, default=10.0
         Seconds per scene for inference in prediction.
+    pairwise_scale : float, default=1.0
+        Factor on the MRF rows' pairwise scores in prediction (see
+        :class:`~sklearn_scenecrf.ParsimoniousMRFClassifier`); ``1.5`` is the
+        value that passed the README's test on fresh outer splits.
     n_jobs : int, default=None
         Parallel fits of the inner search; the final fit of each fold runs
         its oracle over scenes in parallel.
@@ -464,6 +470,7 @@ def run_table1(data, kind="home", rows=None, *, C=None, C_grid=(0.1, 0.3, 1.0, 3
                 s["C"], pot, object_parts, edge_scale=edge_scale,
                 train_inference=train_inference, loss=s["loss"], max_iter=max_iter,
                 tol=s["tol"], stabilization=stabilization, time_limit=time_limit,
+                pairwise_scale=pairwise_scale,
                 n_jobs=n_jobs)
             infs = list(COMPARED_INFERENCE) if want_inf else ["mip"]
             for inf, avg, sec, chosen, labels in run_row(
@@ -478,7 +485,8 @@ def run_table1(data, kind="home", rows=None, *, C=None, C_grid=(0.1, 0.3, 1.0, 3
                         chosen, labels)
     return {"kind": kind, "C_grid": grid, "edge_features": _one_or_all(edge_sets),
             "loss": _one_or_all(losses), "node_stacking": _one_or_all(stackings),
-            "tol": _one_or_all(tols), "bootstrap": bootstrap, "inner_repeats": inner_repeats,
+            "tol": _one_or_all(tols), "pairwise_scale": pairwise_scale,
+            "bootstrap": bootstrap, "inner_repeats": inner_repeats,
             "random_state": random_state, "outer_shuffle": outer_shuffle,
             "n_folds": len(folds), "rows": results}
 
@@ -549,6 +557,8 @@ def format_table(table):
              f"loss: {_names(table.get('loss', 'micro'))}, "
              f"node stacking: {_names(table.get('node_stacking', 'none'))}, "
              f"tol: {_names(table.get('tol', 0.005), '{:g}'.format)}"
+             + (f", pairwise scale {table['pairwise_scale']:g}"
+                if table.get("pairwise_scale", 1.0) != 1.0 else "")
              + (f", inner CV repeated {table['inner_repeats']} times"
                 if table.get("inner_repeats", 1) > 1 else "")
              + _outer_split(table.get("outer_shuffle")) + "):",
@@ -629,6 +639,10 @@ def add_arguments(parser, data_required=True):
                              "weights so far (default %(default)s)")
     parser.add_argument("--time-limit", type=float, default=d["time_limit"],
                         help="seconds per scene for inference in prediction")
+    parser.add_argument("--pairwise-scale", type=float, default=d["pairwise_scale"],
+                        help="factor on the MRF rows' pairwise scores in prediction, not "
+                             "while learning (default %(default)s; 1.5 passed the README's "
+                             "test on fresh outer splits)")
     parser.add_argument("--n-jobs", type=int, default=d["n_jobs"])
     parser.add_argument("--edge-features", type=_parse_choices("edge_features", EDGE_FEATURE_SETS),
                         default=d["edge_features"],
@@ -730,7 +744,8 @@ def run_from_args(args, log):
         args.data, args.kind, args.rows, C=args.C, C_grid=_parse_grid(args.C_grid),
         edge_scale=_parse_edge_scale(args.edge_scale), train_inference=args.train_inference,
         loss=args.loss, max_iter=args.max_iter, tol=args.tol, stabilization=args.stabilization,
-        time_limit=args.time_limit, n_jobs=args.n_jobs, edge_features=args.edge_features,
+        time_limit=args.time_limit, pairwise_scale=args.pairwise_scale, n_jobs=args.n_jobs,
+        edge_features=args.edge_features,
         node_stacking=args.node_stacking, random_state=args.random_state,
         bootstrap=args.bootstrap, inner_repeats=args.inner_repeats,
         outer_shuffle=args.outer_shuffle, log=log)

@@ -29,11 +29,15 @@ def test_inference_speed_benchmark_on_synthetic_graphs(tmp_path):
     assert rows["qpbo"]["scenes_at_best"] is None and rows["lp"]["scenes_optimal"] is None
 
 
-def test_inference_speed_benchmark_refuses_unknown_methods(tmp_path):
+def test_inference_speed_benchmark_refuses_bad_options(tmp_path):
     res = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "inference_speed.py"),
                           "--methods", "mip,annealing"], capture_output=True, text=True,
                          cwd=tmp_path, timeout=120, env=dict(os.environ, PYTHONPATH=str(ROOT)))
     assert res.returncode == 2 and "annealing" in res.stderr
+    res = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "inference_speed.py"),
+                          "--pairwise-scale", "-1"], capture_output=True, text=True,
+                         cwd=tmp_path, timeout=120, env=dict(os.environ, PYTHONPATH=str(ROOT)))
+    assert res.returncode == 2 and "--pairwise-scale" in res.stderr
 
 
 def _load_benchmark(name):

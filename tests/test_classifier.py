@@ -165,6 +165,31 @@ def test_edge_scale_balances_the_blocks_and_scales_the_pairwise_terms(context_gr
         ParsimoniousMRFClassifier(edge_scale=0.0).fit(train)
 
 
+def test_pairwise_scale_scales_the_pairwise_scores_in_prediction_only(context_graphs, fitted):
+    graphs, _ = context_graphs
+    test = graphs[16:]
+    model = fitted["parsimonious"]
+    e1, before = model.energies(test), model.predict(test)
+    scaled = clone(model).set_params(pairwise_scale=1.5)
+    scaled.coef_ = model.coef_  # the same weights: learning does not see the scale
+    for k in ("classes_", "feature_map_", "n_features_in_", "edge_feature_sizes_"):
+        setattr(scaled, k, getattr(model, k))
+    for a, b in zip(e1, scaled.energies(test)):
+        np.testing.assert_allclose(b.unary, a.unary)
+        np.testing.assert_allclose(b.pairwise, 1.5 * a.pairwise)
+    # set after fitting, it takes effect without a refit; 0 leaves the node scores alone
+    model.set_params(pairwise_scale=0.0)
+    try:
+        for pred, e in zip(model.predict(test), e1):
+            np.testing.assert_array_equal(pred, model.classes_[np.argmax(e.unary, axis=1)])
+        model.set_params(pairwise_scale=-1.0)
+        with pytest.raises(ValueError, match="pairwise_scale"):
+            model.predict(test)
+    finally:
+        model.set_params(pairwise_scale=1.0)
+    np.testing.assert_array_equal(np.concatenate(model.predict(test)), np.concatenate(before))
+
+
 def test_error_cases(context_graphs):
     graphs, parts = context_graphs
     clf = ParsimoniousMRFClassifier(C=1.0)
@@ -211,6 +236,8 @@ _BAD_PARAMS = [
     ("max_iter", 0), ("max_iter", 1.5), ("max_iter", "10"),
     ("stabilization", 0), ("stabilization", 1.5), ("stabilization", "x"),
     ("time_limit", 0), ("time_limit", -1.0), ("time_limit", "5"), ("time_limit", np.inf),
+    ("pairwise_scale", -1.0), ("pairwise_scale", np.inf), ("pairwise_scale", np.nan),
+    ("pairwise_scale", "x"),
     ("n_jobs", 0), ("n_jobs", "2"), ("n_jobs", 1.5),
     ("verbose", -1), ("verbose", "x"),
     ("random_state", "x"), ("random_state", 1.5),

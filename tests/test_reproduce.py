@@ -175,6 +175,37 @@ def test_the_table_header_names_the_candidates():
     head = format_table({"kind": "home", "n_folds": 4, "C_grid": [1.0], "rows": [],
                          "outer_shuffle": [1001, 1002]})
     assert "tol: 0.005, mean over 2 shuffled outer splits (seeds 1001, 1002)):" in head
+    head = format_table({"kind": "home", "n_folds": 4, "C_grid": [1.0], "rows": [],
+                         "pairwise_scale": 1.5})
+    assert "tol: 0.005, pairwise scale 1.5):" in head
+    head = format_table({"kind": "home", "n_folds": 4, "C_grid": [1.0], "rows": [],
+                         "pairwise_scale": 1.0})
+    assert "pairwise scale" not in head
+
+
+def test_pairwise_scale_reaches_the_mrf_rows_models(cornell_dir, monkeypatch):
+    import argparse
+
+    from sklearn_scenecrf import reproduce
+
+    parser = reproduce.add_arguments(argparse.ArgumentParser())
+    assert parser.parse_args(["--data", "d"]).pairwise_scale == 1.0
+    assert parser.parse_args(["--data", "d", "--pairwise-scale", "1.5"]).pairwise_scale == 1.5
+    made = []
+
+    class Stop(Exception):
+        pass
+
+    def record(name, make, *a, **kw):
+        made.append(make({"C": 1.0, "loss": "micro", "tol": 0.005}))
+        raise Stop
+
+    monkeypatch.setattr(reproduce, "run_row", record)
+    for scale in (1.0, 1.5):
+        with pytest.raises(Stop):
+            reproduce.run_table1(cornell_dir, rows=["svm_mrf_parsimon"], C=1,
+                                 pairwise_scale=scale)
+    assert [m.pairwise_scale for m in made] == [1.0, 1.5]
 
 
 def _row(algorithm, micro, macro_p, macro_r, settings):
