@@ -243,9 +243,8 @@ def mrf_model(C, potentials, object_parts, *, edge_scale=1.0, train_inference="q
 def run_table1(data, kind="home", rows=None, *, C=None, C_grid=(0.1, 0.3, 1.0, 3.0),
                edge_scale=1.0, train_inference="qpbo", loss="micro", max_iter=1000, tol=5e-3,
                stabilization=0.1, time_limit=10.0, pairwise_scale=1.0, n_jobs=None,
-               edge_features="paper",
-               node_stacking="none", random_state=0, bootstrap=0, inner_repeats=1,
-               outer_shuffle=None, log=None):
+               edge_features="paper", node_stacking="none", random_state=0, bootstrap=0,
+               inner_repeats=1, outer_shuffle=None, log=None):
     """Cross-validate the rows of Table 1 on the Cornell features.
 
     Parameters
@@ -470,8 +469,7 @@ def run_table1(data, kind="home", rows=None, *, C=None, C_grid=(0.1, 0.3, 1.0, 3
                 s["C"], pot, object_parts, edge_scale=edge_scale,
                 train_inference=train_inference, loss=s["loss"], max_iter=max_iter,
                 tol=s["tol"], stabilization=stabilization, time_limit=time_limit,
-                pairwise_scale=pairwise_scale,
-                n_jobs=n_jobs)
+                pairwise_scale=pairwise_scale, n_jobs=n_jobs)
             infs = list(COMPARED_INFERENCE) if want_inf else ["mip"]
             for inf, avg, sec, chosen, labels in run_row(
                     row, make, lambda s: graphs[s["edge_features"]], folds, settings, log,
@@ -745,10 +743,9 @@ def run_from_args(args, log):
         edge_scale=_parse_edge_scale(args.edge_scale), train_inference=args.train_inference,
         loss=args.loss, max_iter=args.max_iter, tol=args.tol, stabilization=args.stabilization,
         time_limit=args.time_limit, pairwise_scale=args.pairwise_scale, n_jobs=args.n_jobs,
-        edge_features=args.edge_features,
-        node_stacking=args.node_stacking, random_state=args.random_state,
-        bootstrap=args.bootstrap, inner_repeats=args.inner_repeats,
-        outer_shuffle=args.outer_shuffle, log=log)
+        edge_features=args.edge_features, node_stacking=args.node_stacking,
+        random_state=args.random_state, bootstrap=args.bootstrap,
+        inner_repeats=args.inner_repeats, outer_shuffle=args.outer_shuffle, log=log)
     print(format_table(table))
     if args.json:
         with open(args.json, "w") as fh:

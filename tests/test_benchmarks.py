@@ -9,12 +9,16 @@ from sklearn_scenecrf.reproduce import COMPARED_INFERENCE
 ROOT = Path(__file__).resolve().parents[1]
 
 
+def _speed_benchmark(cwd, *args, timeout=120):
+    return subprocess.run([sys.executable, str(ROOT / "benchmarks" / "inference_speed.py"),
+                           *args], capture_output=True, text=True, cwd=cwd, timeout=timeout,
+                          env=dict(os.environ, PYTHONPATH=str(ROOT)))
+
+
 def test_inference_speed_benchmark_on_synthetic_graphs(tmp_path):
     # no data directory: the synthetic scene graphs, every backend on the same energies
-    res = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "inference_speed.py"),
-                          "--repeat", "1", "--n-jobs", "1", "--json", "speed.json"],
-                         capture_output=True, text=True, cwd=tmp_path, timeout=300,
-                         env=dict(os.environ, PYTHONPATH=str(ROOT)))
+    res = _speed_benchmark(tmp_path, "--repeat", "1", "--n-jobs", "1", "--json", "speed.json",
+                           timeout=300)
     assert res.returncode == 0, res.stderr
     rows = {r["inference"]: r for r in json.loads((tmp_path / "speed.json").read_text())["rows"]}
     assert list(rows) == list(COMPARED_INFERENCE)
@@ -30,13 +34,9 @@ def test_inference_speed_benchmark_on_synthetic_graphs(tmp_path):
 
 
 def test_inference_speed_benchmark_refuses_bad_options(tmp_path):
-    res = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "inference_speed.py"),
-                          "--methods", "mip,annealing"], capture_output=True, text=True,
-                         cwd=tmp_path, timeout=120, env=dict(os.environ, PYTHONPATH=str(ROOT)))
+    res = _speed_benchmark(tmp_path, "--methods", "mip,annealing")
     assert res.returncode == 2 and "annealing" in res.stderr
-    res = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "inference_speed.py"),
-                          "--pairwise-scale", "-1"], capture_output=True, text=True,
-                         cwd=tmp_path, timeout=120, env=dict(os.environ, PYTHONPATH=str(ROOT)))
+    res = _speed_benchmark(tmp_path, "--pairwise-scale", "-1")
     assert res.returncode == 2 and "--pairwise-scale" in res.stderr
 
 

@@ -166,20 +166,17 @@ def test_edge_scale_balances_the_blocks_and_scales_the_pairwise_terms(context_gr
 
 
 def test_pairwise_scale_scales_the_pairwise_scores_in_prediction_only(context_graphs, fitted):
-    graphs, _ = context_graphs
+    graphs, parts = context_graphs
     test = graphs[16:]
     model = fitted["parsimonious"]
     e1, before = model.energies(test), model.predict(test)
-    scaled = clone(model).set_params(pairwise_scale=1.5)
-    scaled.coef_ = model.coef_  # the same weights: learning does not see the scale
-    for k in ("classes_", "feature_map_", "n_features_in_", "edge_feature_sizes_"):
-        setattr(scaled, k, getattr(model, k))
-    for a, b in zip(e1, scaled.energies(test)):
-        np.testing.assert_allclose(b.unary, a.unary)
-        np.testing.assert_allclose(b.pairwise, 1.5 * a.pairwise)
-    # set after fitting, it takes effect without a refit; 0 leaves the node scores alone
-    model.set_params(pairwise_scale=0.0)
     try:
+        # set after fitting, it takes effect without a refit
+        model.set_params(pairwise_scale=1.5)
+        for a, b in zip(e1, model.energies(test)):
+            np.testing.assert_allclose(b.unary, a.unary)
+            np.testing.assert_allclose(b.pairwise, 1.5 * a.pairwise)
+        model.set_params(pairwise_scale=0.0)  # the node scores alone
         for pred, e in zip(model.predict(test), e1):
             np.testing.assert_array_equal(pred, model.classes_[np.argmax(e.unary, axis=1)])
         model.set_params(pairwise_scale=-1.0)
@@ -188,6 +185,10 @@ def test_pairwise_scale_scales_the_pairwise_scores_in_prediction_only(context_gr
     finally:
         model.set_params(pairwise_scale=1.0)
     np.testing.assert_array_equal(np.concatenate(model.predict(test)), np.concatenate(before))
+    # learning does not see it
+    short = ParsimoniousMRFClassifier(C=10.0, object_parts=parts, max_iter=5, tol=1.0)
+    np.testing.assert_array_equal(clone(short).fit(graphs[:8]).coef_,
+                                  short.set_params(pairwise_scale=1.5).fit(graphs[:8]).coef_)
 
 
 def test_error_cases(context_graphs):
