@@ -7,18 +7,21 @@ from numbers import Integral, Real
 
 import numpy as np
 from sklearn.base import BaseEstimator, ClassifierMixin
-from sklearn.utils._param_validation import Interval, StrOptions, validate_parameter_constraints
+from threadpoolctl import threadpool_limits
+from sklearn.utils._param_validation import (HasMethods, Interval, StrOptions,
+                                            validate_parameter_constraints)
 from sklearn.utils.parallel import Parallel, delayed
 from sklearn.utils.validation import check_is_fitted
 
 from . import _version
-from .cutting_plane import one_slack_cutting_plane
+from .learners import BCFWLearner, LearnerResult, OneSlackLearner
 from .graph import check_graphs, check_targets
 from .energy import InferenceResult
 from .inference import (_SINGLE_LABEL_ONLY, INFERENCE_METHODS, InferenceFallbackWarning,
                         _named, _run_chain, get_inference)
 from .metrics import UNLABELLED
 from .mip import WarmStartLP
+from .oracles import CallbackOracle, ExpansionOracle
 from .persistence import check_model_version
 from .potentials import PAIR_SETS, POTENTIALS, JointFeatureMap
 
@@ -76,16 +79,22 @@ def _captured(fn, *args):
     return out, [(w.category, str(w.message)) for w in caught]
 
 
+def _relaxed_optimal(res):
+    """A relaxation's answer solves the relaxed problem unless a limit stopped it."""
+    return not (res.info or {}).get("time_limit_reached", False)
+
+
 def _loss_augmented_chunk(jfm, preps, loss_unary, loss_const, w, method, multilabel,
-                          time_limit, scenes):
-    """Loss-augmented inference on a few scenes: joint features, losses, failures.
+                          time_limit, scenes, relaxed=False):
+    """Loss-augmented inference on a few scenes: joint features, losses, optimality, failures.
 
     A scene on which every backend failed gets ``None`` for its joint
-    features (its ground truth is used, see :data:`GROUND_TRUTH`) and a loss
-    of 0.
+    features (its ground truth is used, see :data:`GROUND_TRUTH`), a loss
+    of 0 and no optimality.  ``relaxed``: the backend solves a relaxation
+    exactly, and its answers are optimal for it (a fallback's are not).
     """
     def run():
-        psis, losses, failures = [], [], []
+        psis, losses, optimal, failures, labels = [], [], [], [], []
         # the roof dual canonicalises first: merged here at less cost
         canonical = method == "qpbo (roof dual)"
         for prep, lu, lc, i in zip(preps, loss_unary, loss_const, scenes):
@@ -96,13 +105,18 @@ def _loss_augmented_chunk(jfm, preps, loss_unary, loss_const, w, method, multila
             if res is None:
                 psis.append(None)
                 losses.append(0.0)
+                optimal.append(False)
+                labels.append(None)
                 continue
+            labels.append(res.labels)
             psis.append(jfm.psi(prep, res.Y, res.Z))
             losses.append(lc + float(np.sum(lu * res.Y)))
-        return psis, losses, failures
+            optimal.append((relaxed and not failed and _relaxed_optimal(res))
+                           or bool(res.optimal))
+        return psis, losses, optimal, failures, labels
 
-    (psis, losses, failures), caught = _captured(run)
-    return psis, losses, failures, caught
+    (psis, losses, optimal, failures, labels), caught = _captured(run)
+    return psis, losses, optimal, failures, caught, labels
 
 
 def _unary_labelling(energy, multilabel):
@@ -221,19 +235,32 @@ class ParsimoniousMRFClassifier(ClassifierMixin, BaseEstimator):
         segment labelled, milliseconds), ``"expansion"`` (graph cut by
         expansion moves: every segment labelled, milliseconds), ``"pulp"`` /
         ``"pulp:<SOLVER>"``, or a callable.
-    train_inference : str or callable, default="lp"
-        Backend for loss-augmented inference while learning.  Relaxations
-        (``"lp"``, ``"qpbo"``) return fractional labellings, which the
-        learner uses as they are (Finley & Joachims 2008).  ``"qpbo"`` is
-        the authors' choice: the roof dual of the loss-augmented energy,
-        i.e. the exact optimum of the paper's relaxation without the
-        sum-to-one constraint (half-integral, milliseconds a scene); the
-        margin is then enforced against every indicator switched on or off
-        on its own, not only against other labellings.  With ``"lp"`` or
-        ``"mip"`` the rounds start with the fast ``"qpbo_complete"`` oracle (QPBO,
-        then expansion moves) and switch to the named backend
-        once it finds no violated constraint, so that the named backend
-        certifies convergence but runs far fewer times.
+    train_inference : "auto", str or callable, default="auto"
+        Backend for loss-augmented inference while learning.  ``"auto"``:
+        ``"mip"`` in single-label mode, ``"qpbo"`` in multi-label mode.
+        With ``"mip"`` (exact) or ``"lp"`` the rounds start with compiled
+        alpha-expansion moves on all scenes at once (cheap, approximate)
+        and switch to the named backend once those find no violated
+        constraint, so that the named backend certifies convergence but runs
+        a few times only.  Relaxations (``"lp"``, ``"qpbo"``) return
+        fractional labellings, which the learner uses as they are (Finley &
+        Joachims 2008): they certify the relaxed SVM.  ``"qpbo"`` is the
+        authors' choice: the roof dual of the loss-augmented energy, i.e. the
+        exact optimum of the paper's relaxation without the sum-to-one
+        constraint (half-integral, milliseconds a scene); the margin is then
+        enforced against every indicator switched on or off on its own, not
+        only against other labellings.  Approximate backends
+        (``"qpbo_complete"``, ``"expansion"``, ``"mplp"``) certify only the
+        rounds in which they proved every answer optimal.
+    learner : {"auto", "one_slack", "bcfw", "crammer_singer"} or object, default="auto"
+        How the structural SVM is solved (:mod:`~sklearn_scenecrf.learners`).
+        ``"one_slack"``: the 1-slack cutting plane with constraint caching;
+        ``"bcfw"``: block-coordinate Frank-Wolfe with cached planes;
+        ``"crammer_singer"``: node-only models only, the multiclass SVM it is
+        (Crammer & Singer), solved exactly by dual coordinate descent.
+        ``"auto"``: ``"crammer_singer"`` for single-label node-only models
+        with ``train_inference="auto"``, else ``"one_slack"``.  An object with
+        ``fit(psi_true, oracles, C) -> LearnerResult`` is used as it is.
     edge_scale : float or "auto", default="auto"
         Factor on every edge feature (not on the constant that gives each
         class pair its prior).  With one ``C`` for all weights it sets how
@@ -293,8 +320,9 @@ class ParsimoniousMRFClassifier(ClassifierMixin, BaseEstimator):
     verbose : int, default=0
         Progress of learning.
     random_state : int, RandomState instance or None, default=None
-        Learning and inference are deterministic; kept so that a pipeline
-        can pass one seed everywhere.
+        The order in which the BCFW and node-only learners visit scenes and
+        segments; None stands for 0, so that learning is deterministic
+        either way.
 
     Attributes
     ----------
@@ -305,11 +333,21 @@ class ParsimoniousMRFClassifier(ClassifierMixin, BaseEstimator):
     feature_map_ : JointFeatureMap
         The joint feature map: class-pair sets and weight layout.
     n_iter_ : int
-        Rounds of loss-augmented inference run.
+        Rounds of the learner (cutting-plane rounds, BCFW passes or
+        coordinate-descent epochs).
     converged_ : bool
-        Whether the cutting plane stopped within ``tol``.
+        Certified: the exact oracle proved all its answers optimal at the
+        learned weights and the duality gap is at most ``C * tol``.
+    duality_gap_ : float
+        The last certified duality gap (primal minus a dual lower bound);
+        NaN when no certifying round ran.
     training_history_ : list of dict
-        Violation, slack, loss and seconds per round.
+        Per round: ``objective``, ``gap`` and ``seconds``, and what the
+        learner adds (violation, slack, oracle index, ...).
+    learner_ : object or str
+        The learner used (``"crammer_singer"`` for the node-only solver).
+    oracles_ : list of str
+        The loss-augmented oracles, cheap first, the certifying one last.
     n_features_in_ : int
         Number of node features.
     edge_scale_ : float
@@ -352,7 +390,9 @@ class ParsimoniousMRFClassifier(ClassifierMixin, BaseEstimator):
         "potentials": [StrOptions(set(POTENTIALS)), dict],
         "object_parts": [list, tuple, None],
         "inference": [StrOptions(set(INFERENCE_METHODS)), str, callable],
-        "train_inference": [StrOptions(set(INFERENCE_METHODS)), str, callable],
+        "train_inference": [StrOptions(set(INFERENCE_METHODS) | {"auto"}), str, callable],
+        "learner": [StrOptions({"auto", "one_slack", "bcfw", "crammer_singer"}),
+                    HasMethods(["fit"])],
         "edge_scale": [Interval(Real, 0, None, closed="neither"), StrOptions({"auto"})],
         "loss": [StrOptions({"micro", "macro"})],
         "multilabel": ["boolean"],
@@ -369,7 +409,8 @@ class ParsimoniousMRFClassifier(ClassifierMixin, BaseEstimator):
     }
 
     def __init__(self, *, C=1.0, potentials="parsimonious", object_parts=None,
-                 inference="mip", train_inference="lp", edge_scale="auto", loss="micro",
+                 inference="mip", train_inference="auto", learner="auto", edge_scale="auto",
+                 loss="micro",
                  multilabel=False, tol=1e-3, max_iter=300, stabilization=1.0,
                  time_limit=None, pairwise_scale=1.0, n_jobs=None, verbose=0,
                  random_state=None):
@@ -378,6 +419,7 @@ class ParsimoniousMRFClassifier(ClassifierMixin, BaseEstimator):
         self.object_parts = object_parts
         self.inference = inference
         self.train_inference = train_inference
+        self.learner = learner
         self.edge_scale = edge_scale
         self.loss = loss
         self.multilabel = multilabel
@@ -603,62 +645,156 @@ class ParsimoniousMRFClassifier(ClassifierMixin, BaseEstimator):
         preps = [self._prepare(g) for g in graphs]
         psi_true = np.array([jfm.psi(p, Y) for p, Y in zip(preps, Ys)])
         loss_unary, loss_const = self._loss_terms(Ys)
-        method = self.train_inference
         self._check_backends()
-        chunks = _chunks(len(graphs), self._n_workers())
+        self._failures = []  # of every round, reported as they happen
+        self._reported = set()
+        self._rounds = 0
+        learner = self._learner(jfm)
+        t0 = time.perf_counter()
+        # the products here are small: BLAS threads only fight over the cores
+        # (one thread made the oracle's rounds up to 50 times faster on 2 cores)
+        with threadpool_limits(limits=1, user_api="blas"):
+            if learner == "crammer_singer":
+                result = self._fit_crammer_singer(preps, Ys, loss_unary)
+                oracles = []
+            else:
+                oracles = self._oracles(jfm, preps, psi_true, loss_unary, loss_const)
+                result = learner.fit(psi_true, oracles, self.C)
+        self.fit_seconds_ = time.perf_counter() - t0
+        self.inference_seconds_ = float(sum(o.seconds for o in oracles))
+        self.learner_ = learner
+        self.oracles_ = [o.name for o in oracles]
+        self.coef_ = result.w
+        self.n_iter_ = result.n_iter
+        self.converged_ = bool(result.converged)
+        self.duality_gap_ = float(result.duality_gap)
+        self.training_history_ = result.history
+        if not result.converged:
+            max_iter = getattr(learner, "max_iter", self.max_iter)
+            if result.n_iter >= max_iter:
+                why = (f"the learner did not reach tol={self.tol} in max_iter={max_iter} "
+                       "rounds; increase max_iter or tol")
+            else:
+                why = (f"the learner stopped within tol={self.tol} of what its oracle "
+                       f"({self.oracles_[-1] if self.oracles_ else 'none'}) found, but that "
+                       "oracle did not prove its answers optimal, so nothing is certified; "
+                       "train_inference='auto' (or 'mip') certifies")
+            warnings.warn(why + " (converged_ is False)", UserWarning, stacklevel=2)
+        failures = self._failures
+        self.inference_failures_ = failures
+        del self._failures, self._reported, self._rounds
+        if failures:
+            per_scene = {}
+            for f in failures:
+                per_scene.setdefault(f["scene"], set()).add(f["iteration"])
+            warnings.warn(
+                f"loss-augmented inference failed {len(failures)} times while learning, on "
+                f"{len(per_scene)} of {len(graphs)} scenes ("
+                + ", ".join(f"scene {k}: {len(v)} rounds" for k, v in sorted(per_scene.items()))
+                + "); fallbacks were used, see inference_failures_",
+                InferenceFallbackWarning, stacklevel=2)
+        return self
+
+    # -- learning: the learner and its oracles ------------------------------------------
+    def _learner(self, jfm):
+        """The learner object (or ``"crammer_singer"`` for the exact multiclass SVM)."""
+        name = self.learner
+        node_only = not jfm.blocks and not self.multilabel
+        if name == "crammer_singer" and not node_only:
+            raise ValueError("learner='crammer_singer' is the node-only multiclass SVM; it "
+                             "needs potentials='node_only' (or graphs without edges) and "
+                             "single-label targets")
+        if name == "auto" and node_only and self.train_inference == "auto":
+            return "crammer_singer"
+        if name == "crammer_singer":
+            return name
+        if name in ("auto", "one_slack"):
+            return OneSlackLearner(tol=self.tol, max_iter=self.max_iter,
+                                   stabilization=self.stabilization, verbose=self.verbose)
+        if name == "bcfw":
+            return BCFWLearner(tol=self.tol, max_iter=self.max_iter,
+                               random_state=self._seed(), verbose=self.verbose)
+        return name  # an object with fit(psi_true, oracles, C), used as it is
+
+    def _seed(self):
+        """The learners' seed: ``random_state``, or 0, so that a fit is deterministic."""
+        return 0 if self.random_state is None else self.random_state
+
+    def _fit_crammer_singer(self, preps, Ys, loss_unary):
+        """Node-only: the multiclass SVM solved exactly by dual coordinate descent."""
+        from ._crammer_singer import crammer_singer
+
+        X = np.vstack([p["X"] for p in preps])
+        y = np.concatenate([np.argmax(Y, axis=1) for Y in Ys])
+        # a wrong segment's loss: twice the loss-unary entry at its true class, negated
+        margin = np.concatenate([-2.0 * lu[np.arange(len(Y)), np.argmax(Y, axis=1)]
+                                 for lu, Y in zip(loss_unary, Ys)])
+        weight = np.full(len(y), self.C / len(preps))
+        res = crammer_singer(X, y, margin, weight, C=self.C, n_classes=len(self.classes_),
+                             tol=self.tol, max_iter=max(10000, 30 * self.max_iter),
+                             random_state=self._seed())
+        return LearnerResult(np.asarray(res.W, dtype=float).ravel(), int(res.n_iter),
+                             bool(res.converged), float(res.gap), list(res.history))
+
+    def _oracles(self, jfm, preps, psi_true, loss_unary, loss_const):
+        """Loss-augmented inference as :mod:`~sklearn_scenecrf.oracles` objects, cheap first."""
+        method = self.train_inference
+        if method == "auto":
+            method = "qpbo" if self.multilabel else "mip"
+        n = len(preps)
+        chunks = _chunks(n, self._n_workers())
         parallel = Parallel(n_jobs=self.n_jobs)
-        timings = []
-        failures = []  # of every round, reported as they happen
-        reported = set()
-        rounds = [0]
 
         def timed(solve):
-            def oracle(w):
-                t = time.perf_counter()
-                rounds[0] += 1
-                psis, losses, failed = solve(w)
-                timings.append(time.perf_counter() - t)
+            def oracle(w, samples=None):
+                self._rounds += 1
+                psis, losses, optimal, failed = solve(w, samples)
                 for f in failed:
-                    f["iteration"] = rounds[0]
-                failures.extend(failed)
+                    f["iteration"] = self._rounds
+                self._failures.extend(failed)
                 # a warning the first time a scene fails in a given way; every
                 # failure goes to inference_failures_ and the summary at the end
-                new = [f for f in failed if _failure_key(f) not in reported]
-                reported.update(_failure_key(f) for f in new)
+                new = [f for f in failed if _failure_key(f) not in self._reported]
+                self._reported.update(_failure_key(f) for f in new)
                 _report(new, "learning")
                 truth = [k for k, p in enumerate(psis) if p is None]
                 if len(truth) == len(psis):
                     raise RuntimeError(
                         f"loss-augmented inference failed on every scene in round "
-                        f"{rounds[0]}, with every backend: nothing to learn from (first "
+                        f"{self._rounds}, with every backend: nothing to learn from (first "
                         f"error: {failed[0]['backend']!r}: {failed[0]['error']})")
+                idx = range(n) if samples is None else samples
                 for k in truth:  # its true labelling: no violated constraint
-                    psis[k] = psi_true[k]
-                return np.asarray(psis), np.asarray(losses)
+                    psis[k] = psi_true[list(idx)[k]]
+                return np.asarray(psis), np.asarray(losses), np.asarray(optimal, dtype=bool)
 
             return oracle
 
-        def chunked(infer, multilabel, time_limit, serial=False):
-            parts = [np.arange(len(graphs))] if serial else chunks
-
-            def solve(w):
+        def chunked(infer, multilabel, time_limit, serial=False, relaxed=False,
+                    remember=None):
+            def solve(w, samples=None):
+                idx = np.arange(n) if samples is None else np.asarray(samples)
+                parts = [idx] if serial or len(idx) < 2 else \
+                    [c for c in np.array_split(idx, len(chunks)) if len(c)]
                 args = [(jfm, [preps[i] for i in c], [loss_unary[i] for i in c],
                          [loss_const[i] for i in c], w, infer, multilabel, time_limit,
-                         c.tolist()) for c in parts]
+                         c.tolist(), relaxed) for c in parts]
                 f = _loss_augmented_chunk
                 # one chunk: no worker pool to start
                 res = parallel(delayed(f)(*a) for a in args) if len(args) > 1 \
                     else [f(*a) for a in args]
-                _reissue([m for r in res for m in r[3]])
+                _reissue([m for r in res for m in r[4]])
+                if remember is not None:
+                    remember(idx, [lab for r in res for lab in r[5]])
                 return ([p for r in res for p in r[0]], [v for r in res for v in r[1]],
-                        [f for r in res for f in r[2]])
+                        [o for r in res for o in r[2]], [f for r in res for f in r[3]])
 
             return timed(solve)
 
         if method == "lp" and not self.multilabel:
             # one persistent LP per scene, built on its first energy: only the
             # costs change between rounds
-            warm = [None] * len(preps)
+            warm = [None] * n
             # sharedmem, not prefer: a configured backend (dask) ignores a
             # preference and would lose the persistent LPs in worker processes
             threads = Parallel(n_jobs=self.n_jobs, require="sharedmem")
@@ -678,19 +814,23 @@ class ParsimoniousMRFClassifier(ClassifierMixin, BaseEstimator):
                     res, more = _infer_scene("lp", energy, False, None, i, GROUND_TRUTH)
                     failed += more
                 if res is None:
-                    return None, 0.0, failed
+                    return None, 0.0, False, failed
                 return (jfm.psi(preps[i], res.Y, res.Z),
-                        loss_const[i] + float(np.sum(loss_unary[i] * res.Y)), failed)
+                        loss_const[i] + float(np.sum(loss_unary[i] * res.Y)),
+                        _relaxed_optimal(res), failed)
 
-            def solve_warm(w):
-                out = threads(delayed(warm_one)(i, w) for i in range(len(preps)))
-                return ([o[0] for o in out], [o[1] for o in out],
-                        [f for o in out for f in o[2]])
+            def solve_warm(w, samples=None):
+                idx = range(n) if samples is None else samples
+                out = threads(delayed(warm_one)(i, w) for i in idx)
+                return ([o[0] for o in out], [o[1] for o in out], [o[2] for o in out],
+                        [f for o in out for f in o[3]])
 
             # HiGHS releases the GIL, so threads share the persistent models
-            oracle = timed(solve_warm)
+            final = CallbackOracle(timed(solve_warm), name="lp", exact=True)
         else:
             roof = isinstance(method, str) and method == "qpbo"
+            name = method if isinstance(method, str) else getattr(method, "__name__",
+                                                                   repr(method))
             if roof and not self.multilabel:
                 # the authors' oracle: the roof dual of the loss-augmented energy
                 # itself (prediction's "qpbo" re-parametrises, which changes
@@ -699,49 +839,30 @@ class ParsimoniousMRFClassifier(ClassifierMixin, BaseEstimator):
             # a max-flow takes milliseconds: shipping the scenes to worker
             # processes every round costs more (measured on the Cornell home
             # scenes: 1.1 s a round with n_jobs=2, 0.43 s in one process)
-            oracle = chunked(method, self.multilabel, self.time_limit, serial=roof)
-        oracles = [oracle]
-        if method in ("lp", "mip", "qpbo_complete") and not self.multilabel and jfm.blocks:
-            # cheaper rounds first, the named oracle certifies the end: graph
-            # cut and expansion alone (half the cost of qpbo_complete's MPLP
-            # start, good enough while w is far off), then qpbo_complete
-            cheap = ["qpbo_complete (no MPLP start)"]
-            if method != "qpbo_complete":
-                cheap.append("qpbo_complete")
-            oracles[:0] = [chunked(c, False, None) for c in cheap]
-        t0 = time.perf_counter()
-        result = one_slack_cutting_plane(
-            psi_true, oracles, self.C, tol=self.tol, max_iter=self.max_iter,
-            stabilization=self.stabilization,
-            verbose=self.verbose)
-        self.fit_seconds_ = time.perf_counter() - t0
-        self.inference_seconds_ = float(np.sum(timings))
-        if not result.converged:
-            warnings.warn(
-                f"the cutting plane did not reach tol={self.tol} in "
-                f"max_iter={self.max_iter} rounds; increase max_iter or tol",
-                UserWarning, stacklevel=2)
-        self.coef_ = result.w
-        self.n_iter_ = result.n_iter
-        self.converged_ = result.converged
-        self.training_history_ = result.history
-        self.inference_failures_ = failures
-        if failures:
-            per_scene = {}
-            for f in failures:
-                per_scene.setdefault(f["scene"], set()).add(f["iteration"])
-            warnings.warn(
-                f"loss-augmented inference failed {len(failures)} times while learning, on "
-                f"{len(per_scene)} of {len(graphs)} scenes ("
-                + ", ".join(f"scene {k}: {len(v)} rounds" for k, v in sorted(per_scene.items()))
-                + "); fallbacks were used, see inference_failures_",
-                InferenceFallbackWarning, stacklevel=2)
-        return self
+            relaxed = roof or (self.multilabel and method == "lp")
+            cheap = None
+            if method == "mip" and not self.multilabel and jfm.blocks:
+                # cheap rounds first (compiled expansion moves, all scenes
+                # batched), started from the exact oracle's last answers too,
+                # so that what it found is not lost between its rounds
+                cheap = ExpansionOracle(jfm, preps, loss_unary, loss_const)
+            final = CallbackOracle(
+                chunked(method, self.multilabel, self.time_limit, serial=roof,
+                        relaxed=relaxed, remember=cheap and cheap.remember),
+                name=name, exact=True)
+            if cheap is not None:
+                return [cheap, final]
+        oracles = [final]
+        if method == "lp" and not self.multilabel and jfm.blocks:
+            oracles.insert(0, ExpansionOracle(jfm, preps, loss_unary, loss_const))
+        return oracles
 
     def _check_backends(self):
         """Fail early on a bad backend name or one that cannot run in this mode."""
         for param in ("inference", "train_inference"):
             method = getattr(self, param)
+            if param == "train_inference" and method == "auto":
+                continue
             try:
                 get_inference(method)
             except (TypeError, ValueError) as exc:
@@ -817,6 +938,10 @@ class ParsimoniousMRFClassifier(ClassifierMixin, BaseEstimator):
         preps = [self._prepare(g) for g in graphs]
         chunks = _chunks(len(graphs), self._n_workers())
         w = self._prediction_coef()
+        with threadpool_limits(limits=1, user_api="blas"):
+            return self._infer_prepared(preps, chunks, w, method)
+
+    def _infer_prepared(self, preps, chunks, w, method):
         args = [(self.feature_map_, [preps[i] for i in c], w, method,
                  self.multilabel, self.time_limit, c.tolist()) for c in chunks]
         if len(chunks) == 1:

@@ -159,11 +159,14 @@ def _cross_validate(graphs, folds, make, log, name):
             warnings.simplefilter("always", UserWarning)
             clf = make().fit([graphs[i] for i in tr])
         capped = any("did not reach tol" in str(w.message) for w in caught)
+        mrf = clf.steps[-1][1] if hasattr(clf, "steps") else clf
+        state = "" if getattr(mrf, "converged_", True) else \
+            ", stopped at max_iter" if capped else ", not certified"
         first = clf if f == 0 else first
         test = [graphs[i] for i in te]
         per.append(labelling_scores([g.labels for g in test], clf.predict(test)))
         log(f"  {name}: fold {f + 1}/{len(folds)} micro {100 * per[-1]['micro_recall']:.1f} "
-            f"({time.perf_counter() - t0:.1f}s{', stopped at max_iter' if capped else ''})")
+            f"({time.perf_counter() - t0:.1f}s{state})")
     return fold_average(per), first
 
 
@@ -383,6 +386,8 @@ def _image_size(text):
 def _inference_name(text):
     from .inference import get_inference
 
+    if text == "auto":  # loss-augmented inference only: exact MIP with cheap rounds first
+        return text
     try:
         get_inference(text)
     except (TypeError, ValueError) as exc:
@@ -581,7 +586,7 @@ def cmd_train(args, parser):
             binned = binner.fit(graphs).transform(graphs)
             clf.fit(binned)
         st.note = (f"{clf.n_iter_} rounds, "
-                   f"{'converged' if clf.converged_ else 'stopped at --max-iter'}")
+                   f"{_learning_state(clf)}")
     for msg in dict.fromkeys(str(w.message) for w in caught):
         progress.note(f"{msg}")
     pipe = Pipeline([("segment", segmenter), ("nodes", nodes), ("edges", edges),
@@ -601,11 +606,20 @@ def cmd_train(args, parser):
           f"{sum(g.n_nodes for g in graphs)} segments, {args.potentials} potentials, "
           f"context range {context_range:g} m")
     print(f"learning: {clf.n_iter_} rounds, "
-          f"{'converged' if clf.converged_ else 'stopped at --max-iter'}; "
+          f"{_learning_state(clf)}; "
           f"total {time.perf_counter() - t_start:.1f} s")
     print(f"classes: {' '.join(str(c) for c in clf.classes_)}")
     print(f"wrote {out}")
     return 0
+
+
+def _learning_state(clf):
+    """How learning ended, in the words of the progress lines."""
+    if clf.converged_:
+        return f"converged (certified gap {clf.duality_gap_:.2g})"
+    if clf.n_iter_ >= getattr(clf.learner_, "max_iter", clf.max_iter):
+        return "stopped at --max-iter"
+    return "stopped, not certified"
 
 
 def _output_dir(path):
@@ -814,9 +828,9 @@ def _add_model_options(p):
     g.add_argument("--inference", type=_inference_name, default="qpbo_complete",
                    help=f"inference when labelling: one of {', '.join(INFERENCE_METHODS)} "
                         "(mip is exact and slower)")
-    g.add_argument("--train-inference", type=_inference_name, default="qpbo_complete",
-                   help="loss-augmented inference while learning (lp certifies convergence, "
-                        "slower)")
+    g.add_argument("--train-inference", type=_inference_name, default="auto",
+                   help="loss-augmented inference while learning (auto: compiled graph cut, "
+                        "then the exact MIP, which certifies convergence)")
     g.add_argument("--tol", type=_nonnegative_float, default=0.05,
                    help="stop learning when no constraint is violated by more than this share "
                         "of segments")
@@ -837,7 +851,7 @@ def build_parser():
     d.add_argument("--n-scenes", type=int, default=8, help="simulated scenes per kind")
     d.add_argument("--kinds", default="office,home")
     d.add_argument("--C", type=float, default=1.0)
-    d.add_argument("--train-inference", default="qpbo_complete")
+    d.add_argument("--train-inference", default="auto")
     d.add_argument("--inference", default="qpbo_complete")
     d.add_argument("--tol", type=float, default=0.08)
     d.add_argument("--max-iter", type=int, default=40)

@@ -223,21 +223,26 @@ def one_slack_cutting_plane(psi_true, oracle, C, *, tol=1e-3, max_iter=500,
             b = float(np.mean(loss))
             violation = b - g @ w - xi
             # the objective at the query point (exact: the oracle maximises
-            # there), and the working set's optimum, a lower bound
+            # there), and the working set's dual objective at alpha: a lower
+            # bound on the optimum even where the QP solve was not exact
             primal = 0.5 * w_query @ w_query + C * max(0.0 if stable else xi, b - g @ w_query)
-            dual = 0.5 * w @ w + C * xi
+            dual = float(alpha @ bs) - 0.5 * w @ w if len(bs) else 0.0
             if last and primal < primal_best:
                 w_best, primal_best = w_query, primal
             gap = primal_best - dual
+            # what this round proves of w (or of w_best) if the oracle was exact
+            certified = gap if gap_stop else primal - dual
             history.append({"iter": n_iter, "oracle": stage, "violation": violation, "xi": xi,
                             "loss": b, "primal": primal, "gap": gap,
+                            "certified_gap": certified,
                             "seconds": time.perf_counter() - t0,
                             "n_constraints": len(bs), "n_cached": n_cached})
             if verbose:
                 print(f"[cutting-plane] iter {n_iter:4d}  violation {violation:.5f}  "
                       f"xi {xi:.5f}  loss {b:.4f}  primal {primal:.5f}  "
                       f"constraints {len(bs)}  {time.perf_counter() - t0:.1f}s")
-            if (gap <= C * tol) if gap_stop else (violation <= tol):
+            if (gap if gap_stop else certified if last else violation) <= C * tol \
+                    if (gap_stop or last) else violation <= tol:
                 if last:
                     converged = True
                     break

@@ -209,8 +209,14 @@ def _expansion(energy, *, multilabel=False, time_limit=None):
     """Alpha-expansion from ICM's labelling, polished by ICM: graph cut for every segment.
 
     Moves change many segments at once, so they can leave local optima of
-    ICM; a final ICM pass makes the result one of its fixed points too.
+    ICM; a final ICM pass makes the result one of its fixed points too.  With
+    numba the three steps run in one compiled call
+    (:func:`~sklearn_scenecrf._graphcut.expansion_inference`), the same
+    labels as the chain of :func:`~sklearn_scenecrf.qpbo.icm` and
+    :func:`~sklearn_scenecrf.qpbo.expansion` below.
     """
+    from . import qpbo
+    from ._graphcut import expansion_inference
     from .energy import InferenceResult
     from .qpbo import expansion, icm
 
@@ -220,7 +226,10 @@ def _expansion(energy, *, multilabel=False, time_limit=None):
     canon = energy.canonical()
     n, K = canon.unary.shape
     labels = np.full(n, -1)  # ICM starts such nodes at the unary argmax
-    if K:
+    if K and qpbo._compiled():
+        labels = expansion_inference(canon.unary, canon.edges, canon.pairwise,
+                                     _EXPANSION_ENUMERATION).astype(np.intp, copy=False)
+    elif K:
         start = icm(canon, labels)
         labels = expansion(canon, start, max_enumeration=_EXPANSION_ENUMERATION)
         if not np.array_equal(labels, start):  # else already ICM's fixed point

@@ -50,6 +50,8 @@ from scipy.sparse.csgraph import (
     maximum_flow,
 )
 
+from . import _graphcut
+from ._graphcut import CompiledKernelWarning
 from .energy import Energy, InferenceResult
 
 __all__ = ["solve_qpbo", "solve_qpbo_complete", "condition", "icm", "expansion",
@@ -59,6 +61,22 @@ __all__ = ["solve_qpbo", "solve_qpbo_complete", "condition", "icm", "expansion",
 INT_CAPACITY_MAX = int(np.iinfo(np.int32).max)
 
 _ICM_POLISH_SWEEPS = 50
+
+#: Run the compiled kernels of :mod:`sklearn_scenecrf._graphcut` (roof duality, ICM,
+#: expansion) when numba is installed.  False selects the pure-Python reference
+#: implementations below (``_roof_duality_py``, ``_icm_py``, ``_expansion_py``),
+#: which the tests compare the kernels with.
+USE_COMPILED = True
+
+
+def _compiled():
+    """Whether to run the compiled kernels; warns once per process when numba is missing."""
+    if not USE_COMPILED:
+        return False
+    if _graphcut.NUMBA_AVAILABLE:
+        return True
+    _graphcut.warn_missing_numba()
+    return False
 
 # Graphs up to this many nodes are sorted as packed int64 keys
 # (tail, head: 16 bits each, capacity: 31 bits).
@@ -117,9 +135,11 @@ def _default_scale(max_coef):
 
 
 def _overflow(scale, cap):
+    # the compiled max flow holds int64, but keeps the int32 limit of scipy's so
+    # that both solve the same rounded energy
     raise ValueError(
         f"scale={scale:g} gives capacity {cap:.0f} above the int32 limit "
-        f"{INT_CAPACITY_MAX} of scipy's maximum_flow"
+        f"{INT_CAPACITY_MAX} of the max-flow capacities"
     )
 
 
@@ -426,6 +446,15 @@ def solve_roof_dual(energy, *, multilabel=True):
     multilabel : bool, default=True
         As in :func:`solve_qpbo`: only whether ``labels`` is all -1.
 
+    With numba all of it runs in one compiled call
+    (:func:`~sklearn_scenecrf._graphcut._solve_roof_dual_kernel`, a
+    push-relabel max flow): the same fixed indicators, flow bound, strong
+    persistencies and unlabelled variables as the numpy/scipy reference
+    (``USE_COMPILED = False``); where several roof-dual optima exist its
+    weak persistencies may pick another one (none did on the Cornell
+    learner's energies).  About 7x faster than the reference there (median
+    0.34 against 2.6 ms a scene).
+
     Returns
     -------
     InferenceResult
@@ -444,12 +473,51 @@ def solve_roof_dual(energy, *, multilabel=True):
     t0 = time.perf_counter()
     _check_no_coupling_loops(energy)
     canon = energy.canonical()
+    if canon.unary.size and _compiled():
+        return _solve_roof_dual_compiled(canon, t0, multilabel)
     reduced, fixed = fix_dominated(canon)
     # the pairwise variables once, on the energy as given, not also on the reduced one
     Y, info, timings = _roof_duality(reduced)
     Y[fixed] = 0.0  # isolated with a score <= 0: 0 is optimal (ties included)
     info["n_fixed_dominated"] = int(fixed.sum())
     return _roof_result(canon, Y, info, timings, t0, multilabel)
+
+
+def _solve_roof_dual_compiled(canon, t0, multilabel):
+    """:func:`solve_roof_dual` in one compiled call (:func:`_graphcut.solve_roof_dual`).
+
+    The same fixed indicators, integer graph, flow bound, strong
+    persistencies and unlabelled variables as the reference; the max flow
+    is another (push-relabel), so where several roof-dual optima exist the
+    weak persistencies may pick another one.  When a test of
+    :func:`fix_dominated` is within the rounding of its sums of 0, its
+    numpy reference decides.
+    """
+    t1 = time.perf_counter()
+    out = _graphcut.solve_roof_dual(canon.unary, canon.edges, canon.pairwise)
+    if out is None:
+        out = _graphcut.solve_roof_dual(canon.unary, canon.edges, canon.pairwise,
+                                        fixed=fix_dominated(canon)[1])
+    Y, Z, value, labels, n_unl, n_unl_nodes, n_strong, flow, const_int, scale, n_fixed = out
+    t2 = time.perf_counter()
+    info = {
+        "n_strong": int(n_strong),
+        "n_weak": Y.size - int(n_unl) - int(n_strong),
+        "scale": float(scale),
+        "flow_bound": -float(const_int + int(flow) / 2.0) / scale,
+        "n_fixed_dominated": int(n_fixed),
+        "n_unlabelled_variables": int(n_unl),
+        "n_unlabelled_nodes": int(n_unl_nodes),
+        "edges": canon.edges,
+        "multilabel": bool(multilabel),
+    }
+    if multilabel:
+        labels = np.full(len(Y), -1)
+    info["timings"] = {"build": t1 - t0, "kernel": t2 - t1,
+                       "finish": time.perf_counter() - t2}
+    info["seconds"] = time.perf_counter() - t0
+    return InferenceResult(Y=Y, labels=labels, objective=float(value), Z=Z,
+                           optimal=not n_unl, info=info)
 
 
 def solve_qpbo(energy, *, multilabel=False, resolve_weak=True, scale=None):
@@ -521,18 +589,8 @@ def _roof_result(canon, Y, info, timings, t0, multilabel):
                            info=info)
 
 
-def _roof_duality(canon, resolve_weak=True, scale=None):
-    """The persistencies of :func:`solve_qpbo` on a canonical energy: ``(Y, info, timings)``.
-
-    ``Y`` is half-integral; ``info`` holds the strong and weak counts,
-    ``scale`` and ``flow_bound``.  No pairwise variables: :func:`_roof_result` adds them,
-    for :func:`solve_roof_dual` on the energy before its reduction.
-    """
-    t0 = time.perf_counter()
-    n, K = canon.unary.shape
-    N = n * K
-    timings = {}
-
+def _scaled_posiform(canon, scale):
+    """``(w, c, scale, max_coef)``: the posiform and its integer scale, checked."""
     w, c = _posiform(canon)
     max_w = float(np.abs(w).max(initial=0.0))  # NaN propagates through max
     max_c = float(np.abs(c).max(initial=0.0))
@@ -543,7 +601,60 @@ def _roof_duality(canon, resolve_weak=True, scale=None):
         scale = _default_scale(max_coef)
     elif not scale > 0:
         raise ValueError("scale must be positive")
-    scale = float(scale)
+    return w, c, float(scale), max_coef
+
+
+def _roof_duality(canon, resolve_weak=True, scale=None):
+    """The persistencies of :func:`solve_qpbo` on a canonical energy: ``(Y, info, timings)``.
+
+    ``Y`` is half-integral; ``info`` holds the strong and weak counts,
+    ``scale`` and ``flow_bound``.  No pairwise variables: :func:`_roof_result` adds them,
+    for :func:`solve_roof_dual` on the energy before its reduction.  Runs the
+    compiled kernel (:func:`_roof_duality_compiled`) or, without numba or
+    with ``USE_COMPILED = False``, the reference :func:`_roof_duality_py`.
+    """
+    if _compiled():
+        return _roof_duality_compiled(canon, resolve_weak, scale)
+    return _roof_duality_py(canon, resolve_weak, scale)
+
+
+def _roof_duality_compiled(canon, resolve_weak=True, scale=None):
+    """:func:`_roof_duality_py` in one compiled call on the same integer graph.
+
+    The strong persistencies, the unlabelled variables and the flow bound are
+    those of the reference (unique for the rounded energy).  Where several
+    roof-dual optima exist, the weak persistencies may pick another one: the
+    two max flows can leave different residual graphs, whose components the
+    sweep orders differently.
+    """
+    t0 = time.perf_counter()
+    n, K = canon.unary.shape
+    w, c, scale, max_coef = _scaled_posiform(canon, scale)
+    top = float(np.rint(max_coef * scale))
+    if top > INT_CAPACITY_MAX:
+        _overflow(scale, top)
+    t1 = time.perf_counter()
+    y, strong, flow_value, const_int = _graphcut.roof_dual(canon.edges, w, c, K, scale,
+                                                           resolve_weak)
+    Y = y.reshape(n, K)
+    timings = {"build": t1 - t0, "kernel": time.perf_counter() - t1}
+    info = {
+        "n_strong": int(strong),
+        "n_weak": n * K - int(np.count_nonzero(Y == 0.5)) - int(strong),
+        "scale": scale,
+        "flow_bound": -float(const_int + int(flow_value) / 2.0) / scale,
+    }
+    return Y, info, timings
+
+
+def _roof_duality_py(canon, resolve_weak=True, scale=None):
+    """The pure numpy/scipy reference of :func:`_roof_duality` (scipy's max flow)."""
+    t0 = time.perf_counter()
+    n, K = canon.unary.shape
+    N = n * K
+    timings = {}
+
+    w, c, scale, _ = _scaled_posiform(canon, scale)
     graph, var = _build_graph(canon, w, c, scale)
     N_all, N = N, len(var)
     s, t = 2 * N, 2 * N + 1
@@ -711,6 +822,16 @@ def icm(energy, labels, max_sweeps=20):
     lab[missing] = np.argmax(U[missing], axis=1)
     if max_sweeps < 1:
         return lab
+    if _compiled():
+        return _graphcut.icm(U, canon.edges, canon.pairwise, lab,
+                             int(max_sweeps)).astype(np.intp, copy=False)
+    return _icm_py(canon, lab, max_sweeps)
+
+
+def _icm_py(canon, lab, max_sweeps):
+    """The numpy reference of :func:`icm` from full starting labels (changed in place)."""
+    U = canon.unary
+    n = len(U)
     e, P = canon.edges, canon.pairwise
     # D[r]: the scores of node src[r] against its neighbour dst[r], both directions
     D = np.concatenate([P, P.transpose(0, 2, 1)])
@@ -813,6 +934,16 @@ def expansion(energy, labels, max_sweeps=5, max_enumeration=0):
         raise ValueError(f"labels must be {n} classes in 0..{K - 1}")
     if n == 0 or len(e) == 0:
         return np.argmax(U, axis=1) if n else lab
+    if _compiled():
+        return _graphcut.expansion(U, e, P, lab, int(max_sweeps),
+                                   int(max_enumeration)).astype(np.intp, copy=False)
+    return _expansion_py(canon, lab, max_sweeps, max_enumeration)
+
+
+def _expansion_py(canon, lab, max_sweeps=5, max_enumeration=0):
+    """The numpy reference of :func:`expansion` (canonical energy, at least one edge)."""
+    U, e, P = canon.unary, canon.edges, canon.pairwise
+    n, K = U.shape
     i, j = e[:, 0], e[:, 1]
     E = len(e)
     ar, arn, ones = np.arange(E), np.arange(n), np.ones(E)
@@ -854,7 +985,7 @@ def expansion(energy, labels, max_sweeps=5, max_enumeration=0):
                     x[live] = _enumerate(Energy(un, new_id[e[inner]], pw)) == 1
                 else:
                     move = Energy(u[live, a, None], new_id[e[inner]], q[inner, a, None, None])
-                    x[live] = _roof_duality(move)[0][:, 0] == 1.0
+                    x[live] = _roof_duality_py(move)[0][:, 0] == 1.0
             else:
                 x[live] = True  # on their own: each gains u > 0
             if not x.any():  # roof duality switched nobody: nothing to score

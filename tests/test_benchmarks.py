@@ -71,9 +71,16 @@ def test_pystruct_comparison_exports_the_same_graphs(tmp_path):
     assert [names[k] for k in y] == [str(c) for c in g.labels]
 
 
-def test_pystruct_comparison_runs_with_a_stand_in_interpreter(tmp_path):
+def _pystruct_benchmark(cwd, *args, timeout=300):
+    return subprocess.run([sys.executable, str(ROOT / "benchmarks" / "pystruct_comparison.py"),
+                           *args], capture_output=True, text=True, cwd=cwd, timeout=timeout,
+                          env=dict(os.environ, PYTHONPATH=str(ROOT)))
+
+
+def _stand_in_pystruct(tmp_path, check=""):
     # pystruct builds only on Python 3.6: a stand-in "interpreter" checks what it is
-    # handed and answers as the runner would, so the plumbing and the table are tested
+    # handed (``check``: more asserts on ``cfg`` and the graphs ``d``) and answers as the
+    # runner would, so the plumbing and the table are tested
     fake = tmp_path / "fake-python"
     fake.write_text(
         f"#!{sys.executable}\n"
@@ -82,23 +89,104 @@ def test_pystruct_comparison_runs_with_a_stand_in_interpreter(tmp_path):
         "runner, npz, cfg = sys.argv[1:]\n"
         "assert 'OneSlackSSVM' in open(runner).read()\n"
         "cfg = json.loads(cfg)\n"
-        "assert int(np.load(npz)['train_n']) == 30 and cfg['inference'] == 'ad3'\n"
-        "assert cfg['time_limit'] is None\n"
+        "d = np.load(npz)\n"
+        "assert cfg['inference'] == 'qpbo' and cfg['time_limit'] is None\n"
+        "assert cfg['max_iter'] is None and cfg['inference_cache'] is None\n"
+        + check +
         "print(json.dumps({'fit_seconds': 100.0, 'iterations': 7, 'converged': True,"
-        " 'train_micro': 50.0,"
-        " 'test_micro': 40.0, 'C': cfg['C']}))\n")
+        " 'oracle_ms': 7.5, 'train_micro': 50.0, 'test_micro': 40.0}))\n")
     fake.chmod(0o755)
-    res = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "pystruct_comparison.py"),
-                          "--pystruct-python", str(fake), "--json", "cmp.json"],
-                         capture_output=True, text=True, cwd=tmp_path, timeout=300,
-                         env=dict(os.environ, PYTHONPATH=str(ROOT)))
+    return fake
+
+
+def test_pystruct_comparison_converts_C_and_tol():
+    import numpy as np
+    import pytest
+
+    bench = _load_benchmark("pystruct_comparison")
+    # the frozen graphs: 30 training scenes of 47.9 segments on average
+    C, tol = bench.pystruct_to_ours(0.1, 0.01, 30, 47.9)
+    assert C == pytest.approx(0.1 * 30 / 47.9) and round(C, 4) == 0.0626
+    assert tol == pytest.approx(0.01 / 47.9) and f"{tol:.3g}" == "0.000209"
+    assert bench.ours_to_pystruct(C, tol, 30, 47.9) == pytest.approx((0.1, 0.01))
+    # the same problem: with N segments in every scene, pystruct's weights v = N w and
+    # slack (mean wrong segments) N xi give N^2 times our objective (mean share wrong)
+    rng = np.random.default_rng(0)
+    n, N, C_p = 7, 12, 0.3
+    C = bench.pystruct_to_ours(C_p, 0.0, n, N)[0]
+    w, xi = rng.normal(size=5), 0.25
+    ours = 0.5 * w @ w + C * xi
+    theirs = 0.5 * (N * w) @ (N * w) + C_p * n * (N * xi)
+    assert theirs == pytest.approx(N ** 2 * ours)
+
+
+def test_pystruct_comparison_runs_with_a_stand_in_interpreter(tmp_path):
+    # C and tol given in pystruct's units by default (0.1, 0.01): ours gets C n / N, tol / N
+    fake = _stand_in_pystruct(
+        tmp_path, "assert int(d['train_n']) == 30\n"
+                  "assert (cfg['C'], cfg['tol']) == (0.1, 0.01)\n")
+    res = _pystruct_benchmark(tmp_path, "--synthetic", "--pystruct-python", str(fake),
+                              "--json", "cmp.json")
     assert res.returncode == 0, res.stderr
     (row,) = json.loads((tmp_path / "cmp.json").read_text())["rows"]
-    assert row["split"] == "synthetic" and row["pystruct"]["fit_seconds"] == 100.0
-    ours = row["qpbo"]
-    assert 0 < ours["fit_seconds"] < 100 and ours["iterations"] >= 1
+    assert row["split"] == "synthetic" and row["pystruct"]["qpbo"]["fit_seconds"] == 100.0
+    assert (row["pystruct_C"], row["pystruct_tol"]) == (0.1, 0.01)
+    bench = _load_benchmark("pystruct_comparison")
+    from sklearn_scenecrf import make_scene_graphs
+
+    N = sum(g.n_nodes for g in make_scene_graphs(n_scenes=40, random_state=0)[:30]) / 30
+    assert (row["C"], row["tol"]) == bench.pystruct_to_ours(0.1, 0.01, 30, N)
+    ours = row["ours"]["defaults"]  # the package's own learner settings
+    assert 0 < ours["fit_seconds"] and ours["iterations"] >= 1
+    assert "duality_gap" in ours
     assert ours["train_micro"] > 90  # the synthetic graphs are learnable
+    svc = row["linearsvc"]
+    assert 0 < svc["fit_seconds"] and len(svc["fit_seconds_each"]) == 3
     assert f"{100.0 / ours['fit_seconds']:.2f}" in res.stdout
+    # every learner's time as a multiple of LinearSVC's in the same run
+    assert f"| {100.0 / svc['fit_seconds']:.1f} |" in res.stdout
+    assert "reference figures" not in res.stdout
+
+
+def test_pystruct_comparison_on_benchmark_graphs(tmp_path):
+    # a small file in the frozen benchmark's format (constants last, integer classes)
+    import numpy as np
+
+    from sklearn_scenecrf import make_scene_graphs
+    from sklearn_scenecrf.potentials import _edge_block
+
+    graphs = make_scene_graphs(n_scenes=8, random_state=1)
+    names = sorted({str(c) for g in graphs for c in g.labels})
+    out = {"n": 8, "train_idx": np.arange(2, 8), "test_idx": np.arange(2)}
+    for k, g in enumerate(graphs):
+        out[f"nf_{k}"] = np.hstack([g.node_features, np.ones((g.n_nodes, 1))])
+        out[f"e_{k}"] = g.edges
+        out[f"ef_{k}"] = _edge_block(g, sorted(g.edge_features))
+        out[f"y_{k}"] = np.array([names.index(str(c)) for c in g.labels])
+    np.savez(tmp_path / "bench.npz", **out)
+    # pystruct is handed the file's own features, the constants included, and its split
+    fake = _stand_in_pystruct(
+        tmp_path, "assert int(d['train_n']) == 6 and int(d['test_n']) == 2\n"
+                  f"ref = np.load({str(tmp_path / 'bench.npz')!r})\n"
+                  "assert np.array_equal(d['train_x0'], ref['nf_2'])\n"
+                  "assert np.array_equal(d['train_f0'], ref['ef_2'])\n"
+                  "assert np.array_equal(d['test_y1'], ref['y_1'])\n"
+                  "assert abs(cfg['C'] - 0.02 * 47.5 / 6) < 1e-12\n")
+    N = float(np.mean([g.n_nodes for g in graphs[2:]]))
+    C = 0.02 * 47.5 / N  # our C, so that pystruct's is 0.02 * 47.5 / 6
+    res = _pystruct_benchmark(tmp_path, "--bench", "bench.npz", "--pystruct-python", str(fake),
+                              "--C", repr(C), "--json", "cmp.json")
+    assert res.returncode == 0, res.stderr
+    (row,) = json.loads((tmp_path / "cmp.json").read_text())["rows"]
+    assert row["split"] == "bench" and row["C"] == C
+    assert row["ours"]["defaults"]["iterations"] >= 1
+    # without pystruct: our side, LinearSVC and pystruct's reference figures
+    res = _pystruct_benchmark(tmp_path, "--bench", "bench.npz")
+    assert res.returncode == 0, res.stderr
+    assert "LinearSVC(C=0.1, dual=True)" in res.stdout and "pystruct, qpbo" in res.stdout
+    assert "reference figures" in res.stdout and "11.6" in res.stdout
+    res = _pystruct_benchmark(tmp_path, "--bench", "bench.npz", "--C", "1", "--pystruct-C", "1")
+    assert res.returncode == 2 and "--pystruct-C" in res.stderr
 
 
 def test_pystruct_comparison_reports_a_failed_pystruct_run(tmp_path):
@@ -106,9 +194,8 @@ def test_pystruct_comparison_reports_a_failed_pystruct_run(tmp_path):
     fake.write_text(f"#!{sys.executable}\nimport sys\n"
                     "sys.exit(\"ModuleNotFoundError: No module named 'pystruct'\")\n")
     fake.chmod(0o755)
-    res = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "pystruct_comparison.py"),
-                          "--pystruct-python", str(fake)], capture_output=True, text=True,
-                         cwd=tmp_path, timeout=120, env=dict(os.environ, PYTHONPATH=str(ROOT)))
+    res = _pystruct_benchmark(tmp_path, "--synthetic", "--pystruct-python", str(fake),
+                              timeout=120)
     assert res.returncode == 1
     assert "the pystruct run failed" in res.stderr and "No module named 'pystruct'" in res.stderr
 

@@ -230,6 +230,7 @@ _BAD_PARAMS = [
     ("object_parts", [[]]), ("object_parts", [["obj0_top"], 3]),
     ("inference", "magic"), ("inference", 3), ("inference", "pulp:NOSUCH"),
     ("train_inference", "magic"), ("train_inference", None), ("train_inference", "mip:x"),
+    ("learner", "magic"), ("learner", None), ("learner", 3),
     ("edge_scale", 0), ("edge_scale", -1.0), ("edge_scale", "big"), ("edge_scale", np.inf),
     ("loss", "hamming"), ("loss", None),
     ("multilabel", "yes"), ("multilabel", 2),

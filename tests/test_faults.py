@@ -313,7 +313,9 @@ def test_training_survives_a_scene_whose_inference_fails(graphs, n_jobs):
     k, size = unique_size_scene(train)
     ref, _ = fit(train, parts, FailOn(-1), n_jobs=n_jobs)
     clf, rec = fit(train, parts, FailOn(size), n_jobs=n_jobs)
-    assert clf.converged_ and clf.n_iter_ == ref.n_iter_
+    # FailOn's answers (qpbo_complete's) are seldom proved optimal, so neither
+    # fit need be certified; the failure must not change the training
+    assert clf.converged_ == ref.converged_ and clf.n_iter_ == ref.n_iter_
     # qpbo_complete, the scene's fallback, is what FailOn runs on the others:
     # the training is the same as without the failure
     np.testing.assert_array_equal(clf.coef_, ref.coef_)
@@ -345,7 +347,8 @@ def test_ground_truth_is_the_last_resort(graphs, monkeypatch):
 
     monkeypatch.setitem(inference_module._BACKENDS, "qpbo_complete", also_fails)
     clf, rec = fit(train, parts, FailOn(size))
-    assert clf.converged_
+    # a scene answered by its ground truth is proved nothing about: no certificate
+    assert not clf.converged_
     fails = clf.inference_failures_
     assert [f["backend"] for f in fails[:2]] == ["FailOn", "qpbo_complete"]
     assert [f["fallback"] for f in fails[:2]] == ["qpbo_complete", "ground truth"]

@@ -1,0 +1,317 @@
+"""Loss-augmented inference over the training scenes: the learners' oracles.
+
+An oracle answers, for weights ``w`` and some training scenes ``i``, the
+loss-augmented problem ``argmax_y Delta(y_i, y) + w . Psi(x_i, y)``: the joint
+feature vector of its answer, the loss of that answer, and whether the answer
+is proved optimal.  ``exact`` says whether the oracle solves the problem the
+learner certifies (the exact MIP, or a relaxation solved exactly: the LP or
+the roof dual, which certify the relaxed SVM of Finley & Joachims 2008); a
+learner reports convergence only on answers of an exact oracle that were all
+proved optimal.
+
+:class:`ExpansionOracle` is the fast approximate one: every scene's energy
+and joint features are computed for all scenes at once, and each scene is
+labelled by compiled alpha-expansion.  :class:`CallbackOracle` wraps any
+per-scene solve function (the backends of
+:mod:`~sklearn_scenecrf.inference` with their fallbacks).
+"""
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+
+__all__ = ["OracleAnswer", "Oracle", "ExpansionOracle", "CallbackOracle"]
+
+
+@dataclass
+class OracleAnswer:
+    """Loss-augmented labellings of some scenes.
+
+    Attributes
+    ----------
+    psi : ndarray of shape (n_asked, n_weights)
+        Joint feature vectors of the answers.
+    loss : ndarray of shape (n_asked,)
+        Their losses against the true labellings.
+    optimal : ndarray of shape (n_asked,), bool
+        Which answers are proved optimal for the oracle's problem.
+    """
+
+    psi: np.ndarray
+    loss: np.ndarray
+    optimal: np.ndarray
+
+
+class Oracle:
+    """Base class: ``oracle(w, samples=None) -> OracleAnswer``.
+
+    Attributes
+    ----------
+    name : str
+    exact : bool
+        Whether the answers, where ``optimal``, solve the problem that the
+        learner certifies.
+    n_calls : int
+        Scenes solved so far.
+    seconds : float
+        Time spent in the oracle.
+    """
+
+    name = "oracle"
+    exact = False
+
+    def __init__(self):
+        self.n_calls = 0
+        self.seconds = 0.0
+
+    def __call__(self, w, samples=None):
+        t = time.perf_counter()
+        out = self._solve(np.asarray(w, dtype=float), samples)
+        self.seconds += time.perf_counter() - t
+        self.n_calls += len(out.loss)
+        return out
+
+    def _solve(self, w, samples):  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def __repr__(self):
+        return f"{type(self).__name__}({self.name!r}, exact={self.exact})"
+
+
+class CallbackOracle(Oracle):
+    """An oracle from a function ``solve(w, samples) -> (psis, losses, optimal)``.
+
+    ``samples`` is a list of scene indices (all scenes when None).
+    """
+
+    def __init__(self, solve, *, name, exact):
+        super().__init__()
+        self._fn = solve
+        self.name = name
+        self.exact = bool(exact)
+
+    def _solve(self, w, samples):
+        psis, losses, optimal = self._fn(w, samples)
+        return OracleAnswer(np.asarray(psis, dtype=float), np.asarray(losses, dtype=float),
+                            np.asarray(optimal, dtype=bool))
+
+
+def _expansion_labels():
+    """``labels(U, E, P, start)`` of the fast oracle: compiled where numba imports.
+
+    Expansion moves from ICM's labelling of the unary argmax and, given a
+    ``start`` (the scene's last answer), also from ICM's labelling of it;
+    the better of the two.  Near the optimum the weights change little
+    between rounds, and the last answer is a far better start than the
+    unary argmax.
+    """
+    from .energy import Energy
+    from .qpbo import _compiled
+
+    if _compiled():
+        from . import _graphcut as gc
+
+        def labels(U, E, P, start=None):
+            lab = gc.expansion_inference(U, E, P)
+            if start is None:
+                return lab
+            other = gc.icm(U, E, P, start)
+            other = gc.expansion(U, E, P, other, 5, 2**10)
+            other = gc.icm(U, E, P, other)
+            e = Energy(U, E, P)
+            return other if e.score(other) > e.score(lab) else lab
+
+        return labels
+    from .inference import _expansion
+    from .qpbo import expansion, icm
+
+    def labels(U, E, P, start=None):
+        e = Energy(U, E, P)
+        lab = _expansion(e).labels
+        if start is None:
+            return lab
+        other = icm(e, expansion(e, icm(e, start), max_enumeration=2**10))
+        return other if e.score(other) > e.score(lab) else lab
+
+    return labels
+
+
+class ExpansionOracle(Oracle):
+    """Loss-augmented alpha-expansion over single-label scenes, batched.
+
+    Energies and joint features of all the training scenes are one matrix
+    product each, instead of a few small ones per scene; the scenes' labels
+    come from compiled expansion moves (ICM, alpha-expansion with QPBO moves,
+    ICM), a local optimum: ``exact`` is False and no answer is ``optimal``.
+
+    Parameters
+    ----------
+    jfm : JointFeatureMap
+    preps : list of dict
+        :meth:`JointFeatureMap.prepare` of every training scene.
+    loss_unary, loss_const : list
+        Per scene, the loss as ``const + sum(unary * Y)``.
+    """
+
+    name = "expansion (batched)"
+    exact = False
+
+    def __init__(self, jfm, preps, loss_unary, loss_const):
+        super().__init__()
+        self.jfm = jfm
+        self.preps = preps
+        self.loss_unary = loss_unary
+        self.loss_const = np.asarray(loss_const, dtype=float)
+        self._labels = _expansion_labels()
+        n = len(preps)
+        K = jfm.n_classes
+        self.n_samples = n
+        nodes = np.array([len(p["X"]) for p in preps])
+        self._node_ptr = np.concatenate([[0], np.cumsum(nodes)])
+        self._X = np.vstack([p["X"] for p in preps])
+        self._LU = np.vstack(loss_unary)
+        self._node_scene = np.repeat(np.arange(n), nodes)
+        # directed edges, numbered globally
+        n_edges = np.array([len(p["edges"]) for p in preps])
+        self._edge_scene = np.repeat(np.arange(n), n_edges)
+        off = self._node_ptr[:-1]
+        self._src = np.concatenate([p["edges"][:, 0] + o for p, o in zip(preps, off)]) \
+            if n_edges.sum() else np.zeros(0, dtype=np.intp)
+        self._dst = np.concatenate([p["edges"][:, 1] + o for p, o in zip(preps, off)]) \
+            if n_edges.sum() else np.zeros(0, dtype=np.intp)
+        self._F = [np.vstack([p["F"][b] for p in preps]) for b in range(len(jfm.blocks))]
+        # canonical merge of every scene, with global offsets; scenes whose
+        # pairs repeat fall back to the energy's own merge
+        canon = np.array([len(p["canon"]) for p in preps])
+        self._canon_ptr = np.concatenate([[0], np.cumsum(canon)])
+        self._edge_ptr = np.concatenate([[0], np.cumsum(n_edges)])
+        self._batched = all(p.get("merge") is not None for p in preps)
+        if self._batched and n_edges.sum():
+            fwd, to_f, bwd, to_b = [], [], [], []
+            for p, eo, co in zip(preps, self._edge_ptr[:-1], self._canon_ptr[:-1]):
+                f, tf, b, tb = p["merge"]
+                fwd.append(f + eo)
+                to_f.append(tf + co)
+                bwd.append(b + eo)
+                to_b.append(tb + co)
+            self._merge = tuple(np.concatenate(a).astype(np.intp)
+                                for a in (fwd, to_f, bwd, to_b))
+        else:
+            self._merge = None
+        self._pair_rows = [np.cumsum(b.mask.ravel()) - 1 for b in jfm.blocks]
+        self._K = K
+        # every node's class in its scene's last answer (-1: none yet): the next start
+        self._last = np.full(self._node_ptr[-1], -1, dtype=np.intp)
+
+    def _energies(self, w):
+        """Unary (total_nodes, K) and canonical pairwise (total_canon, K, K) of all scenes."""
+        jfm, K = self.jfm, self._K
+        parts = jfm.split(w)
+        U = self._X @ parts[0].T + self._LU
+        if not jfm.blocks or not len(self._src):
+            return U, None
+        pair = None
+        for b, F, W in zip(jfm.blocks, self._F, parts[1:]):
+            if b.mask.all() and pair is None:
+                pair = F @ W.T
+            else:
+                if pair is None:
+                    pair = np.zeros((len(F), K * K))
+                pair[:, b.mask.ravel()] += F @ W.T
+        pair = pair.reshape(-1, K, K)
+        if self._merge is None:
+            return U, pair
+        fwd, to_f, bwd, to_b = self._merge
+        merged = np.zeros((self._canon_ptr[-1], K, K))
+        merged[to_f] = pair[fwd]
+        merged[to_b] += pair[bwd].transpose(0, 2, 1)
+        return U, merged
+
+    def _solve(self, w, samples):
+        from .energy import Energy
+
+        n = self.n_samples
+        idx = np.arange(n) if samples is None else np.asarray(samples, dtype=np.intp)
+        # a few scenes (BCFW asks one at a time): their own energies, not all
+        few = samples is not None and 4 * len(idx) < n
+        U, P = (None, None) if few else self._energies(w)
+        labels = np.empty(self._node_ptr[-1], dtype=np.intp)
+        for i in idx:
+            a, b = self._node_ptr[i], self._node_ptr[i + 1]
+            if few:
+                e = self.jfm.energy(self.preps[i], w, unary_extra=self.loss_unary[i],
+                                    canonical=True)
+                labels[a:b] = self._labels(e.unary, np.ascontiguousarray(e.edges, dtype=np.intp),
+                                           np.ascontiguousarray(e.pairwise),
+                                           self._last[a:b] if self._last[a] >= 0 else None) \
+                    if len(e.edges) else np.argmax(e.unary, axis=1)
+                continue
+            if P is None:
+                labels[a:b] = np.argmax(U[a:b], axis=1)
+                continue
+            if self._merge is not None:
+                c0, c1 = self._canon_ptr[i], self._canon_ptr[i + 1]
+                E, Pi = self.preps[i]["canon"], P[c0:c1]
+            else:
+                e0, e1 = self._edge_ptr[i], self._edge_ptr[i + 1]
+                canon = Energy(U[a:b], self.preps[i]["edges"], P[e0:e1]).canonical()
+                E, Pi = canon.edges, canon.pairwise
+            labels[a:b] = self._labels(np.ascontiguousarray(U[a:b]), np.ascontiguousarray(
+                E, dtype=np.intp), np.ascontiguousarray(Pi),
+                self._last[a:b] if self._last[a] >= 0 else None)
+        asked = np.isin(self._node_scene, idx)
+        self._last[asked] = labels[asked]
+        psi = self.psi_of_labels(labels, idx)
+        return OracleAnswer(psi, self.loss_of_labels(labels, idx),
+                            np.zeros(len(idx), dtype=bool))
+
+    def remember(self, samples, labels):
+        """Start the next answers for scenes ``samples`` from these labellings (None: skip)."""
+        for i, lab in zip(samples, labels):
+            a, b = self._node_ptr[i], self._node_ptr[i + 1]
+            if lab is not None and len(lab) == b - a and np.all(lab >= 0):
+                self._last[a:b] = lab
+
+    def loss_of_labels(self, labels, idx=None):
+        """Losses of integral labellings of scenes ``idx`` (laid out as in :meth:`psi_of_labels`)."""
+        n = self.n_samples
+        idx = np.arange(n) if idx is None else np.asarray(idx, dtype=np.intp)
+        sel = np.zeros(n, dtype=bool)
+        sel[idx] = True
+        nodes = np.flatnonzero(sel[self._node_scene])
+        per = np.bincount(self._node_scene[nodes], self._LU[nodes, labels[nodes]], minlength=n)
+        return self.loss_const[idx] + per[idx]
+
+    def psi_of_labels(self, labels, idx=None):
+        """Joint feature vectors of integral labellings of scenes ``idx`` (all by default).
+
+        ``labels`` holds one class per node of all scenes, laid out as the
+        scenes' nodes in order; only the nodes of ``idx`` are read.
+        """
+        jfm, K = self.jfm, self._K
+        n = self.n_samples
+        idx = np.arange(n) if idx is None else np.asarray(idx, dtype=np.intp)
+        sel = np.zeros(n, dtype=bool)
+        sel[idx] = True
+        where = np.full(n, -1)
+        where[idx] = np.arange(len(idx))
+        m = len(idx)
+        nodes = np.flatnonzero(sel[self._node_scene])
+        rows = where[self._node_scene[nodes]] * K + labels[nodes]
+        S = sp.csr_array((np.ones(len(nodes)), (rows, nodes)),
+                         shape=(m * K, len(labels)))
+        out = [np.asarray(S @ self._X).reshape(m, -1)]
+        if jfm.blocks and not len(self._src):  # no edges anywhere: the pairwise part is 0
+            out.append(np.zeros((m, jfm.size - jfm.node_size)))
+        elif jfm.blocks:
+            edges = np.flatnonzero(sel[self._edge_scene])
+            li, lj = labels[self._src[edges]], labels[self._dst[edges]]
+            for b, F, pr in zip(jfm.blocks, self._F, self._pair_rows):
+                on = b.mask[li, lj]
+                e = edges[on]
+                r = where[self._edge_scene[e]] * b.n_pairs + pr[li[on] * K + lj[on]]
+                S = sp.csr_array((np.ones(len(e)), (r, e)), shape=(m * b.n_pairs, len(F)))
+                out.append(np.asarray(S @ F).reshape(m, -1))
+        return np.hstack(out)
