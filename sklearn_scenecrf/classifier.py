@@ -311,7 +311,7 @@ class ParsimoniousMRFClassifier(ClassifierMixin, BaseEstimator):
         terms: with ``train_inference="qpbo"`` on the Cornell home scenes,
         ``1.5`` raised the micro accuracy over ``1`` on six of six shuffled
         4-fold splits, by 1.83 points on average, and on the authors' split
-        from 72.76 to 74.28 (the README gives the protocol).  ``0`` predicts
+        from 72.76 to 74.28 (docs/results.md gives the protocol).  ``0`` predicts
         from the node scores alone.
     n_jobs : int, default=None
         Scenes solved in parallel, through ``sklearn.utils.parallel``.  The
@@ -763,9 +763,9 @@ class ParsimoniousMRFClassifier(ClassifierMixin, BaseEstimator):
                         f"loss-augmented inference failed on every scene in round "
                         f"{self._rounds}, with every backend: nothing to learn from (first "
                         f"error: {failed[0]['backend']!r}: {failed[0]['error']})")
-                idx = range(n) if samples is None else samples
+                idx = np.arange(n) if samples is None else np.asarray(samples)
                 for k in truth:  # its true labelling: no violated constraint
-                    psis[k] = psi_true[list(idx)[k]]
+                    psis[k] = psi_true[idx[k]]
                 return np.asarray(psis), np.asarray(losses), np.asarray(optimal, dtype=bool)
 
             return oracle

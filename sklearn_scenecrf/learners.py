@@ -131,9 +131,8 @@ class OneSlackLearner:
         # only rounds of the last (exact) oracle can certify
         certified = res.converged and bool(flags) and flags[-1]
         last_exact = [h for h, ok in zip(res.history, flags) if ok]
+        # certified means the last round was exact, so this is its gap
         gap = float(last_exact[-1]["certified_gap"]) if last_exact else float("nan")
-        if certified:
-            gap = float(res.history[-1]["certified_gap"])
         for h, ok in zip(res.history, flags):
             h["objective"] = h["primal"]
             h["certified"] = ok
