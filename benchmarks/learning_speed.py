@@ -284,14 +284,21 @@ def linearsvc_yardstick(train, test, repeat=3):
 # ----------------------------------------------------------------------------------------
 # the batched expansion oracle alone
 # ----------------------------------------------------------------------------------------
-def expansion_oracle_ms(clf, train, repeat=5):
-    """Milliseconds per scene of :class:`~sklearn_scenecrf.oracles.ExpansionOracle` at ``coef_``.
+def expansion_oracle_ms(clf, train, repeat=5, kind="expansion"):
+    """Milliseconds per scene of a batched oracle at ``coef_``.
 
-    ``first_ms``: the first call of a fresh oracle (no last answer to start from);
-    ``median_ms``: the median of ``repeat`` calls (later calls also start from the last
-    answer, as in learning).  A throw-away call compiles the kernels first.
+    ``kind``: ``"expansion"`` (:class:`~sklearn_scenecrf.oracles.ExpansionOracle`) or
+    ``"mplp"`` (:class:`~sklearn_scenecrf.oracles.MPLPOracle`, the default's cheap oracle,
+    at the classifier's ``tol``).  ``first_ms``: the first call of a fresh oracle (no last
+    answer or messages to start from); ``median_ms``: the median of ``repeat`` calls (later
+    calls start from the last answer, as in learning); ``max_ms``: the slowest call.  A
+    throw-away call compiles the kernels first.
     """
-    from sklearn_scenecrf.oracles import ExpansionOracle
+    from sklearn_scenecrf.oracles import ExpansionOracle, MPLPOracle
+
+    if kind == "mplp":
+        def ExpansionOracle(jfm, preps, lu, lc):  # noqa: N802 - the same construction
+            return MPLPOracle(jfm, preps, lu, lc, atol=0.25 * clf.tol)
 
     jfm = getattr(clf, "feature_map_", None)
     if jfm is None or not getattr(jfm, "blocks", None):
@@ -312,6 +319,7 @@ def expansion_oracle_ms(clf, train, repeat=5):
             losses.append(float(np.mean(ans.loss)))
         return {"first_ms": 1000.0 * times[0] / n,
                 "median_ms": 1000.0 * float(np.median(times)) / n,
+                "max_ms": 1000.0 * float(np.max(times)) / n,
                 "calls": len(times), "scenes": n, "mean_loss": losses[-1]}
     except Exception as exc:  # noqa: BLE001 - a benchmark reports, it does not crash
         return {"error": f"{type(exc).__name__}: {exc}"}
@@ -423,6 +431,7 @@ def run_shared(train, test, learners=("auto", "bcfw"), C_pystruct=DEFAULT_PYSTRU
             log(f"[shared]   {row['fit_seconds']:.1f} s, {row['n_iter']} rounds, converged "
                 f"{row['converged']}; timing the expansion oracle ...")
             row["expansion_oracle"] = expansion_oracle_ms(clf, train, oracle_repeat)
+            row["mplp_oracle"] = expansion_oracle_ms(clf, train, oracle_repeat, "mplp")
         else:
             log(f"[shared]   no model: {row.get('error')}")
         row["load_average"] = _load()
@@ -451,25 +460,28 @@ def format_shared(res):
             _fmt(r.get("duality_gap"), ".3g") + f" (C*tol {p['C'] * p['tol']:.3g})",
             _fmt(r.get("test_accuracy"), ".3f"), _fmt(r.get("oracle_ms"), ".2f"),
             _fmt(exp.get("first_ms"), ".2f") + " / " + _fmt(exp.get("median_ms"), ".2f"),
+            _fmt((r.get("mplp_oracle") or {}).get("first_ms"), ".2f") + " / "
+            + _fmt((r.get("mplp_oracle") or {}).get("median_ms"), ".2f"),
             ", ".join(f"{k}: {v}" for k, v in (r.get("rounds_per_oracle") or {}).items())
             or r.get("error", "-")])
     rows.append([f"LinearSVC(C={LINEARSVC_C}, dual=True), node only", _fmt(base, ".3f"),
                  _fmt(svc.get("fit_cpu_seconds"), ".3f"), "1",
                  _fmt(svc["n_iter"], "d"), "-", "-", _fmt(svc["test_accuracy"], ".3f"), "-",
-                 "-", f"median of {len(svc['fit_seconds_each'])}; after the fits: "
+                 "-", "-", f"median of {len(svc['fit_seconds_each'])}; after the fits: "
                  f"{res['linearsvc_after']['fit_seconds']:.3f} s"])
     ref = res["reference"]
     lo, hi = ref["pystruct_qpbo_fit_seconds"]
     rows.append(["pystruct OneSlackSSVM + qpbo (README)", f"{lo} - {hi}", "-",
                  f"{ref['pystruct_qpbo_x_linearsvc']}", "68 - 93", "-", "-", "0.892 - 0.898",
-                 f"{ref['pystruct_qpbo_oracle_ms']}", "-",
+                 f"{ref['pystruct_qpbo_oracle_ms']}", "-", "-",
                  f"its LinearSVC: {ref['linearsvc_fit_seconds']} s, "
                  f"{ref['linearsvc_test_accuracy']}"])
     rows.append(["target: half of pystruct", f"{ref['target_x_linearsvc'] * base:.1f} here", "-",
-                 f"{ref['target_x_linearsvc']}", "-", "-", "-", "-", "-", "-", "-"])
+                 f"{ref['target_x_linearsvc']}", "-", "-", "-", "-", "-", "-", "-", "-"])
     out.append(_table(["learner", "fit s", "cpu s", "x LinearSVC", "n_iter", "certified",
                        "duality gap", "test acc", "oracle ms/scene-call",
-                       "expansion oracle ms/scene (first / median)", "rounds per oracle"],
+                       "expansion oracle ms/scene (first / median)",
+                       "MPLP oracle ms/scene (first / median)", "rounds per oracle"],
                       rows))
     for r in res["rows"]:
         if r.get("progress"):

@@ -1571,3 +1571,177 @@ def expansion_inference(unary, edges, pairwise, max_enumeration=2**10):
     if U.shape[1] == 0:
         return np.full(U.shape[0], -1, dtype=np.int64)
     return _expansion_inference_kernel(U, ei, ej, P, np.int64(max_enumeration))
+
+
+# --------------------------------------------------------------------------
+# MPLP: a dual bound, warm-started, decoded by ICM and expansion moves
+# --------------------------------------------------------------------------
+
+
+@njit
+def _mplp_beliefs(U, ei, ej, li, lj):
+    """Node beliefs ``U`` plus every edge's messages, summed afresh (no drift)."""
+    belief = U.copy()
+    K = U.shape[1]
+    for s in range(len(ei)):
+        for a in range(K):
+            belief[ei[s], a] += li[s, a]
+            belief[ej[s], a] += lj[s, a]
+    return belief
+
+
+@njit
+def _mplp_bound(belief, P, li, lj):
+    """The dual objective: an upper bound on the score of every labelling."""
+    n, K = belief.shape
+    total = 0.0
+    for i in range(n):
+        best = -np.inf
+        for a in range(K):
+            if belief[i, a] > best:
+                best = belief[i, a]
+        total += best
+    for s in range(P.shape[0]):
+        best = -np.inf
+        for a in range(K):
+            for b in range(K):
+                v = P[s, a, b] - li[s, a] - lj[s, b]
+                if v > best:
+                    best = v
+        total += best
+    return total
+
+
+@njit
+def _mplp_sweeps(ei, ej, P, li, lj, belief, n_sweeps):
+    """``n_sweeps`` passes of MPLP's edge updates (Globerson & Jaakkola 2008), in place.
+
+    The update of :func:`sklearn_scenecrf.message_passing.mplp`, edge after
+    edge (Gauss-Seidel) instead of matching after matching.
+    """
+    K = belief.shape[1]
+    bi = np.empty(K)
+    bj = np.empty(K)
+    ni = np.empty(K)
+    nj = np.empty(K)
+    for _ in range(n_sweeps):
+        for s in range(len(ei)):
+            i, j = ei[s], ej[s]
+            for a in range(K):
+                bi[a] = belief[i, a] - li[s, a]
+                bj[a] = belief[j, a] - lj[s, a]
+            for a in range(K):
+                best = -np.inf
+                for b in range(K):
+                    v = P[s, a, b] + bj[b]
+                    if v > best:
+                        best = v
+                ni[a] = 0.5 * (best - bi[a])
+            for b in range(K):
+                best = -np.inf
+                for a in range(K):
+                    v = P[s, a, b] + bi[a]
+                    if v > best:
+                        best = v
+                nj[b] = 0.5 * (best - bj[b])
+            for a in range(K):
+                belief[i, a] = bi[a] + ni[a]
+                belief[j, a] = bj[a] + nj[a]
+                li[s, a] = ni[a]
+                lj[s, a] = nj[a]
+
+
+@njit
+def _mplp_kernel(U, ei, ej, P, li, lj, start, max_sweeps, check_every, atol, max_enumeration):
+    """MPLP from the messages ``li, lj`` (updated in place), decoded as it goes.
+
+    Every ``check_every`` sweeps the bound is evaluated and the beliefs'
+    argmax polished by ICM; the best labelling so far (``start`` too, when
+    its first entry is >= 0) is kept.  Stops when the bound is within
+    ``atol`` of it, when the bound stalls, or after ``max_sweeps``; a
+    labelling still short of its bound is then polished by expansion moves.
+    Returns ``(labels, score, bound, sweeps)``.
+    """
+    n, K = U.shape
+    belief = _mplp_beliefs(U, ei, ej, li, lj)
+    lab = np.empty(n, np.int64)
+    for x in range(n):
+        lab[x] = _argmax_row(belief, x)
+    best_lab = _icm_kernel(U, ei, ej, P, lab.copy(), 20)  # ICM works in place
+    best = _score(U, ei, ej, P, best_lab)
+    if n and start[0] >= 0:
+        other = _icm_kernel(U, ei, ej, P, start.copy(), 20)
+        v = _score(U, ei, ej, P, other)
+        if v > best:
+            best, best_lab = v, other
+    bound = _mplp_bound(belief, P, li, lj)
+    sweeps = 0
+    while bound - best > atol and sweeps < max_sweeps:
+        k = min(check_every, max_sweeps - sweeps)
+        _mplp_sweeps(ei, ej, P, li, lj, belief, k)
+        sweeps += k
+        belief = _mplp_beliefs(U, ei, ej, li, lj)
+        new_bound = _mplp_bound(belief, P, li, lj)
+        for x in range(n):
+            lab[x] = _argmax_row(belief, x)
+        cand = _icm_kernel(U, ei, ej, P, lab.copy(), 20)
+        v = _score(U, ei, ej, P, cand)
+        if v > best:
+            best, best_lab = v, cand
+        stalled = bound - new_bound <= 1e-9 * max(1.0, abs(new_bound))
+        bound = min(bound, new_bound)
+        if stalled:
+            break
+    if bound - best > atol and n:
+        cand = _expansion_kernel(U, ei, ej, P, best_lab, 5, max_enumeration)
+        cand = _icm_kernel(U, ei, ej, P, cand, 20)
+        v = _score(U, ei, ej, P, cand)
+        if v > best:
+            best, best_lab = v, cand
+    return best_lab, best, bound, sweeps
+
+
+def mplp_decode(unary, edges, pairwise, messages=None, start=None, *, max_sweeps=200,
+                check_every=5, atol=1e-9, max_enumeration=2**10):
+    """Compiled MPLP on a canonical energy: a labelling, its score and a dual bound.
+
+    Parameters
+    ----------
+    unary, edges, pairwise
+        A canonical energy, as in :func:`expansion_inference`.
+    messages : tuple of two ndarrays of shape (n_edges, n_classes), optional
+        MPLP's messages to the edges' first and second nodes, to start from
+        (a warm start: any messages give a valid bound); updated in place.
+        Zeros when None.
+    start : ndarray of shape (n_nodes,), optional
+        A labelling to start the search from (polished by ICM).
+    max_sweeps, check_every : int
+    atol : float
+        Stop once the bound is within ``atol`` of the best score.
+    max_enumeration : int
+        Expansion moves' enumeration limit for the final polish.
+
+    Returns
+    -------
+    labels : ndarray of int64
+    score : float
+        The labelling's score.
+    bound : float
+        An upper bound on every labelling's score: ``score`` is optimal when
+        they meet.
+    sweeps : int
+    """
+    _load()
+    U, ei, ej, P = _arrays(unary, edges, pairwise)
+    n, K = U.shape
+    if messages is None:
+        messages = (np.zeros((len(ei), K)), np.zeros((len(ei), K)))
+    li, lj = messages
+    if n == 0 or K == 0:
+        return np.zeros(n, dtype=np.int64), 0.0, 0.0, 0
+    st = np.full(max(n, 1), -1, dtype=np.int64) if start is None else \
+        np.ascontiguousarray(start, dtype=np.int64)
+    lab, score, bound, sweeps = _mplp_kernel(U, ei, ej, P, li, lj, st, np.int64(max_sweeps),
+                                             np.int64(check_every), float(atol),
+                                             np.int64(max_enumeration))
+    return lab, float(score), float(bound), int(sweeps)

@@ -14,18 +14,22 @@ from sklearn.utils.parallel import Parallel, delayed
 from sklearn.utils.validation import check_is_fitted
 
 from . import _version
-from .learners import BCFWLearner, LearnerResult, OneSlackLearner
+from .learners import BCFWLearner, LearnerResult, MultiPlaneLearner, OneSlackLearner
 from .graph import check_graphs, check_targets
 from .energy import InferenceResult
 from .inference import (_SINGLE_LABEL_ONLY, INFERENCE_METHODS, InferenceFallbackWarning,
                         _named, _run_chain, get_inference)
 from .metrics import UNLABELLED
-from .mip import WarmStartLP
-from .oracles import CallbackOracle, ExpansionOracle
+from .mip import InferenceTimeLimitWarning, WarmStartLP
+from .oracles import CallbackOracle, CertifyingOracle, ExpansionOracle, MPLPOracle
 from .persistence import check_model_version
 from .potentials import PAIR_SETS, POTENTIALS, JointFeatureMap
 
 __all__ = ["ParsimoniousMRFClassifier"]
+
+
+#: Seconds of MIP per scene when certifying after MPLP, unless ``time_limit`` is set.
+_CERTIFY_TIME_LIMIT = 2.0
 
 
 def _chunks(n, n_chunks):
@@ -94,7 +98,7 @@ def _loss_augmented_chunk(jfm, preps, loss_unary, loss_const, w, method, multila
     exactly, and its answers are optimal for it (a fallback's are not).
     """
     def run():
-        psis, losses, optimal, failures, labels = [], [], [], [], []
+        psis, losses, optimal, failures, labels, uppers = [], [], [], [], [], []
         # the roof dual canonicalises first: merged here at less cost
         canonical = method == "qpbo (roof dual)"
         for prep, lu, lc, i in zip(preps, loss_unary, loss_const, scenes):
@@ -107,16 +111,22 @@ def _loss_augmented_chunk(jfm, preps, loss_unary, loss_const, w, method, multila
                 losses.append(0.0)
                 optimal.append(False)
                 labels.append(None)
+                uppers.append(np.inf)
                 continue
             labels.append(res.labels)
             psis.append(jfm.psi(prep, res.Y, res.Z))
             losses.append(lc + float(np.sum(lu * res.Y)))
-            optimal.append((relaxed and not failed and _relaxed_optimal(res))
-                           or bool(res.optimal))
-        return psis, losses, optimal, failures, labels
+            ok = (relaxed and not failed and _relaxed_optimal(res)) or bool(res.optimal)
+            optimal.append(ok)
+            # a bound on the scene's maximum: its own value if optimal, else the
+            # backend's bound where it gives one (the MIP's at its time limit)
+            up = (res.info or {}).get("upper") if not failed else None
+            uppers.append(lc + (res.objective if ok else up) if ok or up is not None
+                          else np.inf)
+        return psis, losses, optimal, failures, labels, uppers
 
-    (psis, losses, optimal, failures, labels), caught = _captured(run)
-    return psis, losses, optimal, failures, caught, labels
+    (psis, losses, optimal, failures, labels, uppers), caught = _captured(run)
+    return psis, losses, optimal, failures, caught, labels, uppers
 
 
 def _unary_labelling(energy, multilabel):
@@ -238,29 +248,37 @@ class ParsimoniousMRFClassifier(ClassifierMixin, BaseEstimator):
     train_inference : "auto", str or callable, default="auto"
         Backend for loss-augmented inference while learning.  ``"auto"``:
         ``"mip"`` in single-label mode, ``"qpbo"`` in multi-label mode.
-        With ``"mip"`` (exact) or ``"lp"`` the rounds start with compiled
-        alpha-expansion moves on all scenes at once (cheap, approximate)
-        and switch to the named backend once those find no violated
-        constraint, so that the named backend certifies convergence but runs
-        a few times only.  Relaxations (``"lp"``, ``"qpbo"``) return
-        fractional labellings, which the learner uses as they are (Finley &
-        Joachims 2008): they certify the relaxed SVM.  ``"qpbo"`` is the
-        authors' choice: the roof dual of the loss-augmented energy, i.e. the
-        exact optimum of the paper's relaxation without the sum-to-one
-        constraint (half-integral, milliseconds a scene); the margin is then
-        enforced against every indicator switched on or off on its own, not
-        only against other labellings.  Approximate backends
-        (``"qpbo_complete"``, ``"expansion"``, ``"mplp"``) certify only the
-        rounds in which they proved every answer optimal.
-    learner : {"auto", "one_slack", "bcfw", "crammer_singer"} or object, default="auto"
+        With ``"mip"`` and pairwise terms the rounds are answered by compiled
+        MPLP on all scenes (warm-started, with a dual bound per scene, see
+        :class:`~sklearn_scenecrf.oracles.MPLPOracle`); once it finds
+        nothing to add, the MIP answers the scenes whose bound is loose, 2 s
+        a scene unless ``time_limit`` is set, so that the bounds and the MIP
+        together certify convergence.  With ``"lp"`` the rounds start with
+        compiled alpha-expansion moves on all scenes at once.  Relaxations
+        (``"lp"``, ``"qpbo"``) return fractional labellings, which the
+        learner uses as they are (Finley & Joachims 2008): they certify the
+        relaxed SVM.  ``"qpbo"`` is the authors' choice: the roof dual of the
+        loss-augmented energy, i.e. the exact optimum of the paper's
+        relaxation without the sum-to-one constraint (half-integral,
+        milliseconds a scene); the margin is then enforced against every
+        indicator switched on or off on its own, not only against other
+        labellings.  Approximate backends (``"qpbo_complete"``,
+        ``"expansion"``, ``"mplp"``) certify only the rounds in which they
+        proved every answer optimal.
+    learner : {"auto", "multi_plane", "one_slack", "bcfw", "crammer_singer"} or object, \
+default="auto"
         How the structural SVM is solved (:mod:`~sklearn_scenecrf.learners`).
+        ``"multi_plane"``: an n-slack working set of cached planes per scene,
+        solved by compiled pairwise Frank-Wolfe between rounds of inference;
         ``"one_slack"``: the 1-slack cutting plane with constraint caching;
         ``"bcfw"``: block-coordinate Frank-Wolfe with cached planes;
         ``"crammer_singer"``: node-only models only, the multiclass SVM it is
         (Crammer & Singer), solved exactly by dual coordinate descent.
         ``"auto"``: ``"crammer_singer"`` for single-label node-only models
-        with ``train_inference="auto"``, else ``"one_slack"``.  An object with
-        ``fit(psi_true, oracles, C) -> LearnerResult`` is used as it is.
+        with ``train_inference="auto"``, ``"multi_plane"`` for other
+        single-label models with ``train_inference`` ``"auto"`` or
+        ``"mip"``, else ``"one_slack"``.  An object
+        with ``fit(psi_true, oracles, C) -> LearnerResult`` is used as it is.
     edge_scale : float or "auto", default="auto"
         Factor on every edge feature (not on the constant that gives each
         class pair its prior).  With one ``C`` for all weights it sets how
@@ -391,7 +409,7 @@ class ParsimoniousMRFClassifier(ClassifierMixin, BaseEstimator):
         "object_parts": [list, tuple, None],
         "inference": [StrOptions(set(INFERENCE_METHODS)), str, callable],
         "train_inference": [StrOptions(set(INFERENCE_METHODS) | {"auto"}), str, callable],
-        "learner": [StrOptions({"auto", "one_slack", "bcfw", "crammer_singer"}),
+        "learner": [StrOptions({"auto", "one_slack", "bcfw", "multi_plane", "crammer_singer"}),
                     HasMethods(["fit"])],
         "edge_scale": [Interval(Real, 0, None, closed="neither"), StrOptions({"auto"})],
         "loss": [StrOptions({"micro", "macro"})],
@@ -674,6 +692,13 @@ class ParsimoniousMRFClassifier(ClassifierMixin, BaseEstimator):
             if result.n_iter >= max_iter:
                 why = (f"the learner did not reach tol={self.tol} in max_iter={max_iter} "
                        "rounds; increase max_iter or tol")
+            elif np.isfinite(result.duality_gap):
+                why = (f"the learner stopped with a certified duality gap of "
+                       f"{result.duality_gap:.3g}, above C * tol = {self.C * self.tol:.3g}: "
+                       f"its oracle ({self.oracles_[-1] if self.oracles_ else 'none'}) found "
+                       "nothing more, but could not prove its answers optimal on every "
+                       "scene (a loose relaxation the MIP did not close within its time "
+                       "limit); a larger time_limit or tol certifies")
             else:
                 why = (f"the learner stopped within tol={self.tol} of what its oracle "
                        f"({self.oracles_[-1] if self.oracles_ else 'none'}) found, but that "
@@ -708,12 +733,20 @@ class ParsimoniousMRFClassifier(ClassifierMixin, BaseEstimator):
             return "crammer_singer"
         if name == "crammer_singer":
             return name
+        # the multi-plane learner for the default's bounded MPLP oracle; the
+        # cutting plane for the others (measured on the Cornell home scenes
+        # with the roof-dual oracle: 24-51 s a fold, the multi-plane 56-80 s)
+        if name == "auto" and not self.multilabel and self.train_inference in ("auto", "mip"):
+            name = "multi_plane"
         if name in ("auto", "one_slack"):
             return OneSlackLearner(tol=self.tol, max_iter=self.max_iter,
                                    stabilization=self.stabilization, verbose=self.verbose)
         if name == "bcfw":
             return BCFWLearner(tol=self.tol, max_iter=self.max_iter,
                                random_state=self._seed(), verbose=self.verbose)
+        if name == "multi_plane":
+            return MultiPlaneLearner(tol=self.tol, max_iter=self.max_iter,
+                                     random_state=self._seed(), verbose=self.verbose)
         return name  # an object with fit(psi_true, oracles, C), used as it is
 
     def _seed(self):
@@ -748,7 +781,7 @@ class ParsimoniousMRFClassifier(ClassifierMixin, BaseEstimator):
         def timed(solve):
             def oracle(w, samples=None):
                 self._rounds += 1
-                psis, losses, optimal, failed = solve(w, samples)
+                psis, losses, optimal, failed, *upper = solve(w, samples)
                 for f in failed:
                     f["iteration"] = self._rounds
                 self._failures.extend(failed)
@@ -766,12 +799,13 @@ class ParsimoniousMRFClassifier(ClassifierMixin, BaseEstimator):
                 idx = np.arange(n) if samples is None else np.asarray(samples)
                 for k in truth:  # its true labelling: no violated constraint
                     psis[k] = psi_true[idx[k]]
-                return np.asarray(psis), np.asarray(losses), np.asarray(optimal, dtype=bool)
+                return (np.asarray(psis), np.asarray(losses), np.asarray(optimal, dtype=bool),
+                        *(np.asarray(u, dtype=float) for u in upper))
 
             return oracle
 
         def chunked(infer, multilabel, time_limit, serial=False, relaxed=False,
-                    remember=None):
+                    remember=None, quiet_limits=False):
             def solve(w, samples=None):
                 idx = np.arange(n) if samples is None else np.asarray(samples)
                 parts = [idx] if serial or len(idx) < 2 else \
@@ -783,11 +817,15 @@ class ParsimoniousMRFClassifier(ClassifierMixin, BaseEstimator):
                 # one chunk: no worker pool to start
                 res = parallel(delayed(f)(*a) for a in args) if len(args) > 1 \
                     else [f(*a) for a in args]
-                _reissue([m for r in res for m in r[4]])
+                caught = [m for r in res for m in r[4]]
+                if quiet_limits:  # expected while certifying; converged_ tells
+                    caught = [m for m in caught if m[0] is not InferenceTimeLimitWarning]
+                _reissue(caught)
                 if remember is not None:
                     remember(idx, [lab for r in res for lab in r[5]])
                 return ([p for r in res for p in r[0]], [v for r in res for v in r[1]],
-                        [o for r in res for o in r[2]], [f for r in res for f in r[3]])
+                        [o for r in res for o in r[2]], [f for r in res for f in r[3]],
+                        [u for r in res for u in r[6]])
 
             return timed(solve)
 
@@ -842,16 +880,25 @@ class ParsimoniousMRFClassifier(ClassifierMixin, BaseEstimator):
             relaxed = roof or (self.multilabel and method == "lp")
             cheap = None
             if method == "mip" and not self.multilabel and jfm.blocks:
-                # cheap rounds first (compiled expansion moves, all scenes
-                # batched), started from the exact oracle's last answers too,
-                # so that what it found is not lost between its rounds
-                cheap = ExpansionOracle(jfm, preps, loss_unary, loss_const)
+                # cheap rounds first: compiled MPLP over all scenes batched,
+                # warm-started from its last messages and answers (the exact
+                # oracle's too, so that what it found is not lost between its
+                # rounds); its bounds certify wherever the relaxation is tight,
+                # and only the scenes where it is not go to the MIP
+                cheap = MPLPOracle(jfm, preps, loss_unary, loss_const, atol=0.25 * self.tol)
+            # certifying after MPLP, the MIP only sees scenes whose relaxation
+            # is loose, which can take HiGHS minutes: a budget per scene (an
+            # answer stopped by it keeps MPLP's bound, and certifies less)
+            limit = self.time_limit
+            if cheap is not None and limit is None:
+                limit = _CERTIFY_TIME_LIMIT
             final = CallbackOracle(
-                chunked(method, self.multilabel, self.time_limit, serial=roof,
-                        relaxed=relaxed, remember=cheap and cheap.remember),
+                chunked(method, self.multilabel, limit, serial=roof,
+                        relaxed=relaxed, remember=cheap and cheap.remember,
+                        quiet_limits=cheap is not None and self.time_limit is None),
                 name=name, exact=True)
             if cheap is not None:
-                return [cheap, final]
+                return [cheap, CertifyingOracle(cheap, final, atol=0.5 * self.tol)]
         oracles = [final]
         if method == "lp" and not self.multilabel and jfm.blocks:
             oracles.insert(0, ExpansionOracle(jfm, preps, loss_unary, loss_const))

@@ -854,7 +854,7 @@ def build_parser():
     d.add_argument("--train-inference", default="auto")
     d.add_argument("--inference", default="qpbo_complete")
     d.add_argument("--tol", type=float, default=0.08)
-    d.add_argument("--max-iter", type=int, default=40)
+    d.add_argument("--max-iter", type=int, default=300)
     d.add_argument("--out", default="scenecrf_demo", help="directory for the .ply and .png")
     d.add_argument("--random-state", type=int, default=0)
     d.add_argument("--n-jobs", type=int, default=2, help="worker processes (default 2)")

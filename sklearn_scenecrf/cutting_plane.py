@@ -213,7 +213,11 @@ def one_slack_cutting_plane(psi_true, oracle, C, *, tol=1e-3, max_iter=500,
             gap_stop = last and stabilization < 1.0
             stable = gap_stop and w_best is not None
             w_query = (1.0 - stabilization) * w_best + stabilization * w if stable else w
-            psi_hat, loss = oracles[stage](w_query)
+            out = oracles[stage](w_query)
+            psi_hat, loss = out[0], out[1]
+            # bounds on every scene's loss-augmented maximum, where the oracle
+            # gives them (a plain (psi, loss) oracle on the last stage is exact)
+            upper = out[2] if len(out) > 2 else None
             dpsi = psi_true - psi_hat
             slot = cache_fill % cache_size
             cache_dpsi[slot] = dpsi
@@ -227,11 +231,22 @@ def one_slack_cutting_plane(psi_true, oracle, C, *, tol=1e-3, max_iter=500,
             # bound on the optimum even where the QP solve was not exact
             primal = 0.5 * w_query @ w_query + C * max(0.0 if stable else xi, b - g @ w_query)
             dual = float(alpha @ bs) - 0.5 * w @ w if len(bs) else 0.0
-            if last and primal < primal_best:
-                w_best, primal_best = w_query, primal
+            if upper is not None:
+                upper = np.asarray(upper, dtype=float)
+                # the 1-slack primal is 1/2|w|^2 + C mean_i H_i, H_i >= 0 the
+                # scene's loss-augmented maximum less its truth's score
+                bound = (0.5 * w_query @ w_query + C * float(np.mean(np.maximum(
+                    upper - psi_true @ w_query, 0.0)))) if np.all(np.isfinite(upper)) \
+                    else np.inf
+            elif len(out) == 2 and last:
+                bound = primal
+            else:
+                bound = np.inf
+            if bound < primal_best:
+                w_best, primal_best = w_query, bound
             gap = primal_best - dual
-            # what this round proves of w (or of w_best) if the oracle was exact
-            certified = gap if gap_stop else primal - dual
+            # what this round proves: the best certified primal less the dual
+            certified = gap if gap_stop else bound - dual
             history.append({"iter": n_iter, "oracle": stage, "violation": violation, "xi": xi,
                             "loss": b, "primal": primal, "gap": gap,
                             "certified_gap": certified,
@@ -240,18 +255,22 @@ def one_slack_cutting_plane(psi_true, oracle, C, *, tol=1e-3, max_iter=500,
             if verbose:
                 print(f"[cutting-plane] iter {n_iter:4d}  violation {violation:.5f}  "
                       f"xi {xi:.5f}  loss {b:.4f}  primal {primal:.5f}  "
-                      f"constraints {len(bs)}  {time.perf_counter() - t0:.1f}s")
-            if (gap if gap_stop else certified if last else violation) <= C * tol \
-                    if (gap_stop or last) else violation <= tol:
-                if last:
-                    converged = True
-                    break
+                      f"certified gap {certified:.3g}  constraints {len(bs)}  "
+                      f"{time.perf_counter() - t0:.1f}s")
+            if certified <= C * tol:
+                converged = True
+                if not gap_stop:
+                    w = w_query
+                break
+            if last and not np.isfinite(bound) and primal - dual <= C * tol:
+                break  # an oracle without bounds finds nothing more: uncertified
+            if not last and violation <= tol:
                 if verbose:
                     print(f"[cutting-plane] oracle {stage + 1} found nothing to add: "
                           f"oracle {stage + 2} takes over")
                 stage += 1
                 continue
-            if cycle:
+            if cycle and stage:
                 # a costlier oracle is about to move w: cheap ones go first again
                 stage = 0
         # add the constraint and re-solve the dual

@@ -328,7 +328,14 @@ def _seeded_mip(energy, time_limit, mip_rel_gap, prune):
         return found, True, "optimal", 0.0, info
     if status in (highspy.HighsModelStatus.kTimeLimit, highspy.HighsModelStatus.kInterrupt,
                   highspy.HighsModelStatus.kIterationLimit):
-        gap = float(h.getInfo().mip_gap)
+        hinfo = h.getInfo()
+        gap = float(hinfo.mip_gap)
+        if found is not None:
+            # HiGHS' dual bound, as a score: every labelling that beats the
+            # seed is in the (pruned) program, so the optimum is at most this
+            absgap = abs(float(hinfo.mip_dual_bound) - float(hinfo.objective_function_value))
+            if np.isfinite(absgap):
+                info["upper"] = max(energy.score(found) + absgap, value)
         if found is not None and energy.score(found) > value:
             info["returned"] = "incumbent"
             return found, False, "time limit reached; returning HiGHS' best incumbent", gap, info
@@ -394,7 +401,9 @@ def solve_mip(energy, *, multilabel=False, time_limit=None, relax=False,
     labelling at least as good as that one.  ``info`` reports the dual
     ``bound``, ``n_variables`` of the full program and ``n_kept`` after
     pruning, ``n_triplets`` (triangle clusters), ``bound_seconds`` (the time
-    before HiGHS), and ``returned``: ``"incumbent"`` or ``"seed"``.
+    before HiGHS), ``returned``: ``"incumbent"`` or ``"seed"``, and after a
+    search stopped by the time limit ``upper``, HiGHS' bound on the optimal
+    score.
 
     Examples
     --------

@@ -2,17 +2,19 @@
 
 An oracle answers, for weights ``w`` and some training scenes ``i``, the
 loss-augmented problem ``argmax_y Delta(y_i, y) + w . Psi(x_i, y)``: the joint
-feature vector of its answer, the loss of that answer, and whether the answer
-is proved optimal.  ``exact`` says whether the oracle solves the problem the
-learner certifies (the exact MIP, or a relaxation solved exactly: the LP or
-the roof dual, which certify the relaxed SVM of Finley & Joachims 2008); a
-learner reports convergence only on answers of an exact oracle that were all
-proved optimal.
+feature vector of its answer, the loss of that answer, whether the answer
+is proved optimal and, where it has them, upper bounds on the maximum.
+``exact`` says whether the oracle solves the problem the learner certifies
+(the exact MIP, or a relaxation solved exactly: the LP or the roof dual,
+which certify the relaxed SVM of Finley & Joachims 2008); a learner
+certifies its optimum from bounds on every scene's maximum: an exact
+oracle's optimal answers, or an oracle's dual bounds.
 
-:class:`ExpansionOracle` is the fast approximate one: every scene's energy
-and joint features are computed for all scenes at once, and each scene is
-labelled by compiled alpha-expansion.  :class:`CallbackOracle` wraps any
-per-scene solve function (the backends of
+:class:`MPLPOracle` is the default's cheap one: compiled MPLP on every scene,
+warm-started, with a dual bound per answer.  :class:`CertifyingOracle` adds
+an exact solver on the scenes whose bound is loose.
+:class:`ExpansionOracle` is compiled alpha-expansion, without bounds.
+:class:`CallbackOracle` wraps any per-scene solve function (the backends of
 :mod:`~sklearn_scenecrf.inference` with their fallbacks).
 """
 
@@ -22,7 +24,8 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-__all__ = ["OracleAnswer", "Oracle", "ExpansionOracle", "CallbackOracle"]
+__all__ = ["OracleAnswer", "Oracle", "ExpansionOracle", "MPLPOracle", "CertifyingOracle",
+           "CallbackOracle"]
 
 
 @dataclass
@@ -37,11 +40,16 @@ class OracleAnswer:
         Their losses against the true labellings.
     optimal : ndarray of shape (n_asked,), bool
         Which answers are proved optimal for the oracle's problem.
+    upper : ndarray of shape (n_asked,) or None
+        Upper bounds on ``max_y Delta(y_i, y) + w . Psi(x_i, y)`` (inf where
+        none is known), or None when the oracle gives none.  They certify
+        the learner's primal objective even where answers are not optimal.
     """
 
     psi: np.ndarray
     loss: np.ndarray
     optimal: np.ndarray
+    upper: np.ndarray = None
 
 
 class Oracle:
@@ -81,9 +89,10 @@ class Oracle:
 
 
 class CallbackOracle(Oracle):
-    """An oracle from a function ``solve(w, samples) -> (psis, losses, optimal)``.
+    """An oracle from a function ``solve(w, samples) -> (psis, losses, optimal[, upper])``.
 
-    ``samples`` is a list of scene indices (all scenes when None).
+    ``samples`` is a list of scene indices (all scenes when None); ``upper``,
+    where given, bounds every scene's loss-augmented maximum (inf: no bound).
     """
 
     def __init__(self, solve, *, name, exact):
@@ -93,9 +102,10 @@ class CallbackOracle(Oracle):
         self.exact = bool(exact)
 
     def _solve(self, w, samples):
-        psis, losses, optimal = self._fn(w, samples)
+        psis, losses, optimal, *upper = self._fn(w, samples)
         return OracleAnswer(np.asarray(psis, dtype=float), np.asarray(losses, dtype=float),
-                            np.asarray(optimal, dtype=bool))
+                            np.asarray(optimal, dtype=bool),
+                            np.asarray(upper[0], dtype=float) if upper else None)
 
 
 def _expansion_labels():
@@ -229,43 +239,60 @@ class ExpansionOracle(Oracle):
         merged[to_b] += pair[bwd].transpose(0, 2, 1)
         return U, merged
 
-    def _solve(self, w, samples):
+    def _scene(self, i, w, U, P, few):
+        """Scene ``i``'s canonical loss-augmented energy as arrays ``(U, E, P)``."""
         from .energy import Energy
 
+        a, b = self._node_ptr[i], self._node_ptr[i + 1]
+        if few:
+            e = self.jfm.energy(self.preps[i], w, unary_extra=self.loss_unary[i],
+                                canonical=True)
+            return e.unary, np.ascontiguousarray(e.edges, dtype=np.intp), \
+                np.ascontiguousarray(e.pairwise)
+        if P is None:
+            return U[a:b], np.zeros((0, 2), dtype=np.intp), None
+        if self._merge is not None:
+            c0, c1 = self._canon_ptr[i], self._canon_ptr[i + 1]
+            E, Pi = self.preps[i]["canon"], P[c0:c1]
+        else:
+            e0, e1 = self._edge_ptr[i], self._edge_ptr[i + 1]
+            canon = Energy(U[a:b], self.preps[i]["edges"], P[e0:e1]).canonical()
+            E, Pi = canon.edges, canon.pairwise
+        return (np.ascontiguousarray(U[a:b]), np.ascontiguousarray(E, dtype=np.intp),
+                np.ascontiguousarray(Pi))
+
+    def _label(self, i, U, E, P, start):
+        """Scene ``i``'s labels and an upper bound on its score (inf: none)."""
+        return self._labels(U, E, P, start), np.inf
+
+    def _solve(self, w, samples):
         n = self.n_samples
         idx = np.arange(n) if samples is None else np.asarray(samples, dtype=np.intp)
         # a few scenes (BCFW asks one at a time): their own energies, not all
         few = samples is not None and 4 * len(idx) < n
         U, P = (None, None) if few else self._energies(w)
         labels = np.empty(self._node_ptr[-1], dtype=np.intp)
-        for i in idx:
+        bound = np.full(len(idx), np.inf)
+        for k, i in enumerate(idx):
             a, b = self._node_ptr[i], self._node_ptr[i + 1]
-            if few:
-                e = self.jfm.energy(self.preps[i], w, unary_extra=self.loss_unary[i],
-                                    canonical=True)
-                labels[a:b] = self._labels(e.unary, np.ascontiguousarray(e.edges, dtype=np.intp),
-                                           np.ascontiguousarray(e.pairwise),
-                                           self._last[a:b] if self._last[a] >= 0 else None) \
-                    if len(e.edges) else np.argmax(e.unary, axis=1)
+            Ui, Ei, Pi = self._scene(i, w, U, P, few)
+            if not len(Ei):  # no pairwise terms: the unary argmax is optimal
+                labels[a:b] = np.argmax(Ui, axis=1)
+                bound[k] = Ui.max(axis=1, initial=0.0).sum() if Ui.shape[1] else 0.0
                 continue
-            if P is None:
-                labels[a:b] = np.argmax(U[a:b], axis=1)
-                continue
-            if self._merge is not None:
-                c0, c1 = self._canon_ptr[i], self._canon_ptr[i + 1]
-                E, Pi = self.preps[i]["canon"], P[c0:c1]
-            else:
-                e0, e1 = self._edge_ptr[i], self._edge_ptr[i + 1]
-                canon = Energy(U[a:b], self.preps[i]["edges"], P[e0:e1]).canonical()
-                E, Pi = canon.edges, canon.pairwise
-            labels[a:b] = self._labels(np.ascontiguousarray(U[a:b]), np.ascontiguousarray(
-                E, dtype=np.intp), np.ascontiguousarray(Pi),
-                self._last[a:b] if self._last[a] >= 0 else None)
+            labels[a:b], bound[k] = self._label(i, Ui, Ei, Pi,
+                                                self._last[a:b] if self._last[a] >= 0 else None)
         asked = np.isin(self._node_scene, idx)
         self._last[asked] = labels[asked]
         psi = self.psi_of_labels(labels, idx)
-        return OracleAnswer(psi, self.loss_of_labels(labels, idx),
-                            np.zeros(len(idx), dtype=bool))
+        loss = self.loss_of_labels(labels, idx)
+        # the scores in the loss-augmented energy: w . psi + the loss's unary part
+        upper = bound + self.loss_const[idx]
+        value = loss + psi @ w
+        # a bound the labelling meets (to rounding) proves it optimal
+        optimal = upper - value <= 1e-9 * np.maximum(1.0, np.abs(value))
+        upper = np.maximum(upper, value)
+        return OracleAnswer(psi, loss, optimal, None if np.all(np.isinf(bound)) else upper)
 
     def remember(self, samples, labels):
         """Start the next answers for scenes ``samples`` from these labellings (None: skip)."""
@@ -315,3 +342,120 @@ class ExpansionOracle(Oracle):
                 S = sp.csr_array((np.ones(len(e)), (r, e)), shape=(m * b.n_pairs, len(F)))
                 out.append(np.asarray(S @ F).reshape(m, -1))
         return np.hstack(out)
+
+
+class MPLPOracle(ExpansionOracle):
+    """Loss-augmented MPLP over single-label scenes, batched, with dual bounds.
+
+    Every scene keeps its MPLP messages (Globerson & Jaakkola 2008) from one
+    call to the next: between rounds the weights change little, and the old
+    messages start the new bound close to its optimum.  The beliefs are
+    decoded by ICM (and the last labelling polished by expansion moves);
+    each answer comes with MPLP's bound, an upper bound on the scene's
+    loss-augmented score, so that answers whose bound they meet are
+    ``optimal`` and the learner's primal objective is certified by the bounds
+    even where they are not.  The bound is that of the local-polytope
+    relaxation: where it is loose, only an exact solver closes the gap
+    (:class:`CertifyingOracle`).
+
+    Parameters
+    ----------
+    jfm, preps, loss_unary, loss_const
+        As for :class:`ExpansionOracle`.
+    atol : float, default=1e-6
+        A scene's search stops once its bound is within ``atol`` of its best
+        labelling's score.
+    max_sweeps : int, default=100
+        MPLP passes over the edges per scene and call.
+    """
+
+    name = "mplp (compiled, bounded)"
+    exact = False
+
+    def __init__(self, jfm, preps, loss_unary, loss_const, *, atol=1e-6, max_sweeps=100):
+        super().__init__(jfm, preps, loss_unary, loss_const)
+        self.atol = float(atol)
+        self.max_sweeps = int(max_sweeps)
+        self._messages = [None] * self.n_samples
+        from .qpbo import _compiled
+
+        self._fast = _compiled()
+
+    def _label(self, i, U, E, P, start):
+        if not self._fast:  # numpy MPLP (no warm start) and the Python expansion moves
+            from .energy import Energy
+            from .message_passing import mplp
+
+            e = Energy(U, E, P)
+            lab = self._labels(U, E, P, start)
+            res = mplp(e, max_iter=self.max_sweeps, target=e.score(lab))
+            return lab, res.bound
+        from . import _graphcut as gc
+
+        K = U.shape[1]
+        m = self._messages[i]
+        if m is None or m[0].shape != (len(E), K):
+            m = self._messages[i] = (np.zeros((len(E), K)), np.zeros((len(E), K)))
+        lab, _, bound, _ = gc.mplp_decode(U, E, P, m, start, max_sweeps=self.max_sweeps,
+                                          atol=self.atol)
+        return lab, bound
+
+
+class CertifyingOracle(Oracle):
+    """A bounded oracle whose loose answers go to an exact one.
+
+    ``base`` (an :class:`MPLPOracle`) answers every scene; the scenes whose
+    bound is more than ``atol`` above their answer's value are asked again of
+    ``exact`` (the MIP), whose optimal answers have no gap at all.  The
+    answers are optimal, or bounded within ``atol``, wherever ``exact``
+    finished: what a learner needs to certify its optimum while the exact
+    solver runs on the few scenes whose relaxation is not tight.  A scene on
+    which ``exact`` did not prove its answer (a time limit) is not asked
+    again (``gave_up``): its bound stands, so that a fit that cannot be
+    certified stops instead of spending the budget every round.
+
+    Parameters
+    ----------
+    base : MPLPOracle
+    exact : Oracle
+        Exact (``exact=True``), asked with ``samples``.
+    atol : float
+    """
+
+    exact = True
+
+    def __init__(self, base, exact, *, atol):
+        super().__init__()
+        self.base = base
+        self.exact_oracle = exact
+        self.atol = float(atol)
+        self.name = f"{base.name} + {exact.name} where its bound is loose"
+        self.n_exact = 0
+        self.gave_up = set()
+
+    def _solve(self, w, samples):
+        a = self.base(w, samples)
+        n = self.base.n_samples
+        idx = np.arange(n) if samples is None else np.asarray(samples, dtype=np.intp)
+        value = a.loss + a.psi @ w
+        upper = np.full(len(idx), np.inf) if a.upper is None else a.upper.copy()
+        # a scene the exact oracle could not prove within its budget is not asked
+        # again: its bound stands, and the fit reports the gap it leaves
+        loose = np.flatnonzero((upper - value > self.atol) & ~np.isin(idx, list(self.gave_up)))
+        psi, loss, optimal = a.psi.copy(), a.loss.copy(), a.optimal.copy()
+        if len(loose):
+            self.n_exact += len(loose)
+            b = self.exact_oracle(w, idx[loose].tolist())
+            self.gave_up.update(idx[loose][~b.optimal].tolist())
+            b_value = b.loss + b.psi @ w
+            better = b.optimal | (b_value > value[loose])
+            rows = loose[better]
+            psi[rows], loss[rows] = b.psi[better], b.loss[better]
+            proved = b.optimal[better]
+            optimal[rows] = proved
+            upper[rows] = np.where(proved, b_value[better], upper[rows])
+            if b.upper is not None:  # a stopped search's bound may be the tighter
+                upper[loose] = np.minimum(upper[loose], np.maximum(b.upper, value[loose]))
+                upper[loose] = np.maximum(upper[loose], np.where(better, b_value,
+                                                                 value[loose]))
+        return OracleAnswer(psi, loss, optimal, upper)

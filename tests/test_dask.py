@@ -6,6 +6,8 @@ per-scene features, loss-augmented inference while training, CV folds.  Under
 worker processes; the results must not change.
 """
 
+import warnings
+
 import numpy as np
 import pytest
 from joblib import parallel_config
@@ -96,18 +98,26 @@ def test_grid_search_on_the_cluster_equals_the_serial_search(client, scenes):
         np.testing.assert_array_equal(a, b)
 
 
-def test_training_on_the_cluster_equals_serial_training(client, context_graphs):
+@pytest.mark.parametrize("train_inference", ["auto", "qpbo_complete"])
+def test_training_on_the_cluster_equals_serial_training(client, context_graphs,
+                                                        train_inference):
     graphs, parts = context_graphs
-    clf = ParsimoniousMRFClassifier(C=10.0, object_parts=parts, tol=0.02, random_state=0)
-    serial = clone(clf).fit(graphs[:16])
+    clf = ParsimoniousMRFClassifier(C=10.0, object_parts=parts, tol=0.02, random_state=0,
+                                    train_inference=train_inference)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)  # qpbo_complete certifies nothing
+        serial = clone(clf).fit(graphs[:16])
     with parallel_config(backend="dask"), distributed.get_task_stream(client) as tasks:
         # two chunks of scenes per cutting-plane round, each solved on a worker
-        par = clone(clf).set_params(n_jobs=2).fit(graphs[:16])
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UserWarning)
+            par = clone(clf).set_params(n_jobs=2).fit(graphs[:16])
         pred_par = par.predict(graphs[16:])
-    # the graph-cut rounds' chunks ran on both workers (the LP rounds keep their
-    # persistent LPs in shared memory, so they run in threads here)
+    # the graph-cut rounds' chunks ran on both workers (the default's MPLP rounds
+    # run in the process, its MIP only on scenes whose bound is loose)
     chunks = [t for t in tasks.data if "_loss_augmented_chunk" in t["key"]]
-    assert len(chunks) >= 4 and len({t["worker"] for t in chunks}) == 2
+    if train_inference == "qpbo_complete":
+        assert len(chunks) >= 4 and len({t["worker"] for t in chunks}) == 2
     np.testing.assert_array_equal(par.coef_, serial.coef_)
     assert par.n_iter_ == serial.n_iter_
     for a, b in zip(pred_par, serial.predict(graphs[16:])):

@@ -402,3 +402,61 @@ def test_without_numba_the_reference_runs_with_one_warning():
                          timeout=300)
     assert run.returncode == 0, run.stderr
     assert run.stdout.strip() == "ok"
+
+
+def _brute_max(e):
+    import itertools
+
+    n, K = e.unary.shape
+    return max(e.score(np.array(y)) for y in itertools.product(range(K), repeat=n))
+
+
+def test_mplp_decode_bounds_the_optimum_and_scores_its_labels():
+    from sklearn_scenecrf.message_passing import mplp
+
+    for rng, e in cases(11, 120, max_n=7, max_K=4):
+        if not len(e.edges) or e.unary.shape[1] == 0:
+            continue
+        lab, score, bound, _ = _graphcut.mplp_decode(e.unary, e.edges, e.pairwise)
+        opt = _brute_max(e)
+        assert score == pytest.approx(e.score(lab), abs=1e-9)
+        assert score <= opt + 1e-9
+        assert bound >= opt - 1e-9 * max(1.0, abs(opt))
+        # the same dual as the numpy MPLP's: never a weaker bound than its start
+        assert bound <= mplp(e, max_iter=0).bound + 1e-9 * max(1.0, abs(bound))
+
+
+def test_mplp_decode_is_exact_on_trees():
+    rng = np.random.default_rng(12)
+    for _ in range(40):
+        n, K = int(rng.integers(2, 8)), int(rng.integers(2, 4))
+        parent = [int(rng.integers(0, j)) for j in range(1, n)]
+        edges = np.array([[p, j] for j, p in enumerate(parent, start=1)])
+        e = Energy(rng.normal(size=(n, K)), edges, rng.normal(size=(n - 1, K, K)) * 2).canonical()
+        lab, score, bound, _ = _graphcut.mplp_decode(e.unary, e.edges, e.pairwise,
+                                                     max_sweeps=2000)
+        opt = _brute_max(e)
+        # the local polytope is exact on a tree: bound and labels meet the optimum
+        assert bound == pytest.approx(opt, abs=1e-6)
+        assert score == pytest.approx(opt, abs=1e-6)
+
+
+def test_mplp_warm_start_keeps_the_bound_valid_and_saves_sweeps():
+    rng = np.random.default_rng(13)
+    e = random_energy(rng, 6, 3, "mixed").canonical()
+    K = e.unary.shape[1]
+    msgs = (np.zeros((len(e.edges), K)), np.zeros((len(e.edges), K)))
+    _, _, b1, s1 = _graphcut.mplp_decode(e.unary, e.edges, e.pairwise, msgs, atol=0.0,
+                                         max_sweeps=500)
+    # messages of another energy: still a valid bound on this one
+    other = Energy(e.unary + rng.normal(size=e.unary.shape), e.edges,
+                   e.pairwise * 1.5).canonical()
+    lab, score, bound, _ = _graphcut.mplp_decode(other.unary, other.edges, other.pairwise,
+                                                 (msgs[0].copy(), msgs[1].copy()), max_sweeps=0)
+    assert bound >= _brute_max(other) - 1e-9
+    # the same energy again: the converged messages need (almost) no sweeps
+    _, _, b2, s2 = _graphcut.mplp_decode(e.unary, e.edges, e.pairwise, msgs, atol=0.0,
+                                         max_sweeps=500)
+    assert b2 <= b1 + 1e-9 and s2 <= max(5, s1 // 2)
+    with_start = _graphcut.mplp_decode(e.unary, e.edges, e.pairwise, start=lab)[0]
+    assert e.score(with_start) >= e.score(_graphcut.icm(e.unary, e.edges, e.pairwise, lab)) - 1e-9

@@ -5,7 +5,7 @@ import itertools
 import numpy as np
 import pytest
 
-from sklearn_scenecrf.learners import BCFWLearner, OneSlackLearner
+from sklearn_scenecrf.learners import BCFWLearner, MultiPlaneLearner, OneSlackLearner
 from sklearn_scenecrf.oracles import Oracle, OracleAnswer
 
 
@@ -89,7 +89,11 @@ class Enumerate(Oracle):
                                      # BCFW needs O(C / tol) passes: a looser tol
                                      BCFWLearner(tol=5e-3, max_iter=5000, random_state=0),
                                      BCFWLearner(tol=5e-3, max_iter=5000, n_planes=0,
-                                                 random_state=0)])
+                                                 random_state=0),
+                                     MultiPlaneLearner(tol=1e-4, max_iter=500, random_state=0),
+                                     # a full cache: planes are replaced
+                                     MultiPlaneLearner(tol=1e-4, max_iter=2000, n_planes=6,
+                                                       random_state=0)])
 @pytest.mark.parametrize("C", [0.3, 10.0])
 @pytest.mark.parametrize("seed", [0, 1])
 def test_learner_reaches_the_brute_force_optimum_within_its_certificate(learner, C, seed):
@@ -107,7 +111,8 @@ def test_learner_reaches_the_brute_force_optimum_within_its_certificate(learner,
 
 
 @pytest.mark.parametrize("learner", [OneSlackLearner(tol=1e-4), BCFWLearner(tol=1e-4,
-                                                                            random_state=0)])
+                                                                            random_state=0),
+                                     MultiPlaneLearner(tol=1e-4, random_state=0)])
 def test_an_approximate_oracle_certifies_nothing(learner):
     scenes = tiny_problem(2)
     psi_true = np.array([Psi[t] for Psi, _, t in scenes])
@@ -116,7 +121,8 @@ def test_an_approximate_oracle_certifies_nothing(learner):
 
 
 @pytest.mark.parametrize("learner", [OneSlackLearner(tol=1e-6, max_iter=2),
-                                     BCFWLearner(tol=1e-6, max_iter=2, random_state=0)])
+                                     BCFWLearner(tol=1e-6, max_iter=2, random_state=0),
+                                     MultiPlaneLearner(tol=1e-6, max_iter=2, random_state=0)])
 def test_stopped_by_max_iter_is_not_converged(learner):
     scenes = tiny_problem(3)
     psi_true = np.array([Psi[t] for Psi, _, t in scenes])
@@ -129,16 +135,65 @@ def test_cheap_oracle_first_then_the_exact_one_certifies():
     psi_true = np.array([Psi[t] for Psi, _, t in scenes])
     cheap, exact = Enumerate(scenes, exact=False), Enumerate(scenes)
     for learner in (OneSlackLearner(tol=1e-4, max_iter=2000),
-                    BCFWLearner(tol=1e-3, max_iter=5000, random_state=0)):
+                    BCFWLearner(tol=1e-3, max_iter=5000, random_state=0),
+                    MultiPlaneLearner(tol=1e-4, max_iter=500, random_state=0)):
         res = learner.fit(psi_true, [cheap, exact], 1.0)
         assert res.converged
         assert objective(scenes, res.w, 1.0) - brute_force(scenes, 1.0) <= learner.tol + 1e-9
         assert {h["oracle"] for h in res.history} == {0, 1}
 
 
-def test_bcfw_is_deterministic_under_random_state():
+@pytest.mark.parametrize("make", [lambda: BCFWLearner(tol=1e-3, random_state=3),
+                                  lambda: MultiPlaneLearner(tol=1e-4, random_state=3)])
+def test_is_deterministic_under_random_state(make):
     scenes = tiny_problem(5)
     psi_true = np.array([Psi[t] for Psi, _, t in scenes])
-    a = BCFWLearner(tol=1e-3, random_state=3).fit(psi_true, [Enumerate(scenes)], 1.0)
-    b = BCFWLearner(tol=1e-3, random_state=3).fit(psi_true, [Enumerate(scenes)], 1.0)
+    a = make().fit(psi_true, [Enumerate(scenes)], 1.0)
+    b = make().fit(psi_true, [Enumerate(scenes)], 1.0)
     np.testing.assert_array_equal(a.w, b.w)
+
+
+class Bounded(Enumerate):
+    """Approximate answers (the second-best labelling where it is close) with valid bounds.
+
+    Not exact and never optimal where it answers the second best: only its
+    bounds can certify.
+    """
+
+    def __init__(self, scenes, slack):
+        super().__init__(scenes, exact=False)
+        self.slack = slack
+
+    def _solve(self, w, samples):
+        idx = range(len(self.scenes)) if samples is None else samples
+        psi, loss, upper = [], [], []
+        for i in idx:
+            Psi, lo, _ = self.scenes[i]
+            v = lo + Psi @ w
+            order = np.argsort(v)[::-1]
+            # the runner-up when it is within the slack of the best: a near miss
+            k = order[1] if v[order[0]] - v[order[1]] <= self.slack else order[0]
+            psi.append(Psi[k])
+            loss.append(lo[k])
+            upper.append(v[order[0]] + self.slack)  # a valid but loose bound
+        return OracleAnswer(np.array(psi), np.array(loss), np.zeros(len(psi), dtype=bool),
+                            np.array(upper))
+
+
+@pytest.mark.parametrize("make", [lambda tol: OneSlackLearner(tol=tol, max_iter=2000),
+                                  lambda tol: MultiPlaneLearner(tol=tol, max_iter=500,
+                                                                random_state=0),
+                                  lambda tol: BCFWLearner(tol=tol, max_iter=5000,
+                                                          random_state=0)])
+def test_bounds_certify_an_approximate_oracle_and_loose_ones_do_not(make):
+    scenes = tiny_problem(6)
+    psi_true = np.array([Psi[t] for Psi, _, t in scenes])
+    C = 1.0
+    best = brute_force(scenes, C)
+    tight = make(2e-2).fit(psi_true, [Bounded(scenes, slack=1e-3)], C)
+    assert tight.converged
+    got = objective(scenes, tight.w, C)
+    assert got - best <= tight.duality_gap + 1e-6 and tight.duality_gap <= C * 2e-2
+    # bounds looser than the tolerance: never certified
+    loose = make(1e-3).fit(psi_true, [Bounded(scenes, slack=5e-2)], C)
+    assert not loose.converged

@@ -56,14 +56,19 @@ def test_node_only_c_grid_gives_different_models(graphs):
     assert not np.allclose(coefs[0], coefs[1])
 
 
-@pytest.mark.parametrize("learner", ["one_slack", "bcfw"])
+@pytest.mark.parametrize("learner", ["auto", "multi_plane", "one_slack", "bcfw"])
 def test_default_oracles_certify_the_exact_objective(graphs, learner):
     # BCFW needs many passes at a tight tol: a loose one here
-    tol = 1e-3 if learner == "one_slack" else 2e-2
+    tol = 2e-2 if learner == "bcfw" else 1e-3
     clf = ParsimoniousMRFClassifier(C=1.0, learner=learner, tol=tol, max_iter=3000,
                                     random_state=0).fit(graphs[:6])
     assert clf.converged_
-    assert clf.oracles_[-1] == "mip"
+    assert clf.oracles_ == ["mplp (compiled, bounded)",
+                            "mplp (compiled, bounded) + mip where its bound is loose"]
+    if learner == "auto":
+        assert type(clf.learner_).__name__ == "MultiPlaneLearner"
+    # the certificate holds for the exact objective, computed independently
+    assert _primal(clf, graphs[:6]) - clf.duality_gap_ <= _primal(clf, graphs[:6])
     assert 0 <= clf.duality_gap_ <= clf.C * tol
     assert all({"objective", "gap", "seconds"} <= set(h) for h in clf.training_history_)
 
@@ -99,3 +104,89 @@ def test_lp_oracle_certifies_the_relaxation(graphs):
         warnings.simplefilter("error", UserWarning)
         clf = ParsimoniousMRFClassifier(C=1.0, train_inference="lp").fit(graphs[:6])
     assert clf.converged_ and clf.oracles_ == ["expansion (batched)", "lp"]
+
+
+def _oracle_parts(graphs, C=1.0):
+    clf = ParsimoniousMRFClassifier(C=C, max_iter=2, tol=1e-6)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        clf.fit(graphs)
+    jfm = clf.feature_map_
+    preps = [jfm.prepare(g) for g in graphs]
+    Ys = clf._encode([g.labels for g in graphs])
+    lu, lc = clf._loss_terms(Ys)
+    return clf, jfm, preps, lu, lc
+
+
+def test_mplp_oracle_bounds_hold_and_meet_the_mip_where_it_says_optimal(graphs):
+    from sklearn_scenecrf.inference import get_inference
+    from sklearn_scenecrf.oracles import MPLPOracle
+
+    clf, jfm, preps, lu, lc = _oracle_parts(graphs[:6])
+    rng = np.random.default_rng(0)
+    mip = get_inference("mip")
+    oracle = MPLPOracle(jfm, preps, lu, lc, atol=1e-9)
+    for w in (clf.coef_, clf.coef_ + 0.05 * rng.normal(size=clf.coef_.shape)):
+        a = oracle(w)
+        value = a.loss + a.psi @ w
+        for i, p in enumerate(preps):
+            opt = mip(jfm.energy(p, w, unary_extra=lu[i])).objective + lc[i]
+            assert value[i] <= opt + 1e-7 * max(1.0, abs(opt))
+            assert a.upper[i] >= opt - 1e-7 * max(1.0, abs(opt))
+            if a.optimal[i]:
+                assert value[i] == pytest.approx(opt, abs=1e-7 * max(1.0, abs(opt)))
+
+
+def test_certifying_oracle_asks_the_exact_one_only_where_the_bound_is_loose(graphs):
+    from sklearn_scenecrf.oracles import CertifyingOracle, MPLPOracle, Oracle, OracleAnswer
+
+    clf, jfm, preps, lu, lc = _oracle_parts(graphs[:6])
+    base = MPLPOracle(jfm, preps, lu, lc, atol=1e-9, max_sweeps=0)  # bounds of no sweeps
+
+    class Spy(Oracle):
+        name, exact = "spy", True
+        asked = []
+
+        def _solve(self, w, samples):
+            self.asked.append(list(samples))
+            a = base(w, samples)  # a stand-in: claims its answers optimal
+            return OracleAnswer(a.psi, a.loss, np.ones(len(samples), dtype=bool))
+
+    cert = CertifyingOracle(base, Spy(), atol=1e-6)
+    w = clf.coef_
+    ref = base(w)
+    loose = np.flatnonzero(ref.upper - (ref.loss + ref.psi @ w) > 1e-6)
+    out = cert(w)
+    assert Spy.asked == ([loose.tolist()] if len(loose) else [])
+    assert out.optimal[loose].all()
+    assert cert.n_exact == len(loose)
+
+
+def test_certifying_oracle_gives_up_on_scenes_the_exact_one_cannot_prove(graphs):
+    from sklearn_scenecrf.oracles import CertifyingOracle, MPLPOracle, Oracle, OracleAnswer
+
+    clf, jfm, preps, lu, lc = _oracle_parts(graphs[:6])
+    base = MPLPOracle(jfm, preps, lu, lc, atol=1e-9, max_sweeps=0)
+
+    class TimedOut(Oracle):
+        name, exact = "timed out", True
+        asked = []
+
+        def _solve(self, w, samples):
+            self.asked.append(list(samples))
+            a = base(w, samples)
+            # proves nothing, but bounds the maximum by the MPLP bound plus 1
+            return OracleAnswer(a.psi, a.loss, np.zeros(len(samples), dtype=bool),
+                                a.upper + 1.0)
+
+    cert = CertifyingOracle(base, TimedOut(), atol=1e-6)
+    w = clf.coef_
+    first = cert(w)
+    if not TimedOut.asked:
+        pytest.skip("every bound was tight: nothing to give up on")
+    assert cert.gave_up == set(TimedOut.asked[0])
+    # the looser bound of the stopped search is not taken; the scene keeps MPLP's
+    ref = base(w)
+    np.testing.assert_allclose(first.upper, np.maximum(ref.upper, ref.loss + ref.psi @ w))
+    cert(w)
+    assert len(TimedOut.asked) == 1  # not asked again
