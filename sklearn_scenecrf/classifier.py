@@ -692,13 +692,13 @@ default="auto"
             if result.n_iter >= max_iter:
                 why = (f"the learner did not reach tol={self.tol} in max_iter={max_iter} "
                        "rounds; increase max_iter or tol")
-            elif np.isfinite(result.duality_gap):
+            elif np.isfinite(result.duality_gap) and self.oracles_ and \
+                    "mip where its bound is loose" in self.oracles_[-1]:
                 why = (f"the learner stopped with a certified duality gap of "
                        f"{result.duality_gap:.3g}, above C * tol = {self.C * self.tol:.3g}: "
-                       f"its oracle ({self.oracles_[-1] if self.oracles_ else 'none'}) found "
-                       "nothing more, but could not prove its answers optimal on every "
-                       "scene (a loose relaxation the MIP did not close within its time "
-                       "limit); a larger time_limit or tol certifies")
+                       f"its oracle ({self.oracles_[-1]}) found nothing more, but MPLP's "
+                       "bound is loose on some scenes and the MIP did not close it within "
+                       "its time limit; a larger time_limit or tol certifies")
             else:
                 why = (f"the learner stopped within tol={self.tol} of what its oracle "
                        f"({self.oracles_[-1] if self.oracles_ else 'none'}) found, but that "

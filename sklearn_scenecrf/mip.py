@@ -333,7 +333,8 @@ def _seeded_mip(energy, time_limit, mip_rel_gap, prune):
         if found is not None:
             # HiGHS' dual bound, as a score: every labelling that beats the
             # seed is in the (pruned) program, so the optimum is at most this
-            absgap = abs(float(hinfo.mip_dual_bound) - float(hinfo.objective_function_value))
+            absgap = abs(float(getattr(hinfo, "mip_dual_bound", np.nan))
+                         - float(getattr(hinfo, "objective_function_value", np.nan)))
             if np.isfinite(absgap):
                 info["upper"] = max(energy.score(found) + absgap, value)
         if found is not None and energy.score(found) > value:
