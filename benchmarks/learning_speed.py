@@ -296,9 +296,10 @@ def expansion_oracle_ms(clf, train, repeat=5, kind="expansion"):
     """
     from sklearn_scenecrf.oracles import ExpansionOracle, MPLPOracle
 
-    if kind == "mplp":
-        def ExpansionOracle(jfm, preps, lu, lc):  # noqa: N802 - the same construction
+    def make(jfm, preps, lu, lc):
+        if kind == "mplp":
             return MPLPOracle(jfm, preps, lu, lc, atol=0.25 * clf.tol)
+        return ExpansionOracle(jfm, preps, lu, lc)
 
     jfm = getattr(clf, "feature_map_", None)
     if jfm is None or not getattr(jfm, "blocks", None):
@@ -308,8 +309,8 @@ def expansion_oracle_ms(clf, train, repeat=5, kind="expansion"):
         Ys = clf._encode([np.asarray(g.labels) for g in train])
         lu, lc = clf._loss_terms(Ys)
         w = np.asarray(clf.coef_, dtype=float)
-        ExpansionOracle(jfm, preps[:1], lu[:1], lc[:1])(w)  # compile / warm up
-        oracle = ExpansionOracle(jfm, preps, lu, lc)
+        make(jfm, preps[:1], lu[:1], lc[:1])(w)  # compile / warm up
+        oracle = make(jfm, preps, lu, lc)
         n = len(preps)
         times, losses = [], []
         for _ in range(max(1, int(repeat))):

@@ -18,7 +18,7 @@ import time
 import numpy as np
 import scipy.sparse as sp
 
-__all__ = ["OneSlackResult", "solve_dual_qp", "one_slack_cutting_plane"]
+__all__ = ["OneSlackResult", "solve_dual_qp", "one_slack_cutting_plane", "primal_bound"]
 
 
 def _project_capped_simplex(v, cap=1.0):
@@ -97,6 +97,22 @@ def _highs_qp(Q, b, cap):
     if len(u) != m or not np.all(np.isfinite(u)):
         u = np.zeros(m)
     return u, h.getModelStatus() == highspy.HighsModelStatus.kOptimal
+
+
+def primal_bound(psi_true, w, upper, C):
+    """An upper bound on the SVM's objective at ``w`` from bounds on every scene's maximum.
+
+    The objective is ``1/2 |w|^2 + C mean_i H_i``, ``H_i >= 0`` the scene's
+    loss-augmented maximum less its truth's score, so ``upper`` (one bound on
+    that maximum per scene) bounds it; inf when a bound is missing (None or
+    not finite).
+    """
+    if upper is None:
+        return np.inf
+    upper = np.asarray(upper, dtype=float)
+    if not np.all(np.isfinite(upper)):
+        return np.inf
+    return 0.5 * w @ w + C * float(np.mean(np.maximum(upper - psi_true @ w, 0.0)))
 
 
 class OneSlackResult:
@@ -232,12 +248,7 @@ def one_slack_cutting_plane(psi_true, oracle, C, *, tol=1e-3, max_iter=500,
             primal = 0.5 * w_query @ w_query + C * max(0.0 if stable else xi, b - g @ w_query)
             dual = float(alpha @ bs) - 0.5 * w @ w if len(bs) else 0.0
             if upper is not None:
-                upper = np.asarray(upper, dtype=float)
-                # the 1-slack primal is 1/2|w|^2 + C mean_i H_i, H_i >= 0 the
-                # scene's loss-augmented maximum less its truth's score
-                bound = (0.5 * w_query @ w_query + C * float(np.mean(np.maximum(
-                    upper - psi_true @ w_query, 0.0)))) if np.all(np.isfinite(upper)) \
-                    else np.inf
+                bound = primal_bound(psi_true, w_query, upper, C)
             elif len(out) == 2 and last:
                 bound = primal
             else:

@@ -26,7 +26,7 @@ from numbers import Integral, Real
 import numpy as np
 from sklearn.utils import check_random_state
 
-from .cutting_plane import one_slack_cutting_plane
+from .cutting_plane import one_slack_cutting_plane, primal_bound
 from .oracles import OracleAnswer
 
 __all__ = ["LearnerResult", "MultiPlaneLearner", "OneSlackLearner", "BCFWLearner", "LEARNERS"]
@@ -267,11 +267,7 @@ class BCFWLearner:
             ws_all = (psi_true - a.psi) / (lam * n)
             ls_all = a.loss / n
             g_all = lam * (Wi - ws_all) @ w - Li + ls_all
-            up = _upper(a, exact, w)
-            # the scenes' bounds bound the gap (each scene's maximum is at least
-            # its truth's, 0)
-            gap = float(C * np.sum(lam * Wi @ w - Li + np.maximum(up - psi_true @ w, 0.0) / n)) \
-                if up is not None and np.all(np.isfinite(up)) else np.inf
+            gap = primal_bound(psi_true, w, _upper(a, exact, w), C) - dual
             history[-1].update(certified_gap=gap, objective=dual + gap)
             if gap <= C * self.tol:
                 certified, cert_gap = True, gap
@@ -286,10 +282,6 @@ class BCFWLearner:
             stage = 0 if cheap else stage
         return LearnerResult(w.copy(), len(history), certified,
                              cert_gap if np.isfinite(cert_gap) else float("nan"), history)
-
-
-#: The learners by name (``ParsimoniousMRFClassifier(learner=...)``).
-LEARNERS = {"one_slack": OneSlackLearner, "bcfw": BCFWLearner}  # multi_plane: below
 
 
 class MultiPlaneLearner:
@@ -385,9 +377,8 @@ class MultiPlaneLearner:
             base = lam * np.einsum("ik,ik->i", beta, pw.reshape(n, cap)) - lb
             g = base + ls - lam * ws @ w
             found = float(C * np.sum(np.maximum(g, 0.0)))
-            cert = float(C * np.sum(base + np.maximum(up - psi_true @ w, 0.0) / n)) \
-                if up is not None and np.all(np.isfinite(up)) else np.inf
             dual = C * (float(lb.sum()) - 0.5 * lam * w @ w)
+            cert = primal_bound(psi_true, w, up, C) - dual
             history.append({"iter": it, "oracle": stage, "gap": found, "certified_gap": cert,
                             "dual": dual, "objective": dual + min(found, cert),
                             "seconds": time.perf_counter() - t0,
@@ -454,4 +445,6 @@ class MultiPlaneLearner:
                              cert_gap if np.isfinite(cert_gap) else float("nan"), history)
 
 
-LEARNERS["multi_plane"] = MultiPlaneLearner
+#: The learners by name (``ParsimoniousMRFClassifier(learner=...)``).
+LEARNERS = {"multi_plane": MultiPlaneLearner, "one_slack": OneSlackLearner,
+            "bcfw": BCFWLearner}
