@@ -1745,3 +1745,367 @@ def mplp_decode(unary, edges, pairwise, messages=None, start=None, *, max_sweeps
                                              np.int64(check_every), float(atol),
                                              np.int64(max_enumeration))
     return lab, float(score), float(bound), int(sweeps)
+
+
+# --------------------------------------------------------------------------
+# MPLP tightened by triangles (Sontag et al. 2008): the local polytope plus
+# the consistency of the triangles that most lower the bound, added as needed
+# --------------------------------------------------------------------------
+
+
+@njit
+def _triangles(n, ei, ej):
+    """The graph's triangles: nodes ``a < b < c`` and their edges ``(ab, ac, bc)``."""
+    ptr, edge, side = _incidence(n, ei, ej)
+    mark = np.full(n, -1, np.int64)
+    count = 0
+    for rep in range(2):  # count, then fill
+        if rep == 1:
+            nodes = np.empty((count, 3), np.int64)
+            edges = np.empty((count, 3), np.int64)
+            count = 0
+        for a in range(n):
+            for r in range(ptr[a], ptr[a + 1]):
+                e = edge[r]
+                mark[ej[e] if side[r] == 0 else ei[e]] = e
+            for r in range(ptr[a], ptr[a + 1]):
+                e_ab = edge[r]
+                b = ej[e_ab] if side[r] == 0 else ei[e_ab]
+                if b <= a:
+                    continue
+                for q in range(ptr[b], ptr[b + 1]):
+                    e_bc = edge[q]
+                    c = ej[e_bc] if side[q] == 0 else ei[e_bc]
+                    if c > b and mark[c] >= 0:
+                        if rep == 1:
+                            nodes[count, 0], nodes[count, 1], nodes[count, 2] = a, b, c
+                            edges[count, 0], edges[count, 1], edges[count, 2] = e_ab, mark[c], e_bc
+                        count += 1
+            for r in range(ptr[a], ptr[a + 1]):
+                e = edge[r]
+                mark[ej[e] if side[r] == 0 else ei[e]] = -1
+    return nodes, edges
+
+
+@njit
+def _tri_rest(t, k, tri_n, tri_e, ei, Pe, li, lj, mu, R):
+    """Triangle ``t``'s three edge terms (``ab, ac, bc``, in its orientation) in ``R``.
+
+    With ``k >= 0`` the triangle's own share ``mu[k]`` is added back: the
+    edge terms as they would be without it.
+    """
+    K = R.shape[1]
+    for e in range(3):
+        s = tri_e[t, e]
+        first = tri_n[t, 0] if e < 2 else tri_n[t, 1]
+        fwd = ei[s] == first
+        for x in range(K):
+            for y in range(K):
+                if fwd:
+                    v = Pe[s, x, y] - li[s, x] - lj[s, y]
+                else:
+                    v = Pe[s, y, x] - li[s, y] - lj[s, x]
+                if k >= 0:
+                    v += mu[k, e, x, y]
+                R[e, x, y] = v
+
+
+@njit
+def _tri_max(R):
+    """``max over (x, y, z) of R[0, x, y] + R[1, x, z] + R[2, y, z]``."""
+    K = R.shape[1]
+    g = -np.inf
+    for x in range(K):
+        for y in range(K):
+            r = R[0, x, y]
+            for z in range(K):
+                v = r + R[1, x, z] + R[2, y, z]
+                if v > g:
+                    g = v
+    return g
+
+
+@njit
+def _tri_update(t, k, tri_n, tri_e, ei, Pe, li, lj, mu, R, mm):
+    """The block update of triangle ``t`` (slot ``k``): its edges share its max-marginals.
+
+    Exact minimisation of the bound over the triangle's messages: each edge
+    term becomes a third of the max-marginal of the three together, the
+    triangle keeps the rest (``mu[k]``, whose maximum is then 0).
+    ``Pe + mu`` summed over triangles stays the edges' own potentials.
+    """
+    K = R.shape[1]
+    _tri_rest(t, k, tri_n, tri_e, ei, Pe, li, lj, mu, R)
+    for e in range(3):
+        for x in range(K):
+            for y in range(K):
+                mm[e, x, y] = -np.inf
+    for x in range(K):
+        for y in range(K):
+            r = R[0, x, y]
+            for z in range(K):
+                v = r + R[1, x, z] + R[2, y, z]
+                if v > mm[0, x, y]:
+                    mm[0, x, y] = v
+                if v > mm[1, x, z]:
+                    mm[1, x, z] = v
+                if v > mm[2, y, z]:
+                    mm[2, y, z] = v
+    third = 1.0 / 3.0
+    for e in range(3):
+        s = tri_e[t, e]
+        first = tri_n[t, 0] if e < 2 else tri_n[t, 1]
+        fwd = ei[s] == first
+        for x in range(K):
+            for y in range(K):
+                edge_term = third * mm[e, x, y]
+                mu[k, e, x, y] = R[e, x, y] - edge_term
+                if fwd:
+                    Pe[s, x, y] = edge_term + li[s, x] + lj[s, y]
+                else:
+                    Pe[s, y, x] = edge_term + li[s, y] + lj[s, x]
+
+
+@njit
+def _tri_edges_less_mu(P, tri_n, tri_e, ei, slots, n_active, mu):
+    """The edges' potentials less every active triangle's share."""
+    Pe = P.copy()
+    K = P.shape[1]
+    for k in range(n_active):
+        t = slots[k]
+        for e in range(3):
+            s = tri_e[t, e]
+            first = tri_n[t, 0] if e < 2 else tri_n[t, 1]
+            fwd = ei[s] == first
+            for x in range(K):
+                for y in range(K):
+                    if fwd:
+                        Pe[s, x, y] -= mu[k, e, x, y]
+                    else:
+                        Pe[s, y, x] -= mu[k, e, x, y]
+    return Pe
+
+
+@njit
+def _tri_bound(U, ei, ej, P, li, lj, tri_n, tri_e, slots, n_active, mu, R):
+    """The tightened dual objective, from ``P`` afresh: a bound on every labelling's score."""
+    Pe = _tri_edges_less_mu(P, tri_n, tri_e, ei, slots, n_active, mu)
+    belief = _mplp_beliefs(U, ei, ej, li, lj)
+    total = _mplp_bound(belief, Pe, li, lj)
+    K = U.shape[1]
+    for k in range(n_active):
+        for e in range(3):
+            for x in range(K):
+                for y in range(K):
+                    R[e, x, y] = mu[k, e, x, y]
+        total += _tri_max(R)
+    return total
+
+
+@njit
+def _tmplp_kernel(U, ei, ej, P, li, lj, tri_n, tri_e, slots, mu, n_active, start,
+                  max_rounds, sweeps_per_round, add_per_round, atol, max_enumeration):
+    """MPLP with triangles from the given messages (updated in place), decoded as it goes.
+
+    A round is ``sweeps_per_round`` passes of the edge updates then of the
+    active triangles' updates, the bound and an ICM-polished decoding of the
+    beliefs; then up to ``add_per_round`` more triangles join (those whose
+    block update would lower the bound most, while ``slots`` has room).
+    Stops when the bound is within ``atol`` of the best labelling, when the
+    bound stalls with no triangle to add, when a triangle would help but
+    ``slots`` is full (``starved``), or after ``max_rounds``.  Returns
+    ``(labels, score, bound, n_active, rounds, starved)``.
+    """
+    n, K = U.shape
+    T = tri_n.shape[0]
+    cap = slots.shape[0]
+    R = np.empty((3, K, K))
+    mm = np.empty((3, K, K))
+    active = np.zeros(T, np.bool_)
+    for k in range(n_active):
+        active[slots[k]] = True
+    Pe = _tri_edges_less_mu(P, tri_n, tri_e, ei, slots, n_active, mu)
+    belief = _mplp_beliefs(U, ei, ej, li, lj)
+    lab = np.empty(n, np.int64)
+    for x in range(n):
+        lab[x] = _argmax_row(belief, x)
+    best_lab = _icm_kernel(U, ei, ej, P, lab.copy(), 20)
+    best = _score(U, ei, ej, P, best_lab)
+    if n and start[0] >= 0:
+        other = _icm_kernel(U, ei, ej, P, start.copy(), 20)
+        v = _score(U, ei, ej, P, other)
+        if v > best:
+            best, best_lab = v, other
+    bound = _tri_bound(U, ei, ej, P, li, lj, tri_n, tri_e, slots, n_active, mu, R)
+    rounds = 0
+    starved = False
+    decrease = np.empty(T)
+    for _ in range(max_rounds):
+        if bound - best <= atol:
+            break
+        for _s in range(sweeps_per_round):
+            _mplp_sweeps(ei, ej, Pe, li, lj, belief, 1)
+            for k in range(n_active):
+                _tri_update(slots[k], k, tri_n, tri_e, ei, Pe, li, lj, mu, R, mm)
+        rounds += 1
+        belief = _mplp_beliefs(U, ei, ej, li, lj)
+        new_bound = _tri_bound(U, ei, ej, P, li, lj, tri_n, tri_e, slots, n_active, mu, R)
+        for x in range(n):
+            lab[x] = _argmax_row(belief, x)
+        cand = _icm_kernel(U, ei, ej, P, lab.copy(), 20)
+        v = _score(U, ei, ej, P, cand)
+        if v > best:
+            best, best_lab = v, cand
+        stalled = bound - new_bound <= 1e-9 * max(1.0, abs(new_bound))
+        bound = min(bound, new_bound)
+        if bound - best <= atol:
+            break
+        added = 0
+        if add_per_round > 0:
+            for t in range(T):
+                if active[t]:
+                    decrease[t] = -np.inf
+                    continue
+                _tri_rest(t, -1, tri_n, tri_e, ei, Pe, li, lj, mu, R)
+                m = 0.0
+                for e in range(3):
+                    b = -np.inf
+                    for x in range(K):
+                        for y in range(K):
+                            if R[e, x, y] > b:
+                                b = R[e, x, y]
+                    m += b
+                decrease[t] = m - _tri_max(R)
+            order = np.argsort(-decrease)
+            for t in order:
+                if added >= add_per_round or not decrease[t] > 1e-12 * max(1.0, abs(bound)):
+                    break
+                if n_active >= cap:
+                    starved = True
+                    break
+                active[t] = True
+                slots[n_active] = t
+                for e in range(3):
+                    for x in range(K):
+                        for y in range(K):
+                            mu[n_active, e, x, y] = 0.0
+                n_active += 1
+                added += 1
+        if starved or (stalled and added == 0):
+            break
+    if bound - best > atol and n and not starved:
+        cand = _expansion_kernel(U, ei, ej, P, best_lab, 5, max_enumeration)
+        cand = _icm_kernel(U, ei, ej, P, cand, 20)
+        v = _score(U, ei, ej, P, cand)
+        if v > best:
+            best, best_lab = v, cand
+    return best_lab, best, bound, n_active, rounds, starved
+
+
+class TriangleMessages:
+    """The state of :func:`mplp_triangles` on one energy's graph, to warm-start it.
+
+    MPLP's edge messages ``li, lj`` (as for :func:`mplp_decode`), the graph's
+    triangles, which of them are active (``slots[:n_active]``) and their
+    shares ``mu`` of the edge potentials.  Any state gives a valid bound for
+    any potentials on the same graph.
+    """
+
+    def __init__(self, n_nodes, edges, n_classes, capacity=64):
+        ei = np.ascontiguousarray(edges[:, 0], dtype=np.int64)
+        ej = np.ascontiguousarray(edges[:, 1], dtype=np.int64)
+        E, K = len(ei), int(n_classes)
+        self.li, self.lj = np.zeros((E, K)), np.zeros((E, K))
+        if n_nodes and E:
+            self.tri_nodes, self.tri_edges = _triangles(int(n_nodes), ei, ej)
+        else:
+            self.tri_nodes = self.tri_edges = np.zeros((0, 3), np.int64)
+        cap = int(min(max(capacity, 0), len(self.tri_nodes)))
+        self.slots = np.zeros(cap, np.int64)
+        self.mu = np.zeros((cap, 3, K, K))
+        self.n_active = 0
+        self.shape = (int(n_nodes), E, K)
+
+    @property
+    def n_triangles(self):
+        return len(self.tri_nodes)
+
+    def grow(self, capacity):
+        """Room for ``capacity`` active triangles (at most all of them)."""
+        cap = int(min(capacity, self.n_triangles))
+        if cap > len(self.slots):
+            slots = np.zeros(cap, np.int64)
+            mu = np.zeros((cap,) + self.mu.shape[1:])
+            slots[:self.n_active] = self.slots[:self.n_active]
+            mu[:self.n_active] = self.mu[:self.n_active]
+            self.slots, self.mu = slots, mu
+
+
+def mplp_triangles(unary, edges, pairwise, state=None, start=None, *, max_rounds=30,
+                   sweeps_per_round=10, add_per_round=20, max_triangles=None,
+                   atol=1e-9, max_enumeration=2**10):
+    """Compiled MPLP tightened by triangles: a labelling, its score and a dual bound.
+
+    The local-polytope relaxation of :func:`mplp_decode` plus, as they are
+    needed, the marginal consistency of the graph's triangles (Sontag,
+    Meltzer, Globerson, Jaakkola and Weiss 2008: the clusters whose first
+    update lowers the bound most are added, ``add_per_round`` at a time).
+    Where the local polytope is loose on frustrated triangles, as on
+    non-associative models, the tightened bound often meets the decoded
+    labelling, which proves it optimal.
+
+    Parameters
+    ----------
+    unary, edges, pairwise
+        A canonical energy, as in :func:`expansion_inference`.
+    state : TriangleMessages, optional
+        Messages and active triangles from an earlier call on the same graph
+        (a warm start; any state gives a valid bound); updated in place.
+        When None a fresh one is made.
+    start : ndarray of shape (n_nodes,), optional
+        A labelling to start the search from (polished by ICM).
+    max_rounds, sweeps_per_round, add_per_round : int
+    max_triangles : int, optional
+        At most this many active triangles (memory: ``72 * n_classes ** 2``
+        bytes each); all of the graph's when None.
+    atol : float
+        Stop once the bound is within ``atol`` of the best score.
+    max_enumeration : int
+        Expansion moves' enumeration limit for the final polish.
+
+    Returns
+    -------
+    labels : ndarray of int64
+    score : float
+    bound : float
+        An upper bound on every labelling's score.
+    state : TriangleMessages
+    """
+    _load()
+    U, ei, ej, P = _arrays(unary, edges, pairwise)
+    n, K = U.shape
+    E = np.column_stack([ei, ej]) if len(ei) else np.zeros((0, 2), np.int64)
+    if state is None:
+        state = TriangleMessages(n, E, K)
+    elif state.shape != (n, len(ei), K):
+        raise ValueError(f"the state is for {state.shape} (nodes, edges, classes), "
+                         f"the energy has {(n, len(ei), K)}")
+    if n == 0 or K == 0:
+        return np.zeros(n, dtype=np.int64), 0.0, 0.0, state
+    limit = state.n_triangles if max_triangles is None else int(max_triangles)
+    st = np.full(max(n, 1), -1, dtype=np.int64) if start is None else \
+        np.ascontiguousarray(start, dtype=np.int64)
+    rounds = int(max_rounds)
+    while True:
+        lab, score, bound, n_active, done, starved = _tmplp_kernel(
+            U, ei, ej, P, state.li, state.lj, state.tri_nodes, state.tri_edges, state.slots,
+            state.mu, np.int64(state.n_active), st, np.int64(rounds),
+            np.int64(sweeps_per_round), np.int64(add_per_round), float(atol),
+            np.int64(max_enumeration))
+        state.n_active = int(n_active)
+        rounds -= max(1, int(done))
+        room = len(state.slots) < min(limit, state.n_triangles)
+        if not (starved and room and rounds > 0):
+            return lab, float(score), float(bound), state
+        state.grow(min(limit, 2 * max(len(state.slots), 16)))
+        st = lab

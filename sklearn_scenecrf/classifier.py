@@ -251,8 +251,9 @@ class ParsimoniousMRFClassifier(ClassifierMixin, BaseEstimator):
         With ``"mip"`` and pairwise terms the rounds are answered by compiled
         MPLP on all scenes (warm-started, with a dual bound per scene, see
         :class:`~sklearn_scenecrf.oracles.MPLPOracle`); once it finds
-        nothing to add, the MIP answers the scenes whose bound is loose, 2 s
-        a scene unless ``time_limit`` is set, so that the bounds and the MIP
+        nothing to add, the scenes whose bound is loose are asked again with
+        MPLP tightened by triangles, and those still loose of the MIP, 2 s a
+        scene unless ``time_limit`` is set, so that the bounds and the MIP
         together certify convergence.  With ``"lp"`` the rounds start with
         compiled alpha-expansion moves on all scenes at once.  Relaxations
         (``"lp"``, ``"qpbo"``) return fractional labellings, which the
@@ -885,7 +886,8 @@ default="auto"
                 # oracle's too, so that what it found is not lost between its
                 # rounds); its bounds certify wherever the relaxation is tight,
                 # and only the scenes where it is not go to the MIP
-                cheap = MPLPOracle(jfm, preps, loss_unary, loss_const, atol=0.25 * self.tol)
+                cheap = MPLPOracle(jfm, preps, loss_unary, loss_const, atol=0.25 * self.tol,
+                                    max_sweeps=20)
             # certifying after MPLP, the MIP only sees scenes whose relaxation
             # is loose, which can take HiGHS minutes: a budget per scene (an
             # answer stopped by it keeps MPLP's bound, and certifies less)

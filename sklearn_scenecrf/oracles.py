@@ -11,8 +11,9 @@ certifies its optimum from bounds on every scene's maximum: an exact
 oracle's optimal answers, or an oracle's dual bounds.
 
 :class:`MPLPOracle` is the default's cheap one: compiled MPLP on every scene,
-warm-started, with a dual bound per answer.  :class:`CertifyingOracle` adds
-an exact solver on the scenes whose bound is loose.
+warm-started, with a dual bound per answer (optionally tightened by the
+graph's triangles).  :class:`CertifyingOracle` asks the scenes whose bound is
+loose again, tightened, then of an exact solver.
 :class:`ExpansionOracle` is compiled alpha-expansion, without bounds.
 :class:`CallbackOracle` wraps any per-scene solve function (the backends of
 :mod:`~sklearn_scenecrf.inference` with their fallbacks).
@@ -349,13 +350,17 @@ class MPLPOracle(ExpansionOracle):
 
     Every scene keeps its MPLP messages (Globerson & Jaakkola 2008) from one
     call to the next: between rounds the weights change little, and the old
-    messages start the new bound close to its optimum.  The beliefs are
-    decoded by ICM (and the last labelling polished by expansion moves);
-    each answer comes with MPLP's bound, an upper bound on the scene's
-    loss-augmented score, so that answers whose bound they meet are
-    ``optimal`` and the learner's primal objective is certified by the bounds
-    even where they are not.  The bound is that of the local-polytope
-    relaxation: where it is loose, only an exact solver closes the gap
+    messages start the new bound close to its optimum.  With ``triangles``
+    the relaxation is tightened, as a scene needs it, by the
+    consistency of its graph's triangles (Sontag et al. 2008,
+    :func:`~sklearn_scenecrf._graphcut.mplp_triangles`), which closes most of
+    the local polytope's gap on non-associative models; the active triangles
+    are kept between calls too.  The beliefs are decoded by ICM (and the last
+    labelling polished by expansion moves); each answer comes with the bound,
+    an upper bound on the scene's loss-augmented score, so that answers whose
+    bound they meet are ``optimal`` and the learner's primal objective is
+    certified by the bounds even where they are not.  Where even the
+    tightened bound is loose, only an exact solver closes the gap
     (:class:`CertifyingOracle`).
 
     Parameters
@@ -366,20 +371,30 @@ class MPLPOracle(ExpansionOracle):
         A scene's search stops once its bound is within ``atol`` of its best
         labelling's score.
     max_sweeps : int, default=100
-        MPLP passes over the edges per scene and call.
+        MPLP passes over the edges (and active triangles) per scene and call.
+    triangles : bool, default=False
+        Tighten the relaxation by triangles (needs numba; ignored without).
+        Its state is kept apart from the plain messages, which start it.
     """
 
-    name = "mplp (compiled, bounded)"
     exact = False
 
-    def __init__(self, jfm, preps, loss_unary, loss_const, *, atol=1e-6, max_sweeps=100):
+    def __init__(self, jfm, preps, loss_unary, loss_const, *, atol=1e-6, max_sweeps=100,
+                 triangles=False):
         super().__init__(jfm, preps, loss_unary, loss_const)
         self.atol = float(atol)
         self.max_sweeps = int(max_sweeps)
+        self.triangles = bool(triangles)
         self._messages = [None] * self.n_samples
+        self._triangles = [None] * self.n_samples
         from .qpbo import _compiled
 
         self._fast = _compiled()
+
+    @property
+    def name(self):
+        return ("mplp with triangles (compiled, bounded)" if self.triangles and self._fast
+                else "mplp (compiled, bounded)")
 
     def _label(self, i, U, E, P, start):
         if not self._fast:  # numpy MPLP (no warm start) and the Python expansion moves
@@ -396,6 +411,14 @@ class MPLPOracle(ExpansionOracle):
         m = self._messages[i]
         if m is None or m[0].shape != (len(E), K):
             m = self._messages[i] = (np.zeros((len(E), K)), np.zeros((len(E), K)))
+        if self.triangles:
+            st = self._triangles[i]
+            if st is None or st.shape != (len(U), len(E), K):
+                st = gc.TriangleMessages(len(U), E, K)
+                st.li[:], st.lj[:] = m  # from the edges' own messages
+            lab, _, bound, self._triangles[i] = gc.mplp_triangles(
+                U, E, P, st, start, max_rounds=self.max_sweeps // 10, atol=self.atol)
+            return lab, bound
         lab, _, bound, _ = gc.mplp_decode(U, E, P, m, start, max_sweeps=self.max_sweeps,
                                           atol=self.atol)
         return lab, bound
@@ -420,12 +443,21 @@ class CertifyingOracle(Oracle):
     exact : Oracle
         Exact (``exact=True``), asked with ``samples``.
     atol : float
+    deepen : float, default=10
+        The loose scenes are first asked of ``base`` again with ``deepen``
+        times its ``max_sweeps`` (1: not at all); only those still loose go
+        to ``exact``.
+    tighten : bool, default=True
+        Ask them again with ``base.triangles`` on: MPLP tightened by
+        triangles, which proves many scenes the local polytope does not.
     """
 
     exact = True
 
-    def __init__(self, base, exact, *, atol):
+    def __init__(self, base, exact, *, atol, deepen=10, tighten=True):
         super().__init__()
+        self.deepen = float(deepen)
+        self.tighten = bool(tighten)
         self.base = base
         self.exact_oracle = exact
         self.atol = float(atol)
@@ -443,6 +475,25 @@ class CertifyingOracle(Oracle):
         # again: its bound stands, and the fit reports the gap it leaves
         loose = np.flatnonzero((upper - value > self.atol) & ~np.isin(idx, list(self.gave_up)))
         psi, loss, optimal = a.psi.copy(), a.loss.copy(), a.optimal.copy()
+        if len(loose) and self.deepen > 1 and hasattr(self.base, "max_sweeps"):
+            # first the bounded oracle itself, longer: it often proves them
+            sweeps, tri = self.base.max_sweeps, getattr(self.base, "triangles", False)
+            self.base.max_sweeps = int(sweeps * self.deepen)
+            self.base.triangles = self.tighten or tri
+            try:
+                d = self.base(w, idx[loose].tolist())
+            finally:
+                self.base.max_sweeps, self.base.triangles = sweeps, tri
+            d_value = d.loss + d.psi @ w
+            better = d_value > value[loose]
+            rows = loose[better]
+            psi[rows], loss[rows] = d.psi[better], d.loss[better]
+            value[rows] = d_value[better]
+            if d.upper is not None:
+                upper[loose] = np.maximum(np.minimum(upper[loose], d.upper), value[loose])
+            optimal[loose] |= (upper[loose] - value[loose]
+                               <= 1e-9 * np.maximum(1.0, np.abs(value[loose])))
+            loose = loose[upper[loose] - value[loose] > self.atol]
         if len(loose):
             self.n_exact += len(loose)
             b = self.exact_oracle(w, idx[loose].tolist())

@@ -460,3 +460,78 @@ def test_mplp_warm_start_keeps_the_bound_valid_and_saves_sweeps():
     assert b2 <= b1 + 1e-9 and s2 <= max(5, s1 // 2)
     with_start = _graphcut.mplp_decode(e.unary, e.edges, e.pairwise, start=lab)[0]
     assert e.score(with_start) >= e.score(_graphcut.icm(e.unary, e.edges, e.pairwise, lab)) - 1e-9
+
+
+def _dense_energy(rng, n, K, scale=2.0):
+    """A complete graph on ``n`` nodes with frustrated (non-submodular) potentials."""
+    edges = np.array([[i, j] for i in range(n) for j in range(i + 1, n)])
+    return Energy(rng.normal(size=(n, K)), edges,
+                  rng.normal(size=(len(edges), K, K)) * scale).canonical()
+
+
+def test_triangles_lists_every_triangle_once():
+    rng = np.random.default_rng(21)
+    for _ in range(20):
+        n = int(rng.integers(1, 9))
+        pairs = [(i, j) for i in range(n) for j in range(i + 1, n) if rng.random() < 0.6]
+        edges = np.array(pairs, dtype=np.int64).reshape(-1, 2)
+        flip = rng.random(len(edges)) < 0.5  # either orientation
+        edges[flip] = edges[flip][:, ::-1]
+        st = _graphcut.TriangleMessages(n, edges, 2)
+        has = {frozenset(p) for p in pairs}
+        want = {(a, b, c) for a in range(n) for b in range(a + 1, n) for c in range(b + 1, n)
+                if {frozenset((a, b)), frozenset((a, c)), frozenset((b, c))} <= has}
+        got = [tuple(t) for t in st.tri_nodes.tolist()]
+        assert len(got) == len(set(got)) and set(got) == want
+        for (a, b, c), (e0, e1, e2) in zip(got, st.tri_edges.tolist()):
+            assert {frozenset(edges[e0]), frozenset(edges[e1]), frozenset(edges[e2])} == \
+                {frozenset((a, b)), frozenset((a, c)), frozenset((b, c))}
+            assert frozenset(edges[e0]) == frozenset((a, b))
+            assert frozenset(edges[e1]) == frozenset((a, c))
+
+
+def test_mplp_triangles_bounds_the_optimum_and_tightens_mplp():
+    rng = np.random.default_rng(22)
+    tighter = exact = 0
+    for t in range(60):
+        n, K = int(rng.integers(3, 7)), int(rng.integers(2, 4))
+        e = _dense_energy(rng, n, K)
+        opt = _brute_max(e)
+        lab, score, bound, st = _graphcut.mplp_triangles(e.unary, e.edges, e.pairwise)
+        assert score == pytest.approx(e.score(lab), abs=1e-9)
+        assert score <= opt + 1e-9
+        assert bound >= opt - 1e-9 * max(1.0, abs(opt))
+        _, _, plain, _ = _graphcut.mplp_decode(e.unary, e.edges, e.pairwise, max_sweeps=2000)
+        tighter += bound < plain - 1e-6
+        exact += bound - opt < 1e-6
+        assert 0 <= st.n_active <= st.n_triangles
+    # frustrated complete graphs: the triangles often close MPLP's gap
+    assert tighter >= 10 and exact >= 30
+
+
+def test_mplp_triangles_is_exact_on_a_triangle():
+    rng = np.random.default_rng(23)
+    for _ in range(30):
+        e = _dense_energy(rng, 3, int(rng.integers(2, 5)), scale=3.0)
+        lab, score, bound, _ = _graphcut.mplp_triangles(e.unary, e.edges, e.pairwise,
+                                                        max_rounds=200)
+        opt = _brute_max(e)
+        # one triangle is the whole graph: its consistency is the marginal polytope
+        assert bound == pytest.approx(opt, abs=1e-6)
+        assert score == pytest.approx(opt, abs=1e-9)
+
+
+def test_mplp_triangles_warm_state_stays_valid_and_is_checked():
+    rng = np.random.default_rng(24)
+    e = _dense_energy(rng, 6, 3)
+    _, _, _, st = _graphcut.mplp_triangles(e.unary, e.edges, e.pairwise, max_rounds=50)
+    assert st.n_active > 0
+    other = Energy(e.unary + rng.normal(size=e.unary.shape), e.edges,
+                   e.pairwise * 1.5).canonical()
+    # another energy on the same graph, from this state: still a valid bound
+    _, score, bound, _ = _graphcut.mplp_triangles(other.unary, other.edges, other.pairwise, st,
+                                                  max_rounds=0)
+    assert bound >= _brute_max(other) - 1e-9
+    small = _dense_energy(rng, 5, 3)
+    with pytest.raises(ValueError, match="state"):
+        _graphcut.mplp_triangles(small.unary, small.edges, small.pairwise, st)

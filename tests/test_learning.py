@@ -190,3 +190,36 @@ def test_certifying_oracle_gives_up_on_scenes_the_exact_one_cannot_prove(graphs)
     np.testing.assert_allclose(first.upper, np.maximum(ref.upper, ref.loss + ref.psi @ w))
     cert(w)
     assert len(TimedOut.asked) == 1  # not asked again
+
+
+def test_certifying_oracle_first_tightens_the_loose_scenes_by_triangles(graphs):
+    from sklearn_scenecrf.inference import get_inference
+    from sklearn_scenecrf.oracles import CertifyingOracle, MPLPOracle, Oracle, OracleAnswer
+
+    clf, jfm, preps, lu, lc = _oracle_parts(graphs[:6])
+    mip = get_inference("mip")
+    w = clf.coef_
+    asked = {}
+    for tighten in (False, True):
+        base = MPLPOracle(jfm, preps, lu, lc, atol=1e-9, max_sweeps=10)
+
+        class Spy(Oracle):
+            name, exact = "spy", True
+
+            def _solve(self, w, samples, tighten=tighten):
+                asked[tighten] = list(samples)
+                a = base(w, samples)
+                return OracleAnswer(a.psi, a.loss, np.zeros(len(samples), dtype=bool), a.upper)
+
+        cert = CertifyingOracle(base, Spy(), atol=1e-6, deepen=20, tighten=tighten)
+        out = cert(w)
+        assert not base.triangles  # restored after the deeper call
+        value = out.loss + out.psi @ w
+        for i, p in enumerate(preps):
+            opt = mip(jfm.energy(p, w, unary_extra=lu[i])).objective + lc[i]
+            assert value[i] <= opt + 1e-7 * max(1.0, abs(opt))
+            assert out.upper[i] >= opt - 1e-7 * max(1.0, abs(opt))
+    if not asked.get(False):
+        pytest.skip("every bound was tight: nothing to tighten")
+    # the triangles leave the exact oracle fewer scenes than the plain relaxation
+    assert set(asked.get(True, [])) < set(asked[False])
