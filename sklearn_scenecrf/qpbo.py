@@ -1047,7 +1047,8 @@ def solve_qpbo_complete(energy, *, exact_solver=None, max_enumeration=100000, mp
         Largest number of joint assignments enumerated for one component.
     mplp_iter : int, default 0
         If positive, also run that many sweeps of MPLP message passing
-        (:func:`~sklearn_scenecrf.message_passing.mplp`), polish the argmax of
+        (compiled, :func:`~sklearn_scenecrf._graphcut.mplp_decode`, where numba
+        is there, else :func:`~sklearn_scenecrf.message_passing.mplp`), polish the argmax of
         its beliefs by ICM and expansion moves, and keep the better of the two
         labellings.  Graph cut and expansion often stop at a local optimum on
         loss-augmented energies; on the Cornell home scenes 30 sweeps found
@@ -1133,9 +1134,16 @@ def solve_qpbo_complete(energy, *, exact_solver=None, max_enumeration=100000, mp
     info["n_changed_by_polish"] = int(np.count_nonzero(labels != before))
     info["mplp_won"] = False
     if K and mplp_iter > 0 and len(canon.edges) and not (res.optimal and fixed.all()):
-        from .message_passing import mplp
+        if _compiled():  # the same dual, compiled (edge after edge), decoded by ICM
+            from ._graphcut import mplp_decode
 
-        other = expansion(canon, icm(canon, mplp(canon, max_iter=mplp_iter, tol=0).labels))
+            start = mplp_decode(canon.unary, canon.edges, canon.pairwise,
+                                max_sweeps=mplp_iter)[0]
+        else:
+            from .message_passing import mplp
+
+            start = mplp(canon, max_iter=mplp_iter, tol=0).labels
+        other = expansion(canon, icm(canon, start))
         if canon.score(other) > canon.score(labels):
             labels, info["mplp_won"] = other, True
     Y = canon.as_indicator(labels)
