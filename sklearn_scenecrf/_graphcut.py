@@ -1652,6 +1652,31 @@ def _mplp_sweeps(ei, ej, P, li, lj, belief, n_sweeps):
 
 
 @njit
+def _better(U, ei, ej, P, cand, best_lab, best):
+    """``cand`` polished by ICM (in place) if it then beats ``best``, else the best so far."""
+    cand = _icm_kernel(U, ei, ej, P, cand, 20)
+    v = _score(U, ei, ej, P, cand)
+    if v > best:
+        return cand, v
+    return best_lab, best
+
+
+@njit
+def _decoded(U, ei, ej, P, belief, lab):
+    """The beliefs' argmax (in the work array ``lab``) polished by ICM, and its score."""
+    for x in range(U.shape[0]):
+        lab[x] = _argmax_row(belief, x)
+    cand = _icm_kernel(U, ei, ej, P, lab.copy(), 20)  # ICM works in place
+    return cand, _score(U, ei, ej, P, cand)
+
+
+def _start_labels(start, n):
+    """``start`` as the kernels take it: int64, or all -1 (none) when None."""
+    return np.full(max(n, 1), -1, dtype=np.int64) if start is None else \
+        np.ascontiguousarray(start, dtype=np.int64)
+
+
+@njit
 def _mplp_kernel(U, ei, ej, P, li, lj, start, max_sweeps, check_every, atol, max_enumeration):
     """MPLP from the messages ``li, lj`` (updated in place), decoded as it goes.
 
@@ -1665,15 +1690,9 @@ def _mplp_kernel(U, ei, ej, P, li, lj, start, max_sweeps, check_every, atol, max
     n, K = U.shape
     belief = _mplp_beliefs(U, ei, ej, li, lj)
     lab = np.empty(n, np.int64)
-    for x in range(n):
-        lab[x] = _argmax_row(belief, x)
-    best_lab = _icm_kernel(U, ei, ej, P, lab.copy(), 20)  # ICM works in place
-    best = _score(U, ei, ej, P, best_lab)
+    best_lab, best = _decoded(U, ei, ej, P, belief, lab)
     if n and start[0] >= 0:
-        other = _icm_kernel(U, ei, ej, P, start.copy(), 20)
-        v = _score(U, ei, ej, P, other)
-        if v > best:
-            best, best_lab = v, other
+        best_lab, best = _better(U, ei, ej, P, start.copy(), best_lab, best)
     bound = _mplp_bound(belief, P, li, lj)
     sweeps = 0
     while bound - best > atol and sweeps < max_sweeps:
@@ -1682,10 +1701,7 @@ def _mplp_kernel(U, ei, ej, P, li, lj, start, max_sweeps, check_every, atol, max
         sweeps += k
         belief = _mplp_beliefs(U, ei, ej, li, lj)
         new_bound = _mplp_bound(belief, P, li, lj)
-        for x in range(n):
-            lab[x] = _argmax_row(belief, x)
-        cand = _icm_kernel(U, ei, ej, P, lab.copy(), 20)
-        v = _score(U, ei, ej, P, cand)
+        cand, v = _decoded(U, ei, ej, P, belief, lab)
         if v > best:
             best, best_lab = v, cand
         stalled = bound - new_bound <= 1e-9 * max(1.0, abs(new_bound))
@@ -1694,10 +1710,7 @@ def _mplp_kernel(U, ei, ej, P, li, lj, start, max_sweeps, check_every, atol, max
             break
     if bound - best > atol and n:
         cand = _expansion_kernel(U, ei, ej, P, best_lab, 5, max_enumeration)
-        cand = _icm_kernel(U, ei, ej, P, cand, 20)
-        v = _score(U, ei, ej, P, cand)
-        if v > best:
-            best, best_lab = v, cand
+        best_lab, best = _better(U, ei, ej, P, cand, best_lab, best)
     return best_lab, best, bound, sweeps
 
 
@@ -1739,8 +1752,7 @@ def mplp_decode(unary, edges, pairwise, messages=None, start=None, *, max_sweeps
     li, lj = messages
     if n == 0 or K == 0:
         return np.zeros(n, dtype=np.int64), 0.0, 0.0, 0
-    st = np.full(max(n, 1), -1, dtype=np.int64) if start is None else \
-        np.ascontiguousarray(start, dtype=np.int64)
+    st = _start_labels(start, n)
     lab, score, bound, sweeps = _mplp_kernel(U, ei, ej, P, li, lj, st, np.int64(max_sweeps),
                                              np.int64(check_every), float(atol),
                                              np.int64(max_enumeration))
@@ -1927,15 +1939,9 @@ def _tmplp_kernel(U, ei, ej, P, li, lj, tri_n, tri_e, slots, mu, n_active, start
     Pe = _tri_edges_less_mu(P, tri_n, tri_e, ei, slots, n_active, mu)
     belief = _mplp_beliefs(U, ei, ej, li, lj)
     lab = np.empty(n, np.int64)
-    for x in range(n):
-        lab[x] = _argmax_row(belief, x)
-    best_lab = _icm_kernel(U, ei, ej, P, lab.copy(), 20)
-    best = _score(U, ei, ej, P, best_lab)
+    best_lab, best = _decoded(U, ei, ej, P, belief, lab)
     if n and start[0] >= 0:
-        other = _icm_kernel(U, ei, ej, P, start.copy(), 20)
-        v = _score(U, ei, ej, P, other)
-        if v > best:
-            best, best_lab = v, other
+        best_lab, best = _better(U, ei, ej, P, start.copy(), best_lab, best)
     bound = _tri_bound(U, ei, ej, P, li, lj, tri_n, tri_e, slots, n_active, mu, R)
     rounds = 0
     starved = False
@@ -1950,10 +1956,7 @@ def _tmplp_kernel(U, ei, ej, P, li, lj, tri_n, tri_e, slots, mu, n_active, start
         rounds += 1
         belief = _mplp_beliefs(U, ei, ej, li, lj)
         new_bound = _tri_bound(U, ei, ej, P, li, lj, tri_n, tri_e, slots, n_active, mu, R)
-        for x in range(n):
-            lab[x] = _argmax_row(belief, x)
-        cand = _icm_kernel(U, ei, ej, P, lab.copy(), 20)
-        v = _score(U, ei, ej, P, cand)
+        cand, v = _decoded(U, ei, ej, P, belief, lab)
         if v > best:
             best, best_lab = v, cand
         stalled = bound - new_bound <= 1e-9 * max(1.0, abs(new_bound))
@@ -1985,20 +1988,14 @@ def _tmplp_kernel(U, ei, ej, P, li, lj, tri_n, tri_e, slots, mu, n_active, start
                     break
                 active[t] = True
                 slots[n_active] = t
-                for e in range(3):
-                    for x in range(K):
-                        for y in range(K):
-                            mu[n_active, e, x, y] = 0.0
+                mu[n_active] = 0.0
                 n_active += 1
                 added += 1
         if starved or (stalled and added == 0):
             break
     if bound - best > atol and n and not starved:
         cand = _expansion_kernel(U, ei, ej, P, best_lab, 5, max_enumeration)
-        cand = _icm_kernel(U, ei, ej, P, cand, 20)
-        v = _score(U, ei, ej, P, cand)
-        if v > best:
-            best, best_lab = v, cand
+        best_lab, best = _better(U, ei, ej, P, cand, best_lab, best)
     return best_lab, best, bound, n_active, rounds, starved
 
 
@@ -2093,8 +2090,7 @@ def mplp_triangles(unary, edges, pairwise, state=None, start=None, *, max_rounds
     if n == 0 or K == 0:
         return np.zeros(n, dtype=np.int64), 0.0, 0.0, state
     limit = state.n_triangles if max_triangles is None else int(max_triangles)
-    st = np.full(max(n, 1), -1, dtype=np.int64) if start is None else \
-        np.ascontiguousarray(start, dtype=np.int64)
+    st = _start_labels(start, n)
     rounds = int(max_rounds)
     while True:
         lab, score, bound, n_active, done, starved = _tmplp_kernel(

@@ -149,6 +149,11 @@ def _expansion_labels():
     return labels
 
 
+def _meets(upper, value):
+    """Whether each bound is met by its labelling's value (to rounding): proved optimal."""
+    return upper - value <= 1e-9 * np.maximum(1.0, np.abs(value))
+
+
 class ExpansionOracle(Oracle):
     """Loss-augmented alpha-expansion over single-label scenes, batched.
 
@@ -290,8 +295,7 @@ class ExpansionOracle(Oracle):
         # the scores in the loss-augmented energy: w . psi + the loss's unary part
         upper = bound + self.loss_const[idx]
         value = loss + psi @ w
-        # a bound the labelling meets (to rounding) proves it optimal
-        optimal = upper - value <= 1e-9 * np.maximum(1.0, np.abs(value))
+        optimal = _meets(upper, value)
         upper = np.maximum(upper, value)
         return OracleAnswer(psi, loss, optimal, None if np.all(np.isinf(bound)) else upper)
 
@@ -491,8 +495,7 @@ class CertifyingOracle(Oracle):
             value[rows] = d_value[better]
             if d.upper is not None:
                 upper[loose] = np.maximum(np.minimum(upper[loose], d.upper), value[loose])
-            optimal[loose] |= (upper[loose] - value[loose]
-                               <= 1e-9 * np.maximum(1.0, np.abs(value[loose])))
+            optimal[loose] |= _meets(upper[loose], value[loose])
             loose = loose[upper[loose] - value[loose] > self.atol]
         if len(loose):
             self.n_exact += len(loose)
