@@ -31,7 +31,7 @@ give the table averaged over their splits, with the spread.
 A directory with only raw node features for a kind gets the node-only rows
 with a 4-fold GroupKFold by scene; the rows that need edges are skipped.
 
-The work is done by :mod:`sklearn_scenecrf.reproduce` (also run by
+The work is done by :mod:`sklearn_scenecrf.experiments` (also run by
 ``scenecrf reproduce``); this script keeps the benchmark's command line.
 """
 
@@ -39,7 +39,7 @@ import argparse
 import sys
 import warnings
 
-from sklearn_scenecrf.reproduce import add_arguments, run_from_args
+from sklearn_scenecrf.experiments import add_arguments, run_from_args
 
 
 def main(argv=None):

@@ -18,9 +18,7 @@ import tracemalloc
 
 import numpy as np
 
-from sklearn_scenecrf import EdgeGraphBuilder, NodeFeaturizer
-from sklearn_scenecrf.segmentation import SceneSegmenter
-from sklearn_scenecrf.simulate import make_indoor_scenes
+from sklearn_scenecrf import make_indoor_scenes, make_scene_pipeline
 
 
 def stage(fn, *args):
@@ -52,10 +50,10 @@ def main(argv=None):
                              random_state=args.random_state)[0]
     print(f"simulated {big.n_points} points in {time.perf_counter() - t:.1f} s", file=sys.stderr)
     rng = np.random.default_rng(args.random_state)
-    seg = SceneSegmenter(voxel_size=args.voxel_size or None, n_jobs=args.n_jobs)
-    nodes = NodeFeaturizer(n_jobs=1)
-    edges = EdgeGraphBuilder(context_range=args.context_range,
-                             resolution=args.edge_resolution or None, n_jobs=1)
+    pipe = make_scene_pipeline(
+        n_jobs=1, segment__voxel_size=args.voxel_size or None, segment__n_jobs=args.n_jobs,
+        edges__context_range=args.context_range, edges__resolution=args.edge_resolution or None)
+    seg, nodes, edges = (pipe.named_steps[k] for k in ("segment", "nodes", "edges"))
     rows = []
     for n in sizes:
         if n > big.n_points:

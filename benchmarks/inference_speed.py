@@ -21,8 +21,9 @@ backend found (for ``"qpbo"``, which may leave segments unlabelled, no
 score), and on how many the backend proved its labelling optimal (its
 ``optimal``; none for the relaxations ``"lp"`` and ``"qpbo"``, whose
 ``optimal`` is about the relaxation).  Warnings, such as a
-MIP stopped by its time limit, are shown once.  The DEVELOPERS targets: exact MIP under 0.5 s a scene, graph cut
-that labels every segment under 5 ms.
+MIP stopped by its time limit, are shown once.  The DEVELOPERS targets:
+exact MIP under 0.5 s a scene, graph cut that labels every segment under
+5 ms.
 """
 
 import argparse
@@ -34,8 +35,7 @@ import warnings
 import numpy as np
 
 from sklearn_scenecrf import get_inference, make_scene_graphs
-from sklearn_scenecrf.reproduce import COMPARED_INFERENCE, mrf_model
-
+from sklearn_scenecrf.experiments import COMPARED_INFERENCE, mrf_model
 
 # their ``optimal`` says the relaxation was solved, not that the labelling is best
 RELAXATIONS = ("lp", "qpbo")

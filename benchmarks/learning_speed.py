@@ -20,7 +20,7 @@ Hamming loss; this package ``1/2 |w|^2 + C xi`` over the mean share of wrong seg
 ``C = 0.1, tol = 0.01``).  The node-only model is a Crammer-Singer SVM; for scenes of one size
 ``N`` it is ``LinearSVC(multi_class="crammer_singer", C=C N / n)`` (:func:`ours_to_liblinear`),
 and exactly, for any sizes, the rescaled problem of
-:func:`sklearn_scenecrf._crammer_singer.liblinear_problem` (rows ``x_j / m_j``,
+:func:`sklearn_scenecrf.learning._crammer_singer.liblinear_problem` (rows ``x_j / m_j``,
 ``sample_weight = c_j m_j``, ``C=1``), which is what the ``node_only`` section fits.
 
 **Sections** (``--sections``, comma-separated; all by default):
@@ -34,7 +34,7 @@ and exactly, for any sizes, the rescaled problem of
     time as a multiple of ``LinearSVC(C=0.1, dual=True)``'s on the stacked node features
     (median of ``--repeat`` fits in the same run; ``dual=True`` is the setting of the
     reference figures, liblinear's dual running to its 1000-iteration cap, about 1 s).  Then
-    the batched expansion oracle alone (``sklearn_scenecrf.oracles.ExpansionOracle``) on the
+    the batched expansion oracle alone (``sklearn_scenecrf.learning.ExpansionOracle``) on the
     training scenes at the learned weights: milliseconds per scene, the first call (no warm
     start) and the median over ``--oracle-repeat`` calls; pystruct's qpbo oracle took 7.2 ms.
     pystruct's figures from the README are printed for reference (OneSlackSSVM + qpbo
@@ -42,7 +42,7 @@ and exactly, for any sizes, the rescaled problem of
 ``node_only``
     ``potentials="node_only"`` (the exact Crammer-Singer solver) for every ``--node-C`` on the
     frozen graphs' node features, and on the Cornell home scenes' fold 1 (binned as Table 1
-    bins them, ``sklearn_scenecrf.reproduce.binned``) when ``--data`` is given, against
+    bins them, ``sklearn_scenecrf.experiments.binned``) when ``--data`` is given, against
     liblinear's Crammer-Singer on the same problem: seconds, ratio, test accuracy, both
     primal objectives, and whether the test predictions change between the C values.
 ``scaling``
@@ -119,7 +119,7 @@ def ours_to_liblinear(C_ours, n_scenes, mean_segments):
     Exact for scenes of one size ``N``: our slack of a segment of a scene of ``N_i`` segments
     weighs ``C / (n N_i)``, liblinear's ``C_liblinear`` per row, and our weights are
     liblinear's divided by ``N``.  For scenes of different sizes use
-    :func:`sklearn_scenecrf._crammer_singer.liblinear_problem`.
+    :func:`sklearn_scenecrf.learning._crammer_singer.liblinear_problem`.
     """
     return C_ours * mean_segments / n_scenes
 
@@ -287,14 +287,14 @@ def linearsvc_yardstick(train, test, repeat=3):
 def expansion_oracle_ms(clf, train, repeat=5, kind="expansion"):
     """Milliseconds per scene of a batched oracle at ``coef_``.
 
-    ``kind``: ``"expansion"`` (:class:`~sklearn_scenecrf.oracles.ExpansionOracle`) or
-    ``"mplp"`` (:class:`~sklearn_scenecrf.oracles.MPLPOracle`, the default's cheap oracle,
+    ``kind``: ``"expansion"`` (:class:`~sklearn_scenecrf.learning.ExpansionOracle`) or
+    ``"mplp"`` (:class:`~sklearn_scenecrf.learning.MPLPOracle`, the default's cheap oracle,
     at the classifier's ``tol``).  ``first_ms``: the first call of a fresh oracle (no last
     answer or messages to start from); ``median_ms``: the median of ``repeat`` calls (later
     calls start from the last answer, as in learning); ``max_ms``: the slowest call.  A
     throw-away call compiles the kernels first.
     """
-    from sklearn_scenecrf.oracles import ExpansionOracle, MPLPOracle
+    from sklearn_scenecrf.learning import ExpansionOracle, MPLPOracle
 
     def make(jfm, preps, lu, lc):
         if kind == "mplp":
@@ -521,7 +521,7 @@ def node_only_on(name, train, test, C_grid, max_iter=None, fit_timeout=None):
     """Our exact node-only solver against liblinear's Crammer-Singer on the same problem."""
     from sklearn.svm import LinearSVC
 
-    from sklearn_scenecrf._crammer_singer import liblinear_problem, objectives
+    from sklearn_scenecrf.learning._crammer_singer import liblinear_problem, objectives
 
     train, test = _node_graphs(train), _node_graphs(test)
     classes = np.unique(np.concatenate([np.asarray(g.labels) for g in train]))
@@ -598,7 +598,7 @@ def node_only_on(name, train, test, C_grid, max_iter=None, fit_timeout=None):
 def cornell_fold1(data):
     """The Cornell home scenes' fold 1, node features binned as Table 1 bins them."""
     from sklearn_scenecrf.datasets import load_cornell
-    from sklearn_scenecrf.reproduce import binned, feature_columns, raw_graphs
+    from sklearn_scenecrf.experiments import binned, feature_columns, raw_graphs
 
     bunch = load_cornell(data, "home", edge_features="file")
     if bunch.raw is None or not bunch.folds:

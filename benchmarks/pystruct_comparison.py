@@ -88,7 +88,7 @@ from pathlib import Path
 import numpy as np
 
 from sklearn_scenecrf import ParsimoniousMRFClassifier, SceneGraph, make_scene_graphs
-from sklearn_scenecrf.potentials import _edge_block
+from sklearn_scenecrf.crf._potentials import _edge_block
 
 DEFAULT_BENCH = Path(__file__).resolve().parents[2] / "shared" / "bench" / "ssvm_graphs.npz"
 DEFAULT_PYSTRUCT_C = 0.1
@@ -336,7 +336,8 @@ def _pystruct(train, test, names, args, inference, C_p, tol_p):
             done = subprocess.run([args.pystruct_python, runner, npz, json.dumps(cfg)],
                                   capture_output=True, text=True)
         except OSError as exc:
-            raise SystemExit(f"cannot run --pystruct-python {args.pystruct_python}: {exc}")
+            raise SystemExit(
+                f"cannot run --pystruct-python {args.pystruct_python}: {exc}") from None
     if done.returncode:
         raise SystemExit(f"the pystruct run failed:\n{done.stderr.strip()}")
     res = json.loads(done.stdout.strip().splitlines()[-1])

@@ -1,7 +1,7 @@
 """Time and peak memory of the pipeline against points and against scenes.
 
     python benchmarks/scale.py [--quick] [--points 250000,1000000,2500000,5000000]
-        [--scenes 1,4,16] [--scene-points 250000] [--settings demo|defaults]
+        [--scenes 1,4,16] [--scene-points 250000] [--settings demo|voxel-free]
         [--chunk-size 100000] [--n-jobs 2] [--no-fit] [--json out.json]
 
 Against points: one scan of N points goes through the front end
@@ -27,10 +27,10 @@ each stage's figure is its own peak, the input scenes included);
 ``tree_peak_gb`` is the peak of the summed RSS of the process and its joblib
 workers, sampled every 20 ms (it catches the memory of parallel workers,
 which ``peak_gb`` does not see); ``base_gb`` is the RSS after loading the
-input.  Times are wall-clock seconds.  ``--settings demo`` (default) uses
-the segmenter of ``scenecrf demo`` and the README (``radius=0.06``,
-``voxel_size=0.015``, ...); ``defaults`` uses ``SceneSegmenter()`` as it
-comes (no voxel grid).
+input.  Times are wall-clock seconds.  ``--settings demo`` (default) is the package's recipe
+(:func:`~sklearn_scenecrf.make_scene_pipeline`, as ``scenecrf demo`` and the
+README use it) with the colour test; ``voxel-free`` is the same without its
+voxel grid, every point segmented.
 """
 
 import argparse
@@ -146,27 +146,20 @@ class _TreeSampler(threading.Thread):
 
 
 def _pipeline(cfg):
-    from sklearn_scenecrf import EdgeGraphBuilder, NodeFeaturizer, ParsimoniousMRFClassifier
-    from sklearn_scenecrf.binning import SceneGraphBinner
-    from sklearn_scenecrf.cli import _segmenter
-    from sklearn_scenecrf.segmentation import SceneSegmenter
-    from sklearn_scenecrf.simulate import OFFICE_OBJECT_PARTS
+    from sklearn_scenecrf import make_scene_pipeline
+    from sklearn_scenecrf.pointcloud import OFFICE_OBJECT_PARTS
 
-    n_jobs = cfg["n_jobs"]
-    # the README's settings: the demo's, with the colour test
-    seg = (_segmenter(n_jobs, 0.15) if cfg["settings"] == "demo"
-           else SceneSegmenter(n_jobs=n_jobs))
+    segment = {"segment__color_threshold": 0.15}  # the README's quick start
+    if cfg["settings"] == "voxel-free":
+        segment["segment__voxel_size"] = None
     if cfg["chunk_size"] is not None:
-        seg.set_params(chunk_size=cfg["chunk_size"] or None)
-    steps = [("segment", seg), ("nodes", NodeFeaturizer(n_jobs=n_jobs)),
-             ("edges", EdgeGraphBuilder(context_range=0.3, n_jobs=n_jobs)),
-             ("bins", SceneGraphBinner())]
-    if cfg["fit"]:
-        steps.append(("fit", ParsimoniousMRFClassifier(
-            C=1.0, object_parts=OFFICE_OBJECT_PARTS, train_inference="qpbo_complete",
-            inference="qpbo_complete", tol=0.05, max_iter=100, n_jobs=n_jobs,
-            random_state=0)))
-    return steps
+        segment["segment__chunk_size"] = cfg["chunk_size"] or None
+    pipe = make_scene_pipeline(
+        n_jobs=cfg["n_jobs"], **segment, edges__context_range=0.3,
+        mrf__object_parts=OFFICE_OBJECT_PARTS, mrf__train_inference="qpbo_complete",
+        mrf__inference="qpbo_complete", mrf__tol=0.05, mrf__max_iter=100, mrf__random_state=0)
+    steps = [("fit" if name == "mrf" else name, est) for name, est in pipe.steps]
+    return steps if cfg["fit"] else steps[:-1]
 
 
 def child(path, cfg):
@@ -237,7 +230,7 @@ def main(argv=None):
                    help="most points of one simulated room of a scan")
     p.add_argument("--scenes", default="1,4,16")
     p.add_argument("--scene-points", type=int, default=250_000)
-    p.add_argument("--settings", choices=["demo", "defaults"], default="demo")
+    p.add_argument("--settings", choices=["demo", "voxel-free"], default="demo")
     p.add_argument("--chunk-size", type=int, default=None,
                    help="SceneSegmenter chunk_size (0: one block; default: its default)")
     p.add_argument("--n-jobs", type=int, default=2)

@@ -16,12 +16,12 @@ import time
 import warnings
 
 import numpy as np
+from sklearn.base import clone
 from sklearn.model_selection import GroupKFold
 
-from sklearn_scenecrf import make_indoor_scenes
-from sklearn_scenecrf.__main__ import _features, _model, _segmenter
+from sklearn_scenecrf import make_indoor_scenes, make_scene_pipeline
 from sklearn_scenecrf.metrics import fold_average, labelling_scores
-from sklearn_scenecrf.simulate import HOME_OBJECT_PARTS, OFFICE_OBJECT_PARTS
+from sklearn_scenecrf.pointcloud import HOME_OBJECT_PARTS, OFFICE_OBJECT_PARTS
 
 
 def main(argv=None):
@@ -43,11 +43,16 @@ def main(argv=None):
     args = p.parse_args(argv)
     t = time.perf_counter()
     scenes = make_indoor_scenes(args.n_scenes, kind=args.kind, random_state=args.random_state)
-    scenes = _segmenter(args.n_jobs, args.color_threshold or None).fit_transform(scenes)
-    graphs = _features(0.3 if args.kind == "office" else 0.6, args.n_jobs).fit_transform(scenes)
+    parts = OFFICE_OBJECT_PARTS if args.kind == "office" else HOME_OBJECT_PARTS
+    recipe = make_scene_pipeline(
+        n_jobs=args.n_jobs, segment__color_threshold=args.color_threshold or None,
+        edges__context_range=0.3 if args.kind == "office" else 0.6, mrf__C=args.C,
+        mrf__object_parts=parts, mrf__train_inference=args.train_inference,
+        mrf__inference=args.inference, mrf__tol=args.tol, mrf__max_iter=args.max_iter,
+        mrf__random_state=args.random_state)
+    graphs = recipe[:3].fit_transform(scenes)
     print(f"{args.kind}: {len(graphs)} scenes, {sum(g.n_nodes for g in graphs)} segments "
           f"({time.perf_counter() - t:.0f}s)", file=sys.stderr)
-    parts = OFFICE_OBJECT_PARTS if args.kind == "office" else HOME_OBJECT_PARTS
     folds = list(GroupKFold(4).split(graphs, groups=np.arange(len(graphs))))
     rows = []
     for pot in args.models.split(","):
@@ -55,7 +60,8 @@ def main(argv=None):
         for tr, te in folds:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", UserWarning)
-                m = _model(pot, parts, args).fit([graphs[i] for i in tr])
+                m = clone(recipe[3:]).set_params(mrf__potentials=pot)
+                m.fit([graphs[i] for i in tr])
             per.append(labelling_scores([graphs[i].labels for i in te],
                                         m.predict([graphs[i] for i in te])))
         avg = fold_average(per)

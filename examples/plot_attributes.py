@@ -10,7 +10,7 @@ seating-areas, small-objects, table-top-objects, electronics -- with the same mo
 multi-label mode: a segment may switch on several indicators, there is no sum-to-one
 constraint, and the loss counts wrong attribute indicators.
 
-Each segment gets the attributes of its class (:mod:`sklearn_scenecrf.attributes`), and
+Each segment gets the attributes of its class (:mod:`sklearn_scenecrf.crf`), and
 :func:`~sklearn_scenecrf.attribute_scores` counts precision and recall over attributes, as
 the paper does.
 """
@@ -22,27 +22,22 @@ import warnings
 
 import matplotlib.pyplot as plt
 import numpy as np
-from sklearn.pipeline import make_pipeline
 
 from sklearn_scenecrf import (
-    EdgeGraphBuilder,
-    NodeFeaturizer,
-    ParsimoniousMRFClassifier,
     SceneGraph,
-    SceneGraphBinner,
-    SceneSegmenter,
     attribute_scores,
     make_indoor_scenes,
+    make_scene_pipeline,
 )
-from sklearn_scenecrf.attributes import ATTRIBUTES, OFFICE_ATTRIBUTES, attribute_matrix
+from sklearn_scenecrf.crf import ATTRIBUTES, OFFICE_ATTRIBUTES, attribute_matrix
 
 # the paper gives each kind of room the attributes its classes have: no fabric in offices
 names = [a for a in ATTRIBUTES if any(a in attrs for attrs in OFFICE_ATTRIBUTES.values())]
 scenes = make_indoor_scenes(6, kind="office", random_state=3)
-front = make_pipeline(
-    SceneSegmenter(radius=0.06, distance_threshold=0.02, angle_threshold=20,
-                   voxel_size=0.015, min_size=200),
-    NodeFeaturizer(), EdgeGraphBuilder(context_range=0.3))
+recipe = make_scene_pipeline(
+    edges__context_range=0.3, mrf__multilabel=True, mrf__train_inference="qpbo",
+    mrf__inference="qpbo", mrf__tol=0.05, mrf__max_iter=100)
+front = recipe[:3]
 graphs = [SceneGraph(g.node_features, g.edges, g.edge_features, labels=g.labels,
                      attributes=attribute_matrix(g.labels, "office", names), scene_id=g.scene_id,
                      segment_ids=g.segment_ids)
@@ -58,8 +53,7 @@ print(f"{len(names)} attributes; a monitor has",
 # returns 0/1 matrices.  Expansion moves need one label per segment, so the graph cut
 # ``"qpbo"`` does loss-augmented inference here; without sum-to-one its relaxation is
 # tight for far more segments than in single-label mode.
-model = make_pipeline(SceneGraphBinner(), ParsimoniousMRFClassifier(
-    multilabel=True, train_inference="qpbo", inference="qpbo", tol=0.05, max_iter=100))
+model = recipe[3:]
 with warnings.catch_warnings():
     warnings.filterwarnings("ignore", message="the cutting plane did not reach tol")
     model.fit(train)

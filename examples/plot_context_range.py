@@ -26,27 +26,21 @@ import warnings
 import matplotlib.pyplot as plt
 import numpy as np
 from joblib import Parallel, delayed
-from sklearn.pipeline import make_pipeline
 
 from sklearn_scenecrf import (
-    EdgeGraphBuilder,
-    NodeFeaturizer,
-    ParsimoniousMRFClassifier,
-    SceneGraphBinner,
-    SceneSegmenter,
     labelling_scores,
     make_indoor_scenes,
+    make_scene_pipeline,
 )
-from sklearn_scenecrf.simulate import HOME_OBJECT_PARTS, OFFICE_OBJECT_PARTS
+from sklearn_scenecrf.pointcloud import HOME_OBJECT_PARTS, OFFICE_OBJECT_PARTS
 
 t0 = time.perf_counter()
-segmenter = SceneSegmenter(radius=0.06, distance_threshold=0.02, angle_threshold=20,
-                           voxel_size=0.015, min_size=200)
+front = make_scene_pipeline()[:2]  # segments and node features: the same for every range
 parts = {"office": OFFICE_OBJECT_PARTS, "home": HOME_OBJECT_PARTS}
 nodes = {}
 for k, kind in enumerate(parts):
     scenes = make_indoor_scenes(6, kind=kind, random_state=10 + k)
-    nodes[kind] = NodeFeaturizer().fit_transform(segmenter.fit_transform(scenes))
+    nodes[kind] = front.fit_transform(scenes)
     print(f"{kind}: {sum(g.n_nodes for g in nodes[kind])} segments in {len(scenes)} scans")
 print(f"front end: {time.perf_counter() - t0:.0f} s")
 
@@ -58,12 +52,13 @@ print(f"front end: {time.perf_counter() - t0:.0f} s")
 # one task, and two run at a time.
 def test_accuracy(graphs, context_range, object_parts):
     """Micro accuracy on the last two scans of a model trained on the first four."""
-    if context_range > 0:
-        graphs = EdgeGraphBuilder(context_range=context_range).fit_transform(graphs)
-    model = make_pipeline(SceneGraphBinner(), ParsimoniousMRFClassifier(
-        potentials="parsimonious" if context_range > 0 else "node_only",
-        object_parts=object_parts, train_inference="qpbo_complete",
-        inference="qpbo_complete", tol=0.05, max_iter=20))
+    edges = {"edges__context_range": context_range} if context_range > 0 else \
+        {"edges": "passthrough", "mrf__potentials": "node_only"}  # no edges at all
+    recipe = make_scene_pipeline(
+        **edges, mrf__object_parts=object_parts, mrf__train_inference="qpbo_complete",
+        mrf__inference="qpbo_complete", mrf__tol=0.05, mrf__max_iter=20)
+    graphs = recipe[2:3].fit_transform(graphs)  # the context edges of this range
+    model = recipe[3:]  # bins and the MRF
     with warnings.catch_warnings():
         # the short learner may stop at max_iter; that is the point of max_iter here
         warnings.filterwarnings("ignore", message="the cutting plane did not reach tol")

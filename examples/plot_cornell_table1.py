@@ -35,7 +35,7 @@ from sklearn_scenecrf import (
     load_cornell,
 )
 from sklearn_scenecrf.datasets import default_data_dir
-from sklearn_scenecrf.reproduce import PAPER
+from sklearn_scenecrf.experiments import PAPER
 
 # micro P/R, macro P, macro R on the home scenes, from the paper's Table 1
 PAPER = PAPER["home"]

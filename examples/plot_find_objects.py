@@ -22,13 +22,14 @@ and the keyboard the paper's robot was sent to find.
 import time
 
 import numpy as np
-from sklearn.pipeline import Pipeline
 
-from sklearn_scenecrf import (EdgeGraphBuilder, NodeFeaturizer, ParsimoniousMRFClassifier,
-                              SceneGraphBinner, SceneSegmenter, make_indoor_scenes)
+from sklearn_scenecrf import (
+    make_indoor_scenes,
+    make_scene_pipeline,
+)
 from sklearn_scenecrf.plotting import plot_objects
+from sklearn_scenecrf.pointcloud import OFFICE_OBJECT_PARTS
 from sklearn_scenecrf.search import find_objects, predict_segments
-from sklearn_scenecrf.simulate import OFFICE_OBJECT_PARTS
 
 t_start = time.perf_counter()
 scenes = make_indoor_scenes(11, kind="office", n_views=6, random_state=2)
@@ -48,18 +49,10 @@ print(f"{len(scenes)} scans, {held_out.n_points} points in the held-out one")
 # same model; a small one converges in fewer rounds.
 import warnings
 
-pipe = Pipeline([
-    ("segment", SceneSegmenter(radius=0.06, distance_threshold=0.02, angle_threshold=20,
-                               voxel_size=0.015, min_size=200, color_threshold=0.15,
-                               n_jobs=2)),
-    ("nodes", NodeFeaturizer(n_jobs=2)),
-    ("edges", EdgeGraphBuilder(context_range=0.3, n_jobs=2)),
-    ("bins", SceneGraphBinner()),
-    ("mrf", ParsimoniousMRFClassifier(C=0.1, object_parts=OFFICE_OBJECT_PARTS,
-                                      train_inference="qpbo_complete",
-                                      inference="qpbo_complete", tol=0.05, max_iter=100,
-                                      n_jobs=2)),
-])
+pipe = make_scene_pipeline(
+    n_jobs=2, segment__color_threshold=0.15, edges__context_range=0.3, mrf__C=0.1,
+    mrf__object_parts=OFFICE_OBJECT_PARTS, mrf__train_inference="qpbo_complete",
+    mrf__inference="qpbo_complete", mrf__tol=0.05, mrf__max_iter=100)
 with warnings.catch_warnings():
     # object parts absent from the training labels are left out, with a warning
     warnings.simplefilter("ignore", UserWarning)
@@ -155,8 +148,7 @@ if keyboards:
 # Without the colour test (``color_threshold=None``, geometry only) the
 # keyboards of these scans merge into the desk tops: no segment is mostly
 # keyboard, so the class cannot even be learned.
-[plain] = SceneSegmenter(radius=0.06, distance_threshold=0.02, angle_threshold=20,
-                         voxel_size=0.015, min_size=200).fit_transform([held_out])
+[plain] = make_scene_pipeline()[:1].fit_transform([held_out])
 ids = plain.segments[is_keyboard]
 print(f"geometry only: the keyboard's {is_keyboard.sum()} points lie in segments "
       f"{sorted(set(ids[ids >= 0].tolist()))}, of sizes "

@@ -31,30 +31,23 @@ import warnings
 
 import matplotlib.pyplot as plt
 import numpy as np
-from sklearn.pipeline import make_pipeline
 
 from sklearn_scenecrf import (
-    EdgeGraphBuilder,
-    NodeFeaturizer,
-    ParsimoniousMRFClassifier,
-    SceneGraphBinner,
-    SceneSegmenter,
     labelling_scores,
     make_indoor_scenes,
+    make_scene_pipeline,
 )
-from sklearn_scenecrf.simulate import OFFICE_OBJECT_PARTS
+from sklearn_scenecrf.pointcloud import OFFICE_OBJECT_PARTS
 
 scenes = make_indoor_scenes(6, kind="office", random_state=2)
-front = make_pipeline(
-    SceneSegmenter(radius=0.06, distance_threshold=0.02, angle_threshold=20,
-                   voxel_size=0.015, min_size=200),
-    NodeFeaturizer(), EdgeGraphBuilder(context_range=0.3))
+recipe = make_scene_pipeline(
+    edges__context_range=0.3, mrf__object_parts=OFFICE_OBJECT_PARTS,
+    mrf__train_inference="qpbo_complete", mrf__tol=0.05, mrf__max_iter=30,
+    mrf__time_limit=20.0)
+front, model = recipe[:3], recipe[3:]
 graphs = front.fit_transform(scenes)
 train, test = graphs[:3], graphs[3:]
 
-model = make_pipeline(SceneGraphBinner(), ParsimoniousMRFClassifier(
-    object_parts=OFFICE_OBJECT_PARTS, train_inference="qpbo_complete", tol=0.05,
-    max_iter=30, time_limit=20.0))
 with warnings.catch_warnings():
     warnings.filterwarnings("ignore", message="the cutting plane did not reach tol")
     model.fit(train)
@@ -108,5 +101,6 @@ fig.tight_layout()
 # segment at graph-cut speed and is what the other gallery examples use.  ``"mplp"`` and
 # ``"expansion"`` label every segment faster still, but as local searches (from three
 # sweeps of message passing, from ICM's labelling) they can stop short of the best
-# labelling (compare their accuracy above); ``"mip"`` is the reference when time allows.  The same comparison on the Cornell scenes is the
-# ``inference`` row of ``benchmarks/cornell_table1.py``.
+# labelling (compare their accuracy above); ``"mip"`` is the reference when time
+# allows.  The same comparison on the Cornell scenes is the ``inference`` row of
+# ``benchmarks/cornell_table1.py``.

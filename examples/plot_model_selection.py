@@ -32,36 +32,27 @@ import warnings
 import matplotlib.pyplot as plt
 import numpy as np
 from sklearn.model_selection import GridSearchCV, GroupKFold
-from sklearn.pipeline import Pipeline
 
 from sklearn_scenecrf import (
-    EdgeGraphBuilder,
-    NodeFeaturizer,
-    ParsimoniousMRFClassifier,
-    SceneGraphBinner,
-    SceneSegmenter,
     make_indoor_scenes,
+    make_scene_pipeline,
 )
-from sklearn_scenecrf.simulate import OFFICE_OBJECT_PARTS
+from sklearn_scenecrf.pointcloud import OFFICE_OBJECT_PARTS
 
 scenes = make_indoor_scenes(4, kind="office", random_state=1)
-segmenter = SceneSegmenter(radius=0.06, distance_threshold=0.02, angle_threshold=20,
-                           voxel_size=0.015, min_size=200)
-segmented = segmenter.fit_transform(scenes)
+recipe = make_scene_pipeline(
+    memory=tempfile.mkdtemp(prefix="scenecrf-cache-"), mrf__object_parts=OFFICE_OBJECT_PARTS,
+    mrf__train_inference="qpbo_complete", mrf__inference="qpbo_complete", mrf__tol=0.1,
+    mrf__max_iter=10)
+segmented = recipe[:1].fit_transform(scenes)
 rooms = np.arange(len(segmented))  # every simulated scan is its own room
 
 # %%
 # The searched pipeline, with a cache
 # -----------------------------------
-cache = tempfile.mkdtemp(prefix="scenecrf-cache-")
-pipe = Pipeline([
-    ("nodes", NodeFeaturizer()),
-    ("edges", EdgeGraphBuilder()),
-    ("bins", SceneGraphBinner()),
-    ("mrf", ParsimoniousMRFClassifier(object_parts=OFFICE_OBJECT_PARTS,
-                                      train_inference="qpbo_complete",
-                                      inference="qpbo_complete", tol=0.1, max_iter=10)),
-], memory=cache)
+# the recipe after its segmenter: a slice of a pipeline keeps its cache
+pipe = recipe[1:]
+cache = pipe.memory
 
 param_grid = {"mrf__C": [1e-4, 1.0], "edges__context_range": [0.15, 0.3]}
 search = GridSearchCV(pipe, param_grid, cv=GroupKFold(n_splits=2), refit=False)

@@ -20,20 +20,15 @@ learner uses the fast graph-cut oracle and a loose tolerance; see
 # Six offices, each about 150,000 points with colours, the views' images and a class
 # per point.  Four train the model, two test it.
 import numpy as np
-from sklearn.pipeline import Pipeline
 
 from sklearn_scenecrf import (
-    EdgeGraphBuilder,
-    NodeFeaturizer,
-    ParsimoniousMRFClassifier,
-    SceneGraphBinner,
-    SceneSegmenter,
     labelling_scores,
     make_indoor_scenes,
+    make_scene_pipeline,
     plot_labelled_scene,
     point_labels,
 )
-from sklearn_scenecrf.simulate import OFFICE_OBJECT_PARTS
+from sklearn_scenecrf.pointcloud import OFFICE_OBJECT_PARTS
 
 scenes = make_indoor_scenes(6, kind="office", random_state=0)
 train, test = scenes[:4], scenes[4:]
@@ -43,20 +38,18 @@ print(f"{len(scenes)} scenes of {scenes[0].n_points} to {max(s.n_points for s in
 # %%
 # The pipeline
 # ------------
-# The simulated views are 160 x 120 pixels, sparser than a full Kinect frame, so the
-# segmenter looks a little further than its defaults.  ``object_parts`` tells the
-# model which classes are parts of one object: the associative edge features are
-# used between those pairs only, the geometric ones between all pairs.
-pipe = Pipeline([
-    ("segment", SceneSegmenter(radius=0.06, distance_threshold=0.02, angle_threshold=20,
-                               voxel_size=0.015, min_size=200, color_threshold=0.15)),
-    ("nodes", NodeFeaturizer()),
-    ("edges", EdgeGraphBuilder(context_range=0.3)),  # the paper's best range for offices
-    ("bins", SceneGraphBinner()),
-    ("mrf", ParsimoniousMRFClassifier(C=1.0, object_parts=OFFICE_OBJECT_PARTS,
-                                      train_inference="qpbo_complete",
-                                      inference="qpbo_complete", tol=0.05, max_iter=40)),
-])
+# :func:`~sklearn_scenecrf.make_scene_pipeline` holds the package's recipe: segmenter,
+# node features, context edges, binning and the MRF.  ``step__param`` overrides a
+# step's setting, as ``set_params`` does.  A colour-aware segmenter keeps keyboards and
+# paper off the desks; ``object_parts`` tells the model which classes are parts of one
+# object: the associative edge features are used between those pairs only, the
+# geometric ones between all pairs.
+pipe = make_scene_pipeline(
+    segment__color_threshold=0.15,
+    edges__context_range=0.3,  # the paper's best range for offices
+    mrf__object_parts=OFFICE_OBJECT_PARTS, mrf__train_inference="qpbo_complete",
+    mrf__inference="qpbo_complete", mrf__tol=0.05, mrf__max_iter=40)
+print([name for name, _ in pipe.steps])
 pipe.fit(train)
 mrf = pipe.named_steps["mrf"]
 print(f"learned {mrf.coef_.size} weights in {mrf.n_iter_} rounds "

@@ -5,24 +5,41 @@ A scikit-learn implementation of Koppula, Anand, Joachims and Saxena,
 """
 
 from ._version import __version__
-from .binning import QuantileStumpBinner, SceneGraphBinner
-from .classifier import ParsimoniousMRFClassifier
+from .crf import Energy, InferenceResult
 from .datasets import load_cornell, make_scene_graphs
-from .energy import Energy, InferenceResult
-from .features import EdgeGraphBuilder, NodeFeaturizer
-from .graph import SceneGraph
-from .inference import INFERENCE_METHODS, InferenceFallbackWarning, fallback_chain, get_inference
-from .metrics import (SCORERS, attribute_scores, bootstrap_intervals, fold_average,
-                      labelling_scores)
-from .io import read_scene, write_labelled_scene, write_scene
-from .mip import InferenceTimeLimitWarning
+from .features import (
+                       EdgeGraphBuilder,
+                       NodeFeaturizer,
+                       QuantileStumpBinner,
+                       SceneGraphBinner,
+                       SceneGraphStacker,
+)
+from .graphs import SceneGraph
+from .inference import (
+                       INFERENCE_METHODS,
+                       InferenceFallbackWarning,
+                       InferenceTimeLimitWarning,
+                       fallback_chain,
+                       get_inference,
+)
+from .metrics import SCORERS, attribute_scores, bootstrap_intervals, fold_average, labelling_scores
+from .model import ParsimoniousMRFClassifier, make_scene_pipeline
 from .persistence import ModelVersionError, check_model_version, load_model, save_model
 from .plotting import plot_confusion_matrix, plot_labelled_scene, plot_objects, point_labels
-from .scene import Scene
+from .pointcloud import (
+                       Scene,
+                       SceneSegmenter,
+                       make_indoor_scenes,
+                       read_scene,
+                       segment_labels,
+                       segment_purity,
+                       write_labelled_scene,
+                       write_scene,
+)
 from .search import LocatedObject, SegmentPrediction, find_objects, predict_segments
-from .segmentation import SceneSegmenter, segment_labels, segment_purity
-from .simulate import make_indoor_scenes
-from .stacking import SceneGraphStacker
+from .utils import _moved
+
+_moved.install()
 
 __all__ = [
     "__version__",
@@ -37,6 +54,7 @@ __all__ = [
     "segment_purity",
     "EdgeGraphBuilder",
     "ParsimoniousMRFClassifier",
+    "make_scene_pipeline",
     "Energy",
     "InferenceResult",
     "get_inference",

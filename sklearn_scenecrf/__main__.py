@@ -7,8 +7,7 @@
 
 import sys
 
-# the demo's building blocks stay importable from here (benchmarks use them)
-from .cli import _cross_validate, _features, _model, _segmenter, _table, demo, main  # noqa: F401
+from .cli import main
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -1,12 +1,13 @@
-import os
 from pathlib import Path
 
 import numpy as np
 import pytest
-from sklearn.utils.estimator_checks import (check_get_params_invariance,
-                                            check_no_attributes_set_in_init,
-                                            check_parameters_default_constructible,
-                                            check_set_params)
+from sklearn.utils.estimator_checks import (
+    check_get_params_invariance,
+    check_no_attributes_set_in_init,
+    check_parameters_default_constructible,
+    check_set_params,
+)
 
 from sklearn_scenecrf import make_scene_graphs
 from sklearn_scenecrf.datasets import default_data_dir

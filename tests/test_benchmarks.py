@@ -4,7 +4,9 @@ import subprocess
 import sys
 from pathlib import Path
 
-from sklearn_scenecrf.reproduce import COMPARED_INFERENCE
+import pytest
+
+from sklearn_scenecrf.experiments import COMPARED_INFERENCE
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -148,12 +150,13 @@ def test_pystruct_comparison_runs_with_a_stand_in_interpreter(tmp_path):
     assert "reference figures" not in res.stdout
 
 
+@pytest.mark.slow
 def test_pystruct_comparison_on_benchmark_graphs(tmp_path):
     # a small file in the frozen benchmark's format (constants last, integer classes)
     import numpy as np
 
     from sklearn_scenecrf import make_scene_graphs
-    from sklearn_scenecrf.potentials import _edge_block
+    from sklearn_scenecrf.crf._potentials import _edge_block
 
     graphs = make_scene_graphs(n_scenes=8, random_state=1)
     names = sorted({str(c) for g in graphs for c in g.labels})
@@ -207,6 +210,7 @@ def _table1_benchmark(data, *extra):
                           env=dict(os.environ, PYTHONPATH=str(ROOT)))
 
 
+@pytest.mark.slow
 def test_table1_benchmark_reports_bad_data_in_one_line(tmp_path):
     missing = f"error: {tmp_path} holds neither home/datas_*.txt nor home_data_nodefeats.txt"
     for extra, code in [([], 1), (["--outer-shuffle", "3"], 1), (["--outer-shuffle", "-2"], 2)]:

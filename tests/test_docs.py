@@ -24,15 +24,18 @@ ROOT = Path(__file__).resolve().parents[1]
 
 # the modules whose docstrings these tests hold to the numpydoc conventions
 MODULES = [
-    "sklearn_scenecrf.scene", "sklearn_scenecrf.io", "sklearn_scenecrf.simulate",
-    "sklearn_scenecrf.segmentation", "sklearn_scenecrf.features", "sklearn_scenecrf.hog",
-    "sklearn_scenecrf.binning", "sklearn_scenecrf.stacking", "sklearn_scenecrf.graph",
-    "sklearn_scenecrf.metrics",
-    "sklearn_scenecrf.attributes", "sklearn_scenecrf.energy", "sklearn_scenecrf.potentials",
-    "sklearn_scenecrf.datasets.cornell", "sklearn_scenecrf.datasets.synthetic",
-    "sklearn_scenecrf.classifier", "sklearn_scenecrf.inference", "sklearn_scenecrf.mip",
-    "sklearn_scenecrf.message_passing", "sklearn_scenecrf.qpbo",
-    "sklearn_scenecrf.plotting", "sklearn_scenecrf.search", "sklearn_scenecrf.persistence",
+    "sklearn_scenecrf.pointcloud._scene", "sklearn_scenecrf.pointcloud._io",
+    "sklearn_scenecrf.pointcloud._simulate", "sklearn_scenecrf.pointcloud._segmentation",
+    "sklearn_scenecrf.features._featurizers", "sklearn_scenecrf.features._hog",
+    "sklearn_scenecrf.features._binning", "sklearn_scenecrf.features._stacking",
+    "sklearn_scenecrf.graphs._graph", "sklearn_scenecrf.metrics._scores",
+    "sklearn_scenecrf.crf._attributes", "sklearn_scenecrf.crf._energy",
+    "sklearn_scenecrf.crf._potentials", "sklearn_scenecrf.datasets._cornell",
+    "sklearn_scenecrf.datasets._synthetic", "sklearn_scenecrf.model._classifier",
+    "sklearn_scenecrf.model._pipeline", "sklearn_scenecrf.inference._registry",
+    "sklearn_scenecrf.inference._mip", "sklearn_scenecrf.inference._message_passing",
+    "sklearn_scenecrf.inference._qpbo", "sklearn_scenecrf.plotting._plots",
+    "sklearn_scenecrf.search._objects", "sklearn_scenecrf.persistence._model_files",
 ]
 
 
@@ -93,6 +96,7 @@ def test_api_reference_lists_all():
             assert any(line.endswith(f".{name}") for line in listed), name
 
 
+@pytest.mark.slow
 def test_docs_build(tmp_path):
     """``python -m sphinx -W --keep-going -b html docs ...`` ends without a warning."""
     for mod in ("sphinx", "numpydoc", "sphinx_gallery"):

@@ -7,13 +7,19 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from sklearn_scenecrf import (Energy, InferenceFallbackWarning, InferenceTimeLimitWarning,
-                              ParsimoniousMRFClassifier, fallback_chain, get_inference,
-                              make_scene_graphs)
-from sklearn_scenecrf import classifier as classifier_module
-from sklearn_scenecrf import inference as inference_module
-from sklearn_scenecrf import mip as mip_module
-from sklearn_scenecrf.cutting_plane import solve_dual_qp
+from sklearn_scenecrf import (
+    Energy,
+    InferenceFallbackWarning,
+    InferenceTimeLimitWarning,
+    ParsimoniousMRFClassifier,
+    fallback_chain,
+    get_inference,
+    make_scene_graphs,
+)
+from sklearn_scenecrf.inference import _mip as mip_module
+from sklearn_scenecrf.inference import _registry as inference_module
+from sklearn_scenecrf.learning import solve_dual_qp
+from sklearn_scenecrf.model import _training as training_module
 
 
 def hard_energy(n=20, K=5, seed=3):
@@ -73,7 +79,7 @@ class WarnsTimeLimit:
 
     def __call__(self, energy, *, multilabel=False, time_limit=None):
         warnings.warn(f"stopped on a {energy.unary.shape[0]}-node scene",
-                      InferenceTimeLimitWarning)
+                      InferenceTimeLimitWarning, stacklevel=2)
         return get_inference("qpbo_complete")(energy, multilabel=multilabel)
 
 
@@ -187,7 +193,7 @@ def test_without_highspy_the_package_falls_back_to_scipy(monkeypatch):
     b = np.array([1.0, 0.3, 0.4])
     with_highs = solve_dual_qp(G, b, 1.0)
     monkeypatch.setitem(sys.modules, "highspy", None)  # `import highspy` now fails
-    monkeypatch.delitem(sys.modules, "sklearn_scenecrf._highs")
+    monkeypatch.delitem(sys.modules, "sklearn_scenecrf.utils._highs")
     res, rec = caught(get_inference("mip"), e)
     msg = messages(rec, InferenceFallbackWarning)
     assert len(msg) == 1 and "'mip'" in msg[0] and "highspy" in msg[0] \
@@ -374,7 +380,7 @@ def test_a_failing_warm_started_lp_falls_back_to_a_cold_one(graphs, monkeypatch)
     g, parts = graphs
     train = g[:6]
     k, size = unique_size_scene(train)
-    real = classifier_module.WarmStartLP
+    real = training_module.WarmStartLP
 
     class FlakyLP(real):
         def solve(self, energy, **kwargs):
@@ -382,7 +388,7 @@ def test_a_failing_warm_started_lp_falls_back_to_a_cold_one(graphs, monkeypatch)
                 raise RuntimeError("HiGHS crashed")
             return super().solve(energy, **kwargs)
 
-    monkeypatch.setattr(classifier_module, "WarmStartLP", FlakyLP)
+    monkeypatch.setattr(training_module, "WarmStartLP", FlakyLP)
     clf, rec = fit(train, parts, "lp")
     fails = clf.inference_failures_
     assert fails and {(f["scene"], f["backend"], f["fallback"]) for f in fails} == \

@@ -15,12 +15,22 @@ from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
-from sklearn_scenecrf import (EdgeGraphBuilder, Energy, NodeFeaturizer,
-                              ParsimoniousMRFClassifier, Scene, SceneGraph, SceneGraphBinner,
-                              SceneSegmenter, get_inference, make_scene_graphs)
+from sklearn_scenecrf import (
+    EdgeGraphBuilder,
+    Energy,
+    NodeFeaturizer,
+    ParsimoniousMRFClassifier,
+    Scene,
+    SceneGraph,
+    SceneGraphBinner,
+    SceneSegmenter,
+    get_inference,
+    make_scene_graphs,
+)
 from sklearn_scenecrf.datasets import read_svmstruct_scene
-from sklearn_scenecrf.io import read_scene, write_scene
-from sklearn_scenecrf.qpbo import solve_qpbo, sum_to_one_reparametrization
+from sklearn_scenecrf.features import EDGE_FEATURE_NAMES
+from sklearn_scenecrf.inference import solve_qpbo, sum_to_one_reparametrization
+from sklearn_scenecrf.pointcloud import read_scene, write_scene
 
 SETTINGS = dict(deadline=None, derandomize=True, database=None,
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large,
@@ -403,7 +413,7 @@ def mutations(draw, raw):
 @given(data=st.data())
 def test_corrupted_files_give_clean_errors(tmp_path, valid_files, kind, data):
     ext, raw = valid_files[kind]
-    path = tmp_path / (f"datas_1.txt" if ext == "txt" else f"c.{ext}")
+    path = tmp_path / ("datas_1.txt" if ext == "txt" else f"c.{ext}")
     path.write_bytes(data.draw(mutations(raw), label="bytes"))
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # a reader warning instead of an error is a failure too
@@ -450,7 +460,7 @@ def test_regression_fit_with_a_scene_without_edges():
 
 
 def test_regression_unknown_potentials_without_edge_types():
-    from sklearn_scenecrf.potentials import JointFeatureMap
+    from sklearn_scenecrf.crf import JointFeatureMap
 
     with pytest.raises(ValueError, match="unknown potentials 'parsimonius'"):
         JointFeatureMap(3, 2, {}, "parsimonius")
@@ -469,17 +479,33 @@ def test_multilabel_mip_with_coupling_loops_is_refused_or_exact():
     e = Energy([[-1.0, -1.0]], [[0, 0]], [[[0.0, 3.0], [0.0, 0.0]]])
     try:
         res = get_inference("mip")(e, multilabel=True)
-    except ValueError:
+    except ValueError as exc:  # refused: for the coupling loop, not for anything else
+        assert "self loops" in str(exc)
         return
     assert e.score(res.Y) == pytest.approx(1.0)  # Y = [[1, 1]]; it used to return [[0, 0]]
 
 
 def test_edge_builder_on_a_scan_in_millimetres():
+    # the thinning packed the voxels of a millimetre scan (~2**19 cells of the default
+    # 0.02 per axis) into one int64, which overflowed: the keys no longer sorted by segment
     rng = np.random.default_rng(0)
     scene = Scene(rng.random((2000, 3)) * 1e4)  # a 10 m room in millimetres
     [seg] = SceneSegmenter(radius=50, distance_threshold=5, min_size=1).fit_transform([scene])
     graphs = NodeFeaturizer().fit_transform([seg])
-    EdgeGraphBuilder(context_range=600).fit_transform(graphs)
+    [thin] = EdgeGraphBuilder(context_range=600).fit_transform(graphs)
+    [exact] = EdgeGraphBuilder(context_range=600, resolution=None).fit_transform(graphs)
+    assert thin.n_edges > 1000  # points ~0.8 m apart: many pairs within 0.6 m
+    # voxels of 0.02 mm hold one point each: the thinned search is the exact one
+    np.testing.assert_array_equal(thin.edges, exact.edges)
+    for t, f in exact.edge_features.items():
+        np.testing.assert_array_equal(thin.edge_features[t], f, err_msg=t)
+    # and the same scan in metres has the same edges, its distances 1000 times smaller
+    [metres] = EdgeGraphBuilder(context_range=0.6, resolution=None).fit_transform(
+        NodeFeaturizer().fit_transform([seg.replace(points=seg.points / 1000)]))
+    np.testing.assert_array_equal(metres.edges, exact.edges)
+    k = EDGE_FEATURE_NAMES["non_associative"].index("closest_distance")
+    np.testing.assert_allclose(1000 * metres.edge_features["non_associative"][:, k],
+                               exact.edge_features["non_associative"][:, k], rtol=1e-9)
 
 
 def test_qpbo_backend_objective_bounds_the_optimum():

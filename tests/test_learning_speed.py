@@ -66,7 +66,7 @@ def test_liblinear_c_matches_the_exact_rescaling_for_equal_scenes(ls):
     # scenes of one size: the exact problem's sample weights are all C_liblinear times the
     # row scaling 1/m_j = N of liblinear_problem
     from sklearn_scenecrf import SceneGraph
-    from sklearn_scenecrf._crammer_singer import liblinear_problem
+    from sklearn_scenecrf.learning._crammer_singer import liblinear_problem
 
     rng = np.random.default_rng(1)
     graphs = [SceneGraph(rng.standard_normal((5, 3)), labels=np.arange(5) % 3)

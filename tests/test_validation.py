@@ -12,20 +12,41 @@ from collections import Counter
 import numpy as np
 import pytest
 
-from sklearn_scenecrf import (Energy, NodeFeaturizer, ParsimoniousMRFClassifier, Scene,
-                              SceneGraph, SceneGraphBinner, SceneSegmenter, EdgeGraphBuilder,
-                              attribute_scores, fold_average, get_inference, labelling_scores,
-                              load_cornell, make_scene_graphs)
-from sklearn_scenecrf.binning import QuantileStumpBinner
-from sklearn_scenecrf.datasets import (read_fold_file, read_label_map, read_object_map,
-                                       read_raw_node_features, read_svmstruct_scene)
-from sklearn_scenecrf.graph import check_graphs
-from sklearn_scenecrf.io import class_colors, read_scene, write_labelled_scene, write_scene
-from sklearn_scenecrf.message_passing import mplp
+from sklearn_scenecrf import (
+    EdgeGraphBuilder,
+    Energy,
+    NodeFeaturizer,
+    ParsimoniousMRFClassifier,
+    Scene,
+    SceneGraph,
+    SceneGraphBinner,
+    SceneSegmenter,
+    attribute_scores,
+    fold_average,
+    get_inference,
+    labelling_scores,
+    load_cornell,
+    make_scene_graphs,
+)
+from sklearn_scenecrf.crf import JointFeatureMap, class_pair_mask
+from sklearn_scenecrf.datasets import (
+    read_fold_file,
+    read_label_map,
+    read_object_map,
+    read_raw_node_features,
+    read_svmstruct_scene,
+)
+from sklearn_scenecrf.features import QuantileStumpBinner
+from sklearn_scenecrf.graphs import check_graphs
+from sklearn_scenecrf.inference import condition, icm, mplp, solve_qpbo, solve_qpbo_complete
 from sklearn_scenecrf.metrics import get_scorer
-from sklearn_scenecrf.potentials import JointFeatureMap, class_pair_mask
-from sklearn_scenecrf.qpbo import condition, icm, solve_qpbo, solve_qpbo_complete
-from sklearn_scenecrf.scene import check_scenes
+from sklearn_scenecrf.pointcloud import (
+    check_scenes,
+    class_colors,
+    read_scene,
+    write_labelled_scene,
+    write_scene,
+)
 
 R = np.random.default_rng(0)
 P5 = R.random((5, 3))

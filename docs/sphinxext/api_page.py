@@ -8,6 +8,7 @@ the generated ``docs/modules/generated/api.rst``.
 
 import importlib
 import inspect
+from pathlib import Path
 
 import sklearn_scenecrf
 
@@ -15,20 +16,20 @@ API_SECTIONS = [
     ("Scenes and point-cloud files",
      "A scan is a :class:`Scene` of numpy arrays; it is read from and written to "
      "``.pcd`` and ``.ply`` files, or simulated.",
-     ["scene", "io", "simulate"]),
+     ["pointcloud._scene", "pointcloud._io", "pointcloud._simulate"]),
     ("The front end: segments, features, context edges",
      "Transformers from scans to :class:`SceneGraph`: over-segmentation, node features "
      "N1-N9, context edges with features E1-E8, and the authors' binning.",
-     ["segmentation", "features", "binning", "graph"]),
+     ["pointcloud._segmentation", "features", "graphs"]),
     ("The model",
      "The Markov random field of the paper's Eq. 2 and its structural SVM.",
-     ["classifier", "potentials"]),
+     ["model", "crf._potentials"]),
     ("Inference",
      "The labelling problem of one scene and the backends that maximise it.",
-     ["energy", "inference", "mip", "qpbo"]),
+     ["crf._energy", "inference"]),
     ("Metrics",
      "Micro and macro precision and recall as the paper defines them.",
-     ["metrics", "attributes"]),
+     ["metrics", "crf._attributes"]),
     ("Finding objects", "Search a labelled scan for an object, as the paper's robot does.",
      ["search"]),
     ("Pictures", "Ground truth beside prediction, confusion matrices.", ["plotting"]),
@@ -40,21 +41,21 @@ API_SECTIONS = [
      ["datasets"]),
 ]
 # module-level constants in __all__ and the module whose ``#:`` comment documents them
-API_DATA = {"INFERENCE_METHODS": "inference", "SCORERS": "metrics"}
+API_DATA = {"INFERENCE_METHODS": "inference._registry", "SCORERS": "metrics._scores"}
 # helpers that live in submodules only
 API_SUBMODULE_ITEMS = [
-    ("sklearn_scenecrf.simulate", ["OFFICE_CLASSES", "HOME_CLASSES", "OFFICE_OBJECT_PARTS",
+    ("sklearn_scenecrf.pointcloud", ["OFFICE_CLASSES", "HOME_CLASSES", "OFFICE_OBJECT_PARTS",
                                    "HOME_OBJECT_PARTS"], []),
-    ("sklearn_scenecrf.io", ["SUPPORTED_EXTENSIONS", "UNLABELLED_COLOR"], ["class_colors"]),
+    ("sklearn_scenecrf.pointcloud", ["SUPPORTED_EXTENSIONS", "UNLABELLED_COLOR"], ["class_colors"]),
     ("sklearn_scenecrf.features", ["NODE_FEATURE_NAMES", "EDGE_FEATURE_NAMES"], []),
-    ("sklearn_scenecrf.hog", ["N_HOG"], ["felzenszwalb_hog"]),
-    ("sklearn_scenecrf.potentials", [], ["JointFeatureMap", "class_pair_mask"]),
+    ("sklearn_scenecrf.features", ["N_HOG"], ["felzenszwalb_hog"]),
+    ("sklearn_scenecrf.crf", [], ["JointFeatureMap", "class_pair_mask"]),
     ("sklearn_scenecrf.metrics", ["UNLABELLED"],
      ["micro_precision", "micro_recall", "macro_precision", "macro_recall", "get_scorer",
       "is_unlabelled"]),
-    ("sklearn_scenecrf.attributes", ["ATTRIBUTES", "OFFICE_ATTRIBUTES", "HOME_ATTRIBUTES"],
+    ("sklearn_scenecrf.crf", ["ATTRIBUTES", "OFFICE_ATTRIBUTES", "HOME_ATTRIBUTES"],
      ["attribute_matrix"]),
-    ("sklearn_scenecrf.datasets.cornell", ["CORNELL_EDGE_FEATURES", "PAPER_EDGE_FEATURES"], []),
+    ("sklearn_scenecrf.datasets", ["CORNELL_EDGE_FEATURES", "PAPER_EDGE_FEATURES"], []),
     ("sklearn_scenecrf.datasets", [],
      ["read_svmstruct_scene", "read_fold_file", "read_raw_node_features", "read_label_names",
       "read_label_map", "read_object_map", "default_data_dir", "paper_edge_features"]),
@@ -64,10 +65,12 @@ API_SUBMODULE_ITEMS = [
 def _section_of(name, obj):
     mod = API_DATA.get(name) or getattr(obj, "__module__", "") or ""
     parts = mod.split(".")
-    sub = parts[1] if len(parts) > 1 and parts[0] == "sklearn_scenecrf" else parts[0]
-    for k, (_, _, modules) in enumerate(API_SECTIONS):
-        if sub in modules:
-            return k
+    if parts[0] != "sklearn_scenecrf" or len(parts) < 2:
+        return len(API_SECTIONS)
+    for sub in (".".join(parts[1:3]), parts[1]):  # a module of a subpackage, or the subpackage
+        for k, (_, _, modules) in enumerate(API_SECTIONS):
+            if sub in modules:
+                return k
     return len(API_SECTIONS)
 
 
@@ -90,10 +93,22 @@ def _autodata(names, module):
 
     mod = importlib.import_module(module)
     documented = {name for (_, name) in ModuleAnalyzer.for_module(module).find_attr_docs()}
+    # a subpackage re-exports its constants: their ``#:`` comments are in its modules
+    docs = {}
+    if hasattr(mod, "__path__"):
+        for f in sorted(Path(mod.__path__[0]).glob("_*.py")):
+            found = ModuleAnalyzer.for_module(f"{module}.{f.stem}").find_attr_docs()
+            for (_, name), text in found.items():
+                docs.setdefault(name, [line for line in text if line.strip()])
     lines = []
     for n in names:
         value = repr(getattr(mod, n))
-        if n in documented:
+        if n not in documented and n in docs:
+            lines += ["", f".. py:data:: {module}.{n}"]
+            if " at 0x" not in value:
+                lines += [f"   :value: {value}"]
+            lines += [""] + [f"   {line}" for line in docs[n]]
+        elif n in documented:
             lines += ["", f".. autodata:: {module}.{n}"]
             if " at 0x" in value:  # function reprs change every run
                 lines += ["   :no-value:"]
@@ -114,7 +129,8 @@ def api_page_text():
         callables, data = sections[_section_of(n, obj)]
         (callables if inspect.isclass(obj) or inspect.isroutine(obj) else data).append(n)
     out = [".. This page is written by docs/sphinxext/api_page.py from "
-           "sklearn_scenecrf.__all__; edit api_page.py, not this file.", "", ".. _api:", "", "API reference",
+           "sklearn_scenecrf.__all__; edit api_page.py, not this file.", "", ".. _api:", "",
+           "API reference",
            "=============", "", "Everything listed in this first part is importable from "
            "``sklearn_scenecrf`` itself.", "", ".. currentmodule:: sklearn_scenecrf", ""]
     titles = [s[:2] for s in API_SECTIONS] + [("Other", "")]

@@ -1,0 +1,46 @@
+"""The paper's studies: Table 1 on the Cornell features, with its inner
+cross-validation and bootstrap intervals.
+"""
+from ._table1 import (
+                      ALL_ROWS,
+                      COMPARED_INFERENCE,
+                      MRF_ROWS,
+                      NODE_ROWS,
+                      NODE_STACKING,
+                      PAPER,
+                      add_arguments,
+                      binned,
+                      choose_setting,
+                      feature_columns,
+                      format_table,
+                      mean_table,
+                      mrf_model,
+                      raw_graphs,
+                      run_from_args,
+                      run_row,
+                      run_table1,
+                      setting_label,
+                      stacked_scenes,
+)
+
+__all__ = [
+    "PAPER",
+    "ALL_ROWS",
+    "NODE_ROWS",
+    "MRF_ROWS",
+    "COMPARED_INFERENCE",
+    "run_table1",
+    "mrf_model",
+    "mean_table",
+    "format_table",
+    "add_arguments",
+    "run_from_args",
+    "feature_columns",
+    "raw_graphs",
+    "binned",
+    "choose_setting",
+    "setting_label",
+    "run_row",
+    "stacked_scenes",
+    "NODE_STACKING",
+]

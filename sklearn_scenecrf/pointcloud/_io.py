@@ -1,0 +1,925 @@
+"""Read and write scenes as PCD and PLY point clouds.
+
+:func:`read_scene` loads a ``.pcd`` (PCL) or ``.ply`` file into a
+:class:`~sklearn_scenecrf.pointcloud.Scene`, :func:`write_scene` writes one back,
+and :func:`write_labelled_scene` writes a cloud coloured by class for viewing.
+
+The parsers are our own numpy code, not Open3D's: Open3D cannot store
+comments (where the class names go), quantises PCD colours to 8 bits, prints
+only 6-10 digits in ASCII files, and accepts truncated ASCII PCD files or
+returns an empty cloud with only a printed warning for broken ones.  Open3D
+is used for one thing only: decoding ``DATA binary_compressed`` PCD files
+(LZF), whose header is still parsed and checked here.
+
+Fields
+------
+Per-point fields are recognised by name (case-sensitive):
+
+================  =================================  ==========================
+Scene field       PCD field names                    PLY property names
+================  =================================  ==========================
+points            ``x y z``                          ``x y z``
+colors            ``r g b`` (float, exact), else     ``red green blue`` (also
+                  packed ``rgb`` / ``rgba``          ``r g b``, ``diffuse_*``)
+normals           ``normal_x normal_y normal_z``     ``nx ny nz`` or ``normal_*``
+camera_index      ``camera_index`` or ``cameraIndex``  same
+segments          ``segments`` or ``segment``        same
+labels            ``labels`` (as stored) or          same
+                  ``label`` (0 = unlabelled)
+================  =================================  ==========================
+
+* Colours: integer colour channels are divided by their type's maximum (255
+  for ``uchar``); float channels are taken as RGB in [0, 1].  The packed
+  ``rgb`` field of PCL is a float32 (or uint32) whose bits are ``0x00RRGGBB``
+  (the alpha byte is ignored); in ASCII files it may be printed as the float
+  (old PCL, the Cornell files) or as the unsigned integer of its bits (PCL
+  >= 1.8); both are read.
+* Labels: a ``labels`` field holds Scene labels as they are, -1 for
+  unlabelled.  A ``label`` field follows the Cornell / PCL / ScanNet
+  convention that 0 means unlabelled: 0 becomes -1, other values are kept
+  (so Cornell's 1-based classes stay 1-based).
+* Class names: string labels are stored as int codes in ``labels`` (-1 for
+  ``""``) plus one header comment listing the classes in code order,
+  ``comment scenecrf_classes wall floor ...`` in PLY and
+  ``# scenecrf_classes wall floor ...`` in PCD.  Each name is percent-encoded
+  (:func:`urllib.parse.quote`), so names may hold spaces or any Unicode.
+  The list is also returned as ``metadata["classes"]``.
+* ``distance`` (Cornell) goes to ``metadata["distance"]``; any other field is
+  kept, not dropped, in ``metadata["extra_fields"][name]``.  Both are written
+  back by :func:`write_scene` when their length matches the scene's.
+
+Precision: :func:`write_scene` stores coordinates, colours and normals as
+float64 (PCD ``F 8``, PLY ``double``; ASCII files use the shortest decimal
+that parses back to the same float64), so a round trip returns equal arrays.
+Integer fields are written as int32.  PCD files also get a packed float32
+``rgb`` field so PCL, Open3D and CloudCompare show the colours; on reading,
+the exact ``r g b`` fields win over it.  Files from other tools keep their
+precision (float32 coordinates become the float64 of that float32; ASCII
+values are parsed as float64).
+
+Not stored: ``cameras``, ``intrinsics``, ``images`` and ``pixels`` (the
+capture), and any PLY element other than ``vertex`` (e.g. faces, which are
+skipped when reading).
+"""
+
+import io as _stdio
+import warnings
+from pathlib import Path
+from urllib.parse import quote, unquote
+
+import numpy as np
+
+from ._scene import Scene
+
+__all__ = ["read_scene", "write_scene", "write_labelled_scene", "class_colors",
+           "SUPPORTED_EXTENSIONS", "UNLABELLED_COLOR"]
+
+#: File extensions :func:`read_scene` and :func:`write_scene` understand.
+SUPPORTED_EXTENSIONS = (".pcd", ".ply")
+
+#: Colour of unlabelled points in :func:`write_labelled_scene` (black: it is
+#: in no class palette, unlike grey).
+UNLABELLED_COLOR = (0.0, 0.0, 0.0)
+
+_CLASSES_TAG = "scenecrf_classes"
+
+# matplotlib's tab20, the ten strong colours first (tab10 order), then their
+# light partners: the first classes get the most distinct colours.
+_TAB20 = ("1f77b4 ff7f0e 2ca02c d62728 9467bd 8c564b e377c2 7f7f7f bcbd22 17becf "
+          "aec7e8 ffbb78 98df8a ff9896 c5b0d5 c49c94 f7b6d2 c7c7c7 dbdb8d 9edae5").split()
+_PALETTE = np.array([[int(h[i:i + 2], 16) for i in (0, 2, 4)] for h in _TAB20]) / 255.0
+
+# Field-name aliases, preferred first.
+_XYZ = ("x", "y", "z")
+_COLOR_GROUPS = (("r", "g", "b"), ("red", "green", "blue"),
+                 ("diffuse_red", "diffuse_green", "diffuse_blue"))
+_PACKED_COLOR = ("rgb", "rgba")
+_NORMAL_GROUPS = (("normal_x", "normal_y", "normal_z"), ("nx", "ny", "nz"))
+_CAMERA = ("camera_index", "cameraIndex")
+_SEGMENTS = ("segments", "segment")
+
+_PCD_TYPES = {("F", 4): "f4", ("F", 8): "f8", ("I", 1): "i1", ("I", 2): "i2",
+              ("I", 4): "i4", ("I", 8): "i8", ("U", 1): "u1", ("U", 2): "u2",
+              ("U", 4): "u4", ("U", 8): "u8"}
+_PLY_TYPES = {"char": "i1", "int8": "i1", "uchar": "u1", "uint8": "u1",
+              "short": "i2", "int16": "i2", "ushort": "u2", "uint16": "u2",
+              "int": "i4", "int32": "i4", "uint": "u4", "uint32": "u4",
+              "float": "f4", "float32": "f4", "double": "f8", "float64": "f8"}
+_PLY_NAMES = {"i1": "char", "u1": "uchar", "i2": "short", "u2": "ushort",
+              "i4": "int", "u4": "uint", "f4": "float", "f8": "double"}
+
+_MAX_HEADER_LINES = 10_000
+
+
+# -- public API -------------------------------------------------------------------
+def read_scene(path, *, remove_nonfinite=False, name=None):
+    """Read a scene from a ``.pcd`` or ``.ply`` point cloud.
+
+    Parameters
+    ----------
+    path : str or path-like
+        A PCD file (``DATA ascii``, ``binary`` or ``binary_compressed``) or a
+        PLY file (``ascii``, ``binary_little_endian`` or
+        ``binary_big_endian``).  See the module docstring for the fields
+        read, including the Cornell layout
+        ``x y z rgb cameraIndex distance segment label``.
+    remove_nonfinite : bool, default=False
+        Drop the points whose coordinates, colours, normals or integer
+        fields hold NaN or inf (every per-point field consistently).  When
+        False such points raise a ValueError.
+    name : str, default=None
+        The scene's name; the file name without extension by default.
+
+    Returns
+    -------
+    scene : Scene
+        With ``metadata`` holding ``path``, ``format`` (e.g. ``"pcd
+        binary"``), and when present ``classes``, ``distance``,
+        ``extra_fields`` and ``n_removed_nonfinite``.
+
+    Raises
+    ------
+    FileNotFoundError
+        If ``path`` does not exist.
+    ValueError
+        If the extension is not ``.pcd`` or ``.ply``, or the file is corrupt:
+        bad header, fewer data than declared, non-numeric values, no points,
+        or non-finite points without ``remove_nonfinite``.  The message names
+        the file.
+
+    Examples
+    --------
+    >>> import tempfile, os
+    >>> import numpy as np
+    >>> from sklearn_scenecrf.pointcloud import Scene
+    >>> from sklearn_scenecrf.pointcloud import read_scene, write_scene
+    >>> s = Scene(np.arange(6.0).reshape(2, 3), labels=np.array(["wall", "floor"]))
+    >>> with tempfile.TemporaryDirectory() as d:
+    ...     t = read_scene(write_scene(s, os.path.join(d, "s.pcd")))
+    >>> t.labels.tolist(), bool(np.array_equal(t.points, s.points))
+    (['wall', 'floor'], True)
+    """
+    path = _as_path(path)
+    if not isinstance(remove_nonfinite, (bool, np.bool_)):
+        raise TypeError(f"remove_nonfinite must be True or False, got {remove_nonfinite!r}")
+    if name is not None and not isinstance(name, str):
+        raise TypeError(f"name must be a str or None, got {type(name).__name__}")
+    ext = _check_extension(path)
+    if not path.is_file():
+        if path.exists():
+            raise ValueError(f"{path}: is not a file")
+        raise FileNotFoundError(f"no such point-cloud file: {path}")
+    raw = path.read_bytes()
+    if not raw or raw.isspace():
+        raise ValueError(f"{path}: the file is empty")
+    if ext == ".pcd":
+        cols, kinds, comments, fmt = _read_pcd(path, raw)
+    else:
+        cols, kinds, comments, fmt = _read_ply(path, raw)
+    return _scene_from_columns(path, cols, kinds, comments, fmt,
+                               remove_nonfinite=remove_nonfinite,
+                               name=path.stem if name is None else name)
+
+
+def write_scene(scene, path, *, colors=None, binary=True):
+    """Write every per-point field of a scene to a ``.pcd`` or ``.ply`` file.
+
+    Points, colours, normals, ``camera_index``, ``segments`` and ``labels``
+    are written so that :func:`read_scene` gives back equal arrays;
+    ``metadata["distance"]`` and ``metadata["extra_fields"]`` too.  String
+    labels are written as int codes plus a ``scenecrf_classes`` header
+    comment (module docstring).
+
+    Parameters
+    ----------
+    scene : Scene
+    path : str or path-like
+        Ending in ``.pcd`` or ``.ply``; overwritten if it exists.
+    colors : array-like of shape (n_points, 3), default=None
+        Colours to write instead of ``scene.colors`` (floats in [0, 1] or
+        uint8), e.g. colours by class.
+    binary : bool, default=True
+        PCD ``DATA binary`` / PLY ``binary_little_endian``; else ASCII.
+
+    Returns
+    -------
+    path : pathlib.Path
+
+    Examples
+    --------
+    >>> import tempfile, os
+    >>> import numpy as np
+    >>> from sklearn_scenecrf.pointcloud import Scene
+    >>> from sklearn_scenecrf.pointcloud import read_scene, write_scene
+    >>> s = Scene(np.random.default_rng(0).random((5, 3)), segments=[0, 0, 1, 1, -1])
+    >>> with tempfile.TemporaryDirectory() as d:
+    ...     t = read_scene(write_scene(s, os.path.join(d, "s.ply"), binary=False))
+    >>> bool(np.array_equal(t.points, s.points)), t.segments.tolist(), t.colors
+    (True, [0, 0, 1, 1, -1], None)
+    """
+    if not isinstance(scene, Scene):
+        raise TypeError(f"scene must be a Scene, got {type(scene).__name__}")
+    scene.validate()  # a field changed in place would otherwise be written as it is
+    path = _as_path(path)
+    if not isinstance(binary, (bool, np.bool_)):
+        raise TypeError(f"binary must be True or False, got {binary!r}")
+    ext = _check_extension(path)
+    n = scene.n_points
+    if colors is not None:
+        colors = np.asarray(colors)
+        if colors.dtype == np.uint8:
+            colors = colors / 255.0
+        colors = np.asarray(colors, dtype=float)
+        if colors.shape != (n, 3):
+            raise ValueError(f"colors must have shape ({n}, 3), got {colors.shape}")
+        if not np.all(np.isfinite(colors)) or colors.min() < 0 or colors.max() > 1:
+            raise ValueError("colors must be finite and lie in [0, 1]")
+    else:
+        colors = scene.colors
+
+    # (name, array of shape (n,) or (n, count), numpy type code) in file order.
+    columns = [(a, scene.points[:, i], "f8") for i, a in enumerate(_XYZ)]
+    if colors is not None:
+        if ext == ".pcd":
+            # Packed float32 rgb for PCL-aware viewers, exact floats for us.
+            columns.append(("rgb", _pack_rgb(colors), "f4"))
+            names = _COLOR_GROUPS[0]
+        else:
+            names = _COLOR_GROUPS[1]
+        columns += [(a, colors[:, i], "f8") for i, a in enumerate(names)]
+    if scene.normals is not None:
+        names = _NORMAL_GROUPS[0] if ext == ".pcd" else _NORMAL_GROUPS[1]
+        columns += [(a, scene.normals[:, i], "f8") for i, a in enumerate(names)]
+    for key, value in (("camera_index", scene.camera_index), ("segments", scene.segments)):
+        if value is not None:
+            columns.append((key, _int32(key, value), "i4"))
+    classes = None
+    if scene.labels is not None:
+        if scene.labels.dtype.kind in "US":
+            classes = _class_list(scene.labels, scene.metadata.get("classes"))
+            codes = _label_codes(scene.labels, classes)
+        else:
+            codes = _int32("labels", scene.labels)
+        columns.append(("labels", codes, "i4"))
+    columns += _metadata_columns(scene, ext)
+
+    comments = ["created by sklearn-scenecrf"]
+    if classes is not None:
+        comments.append(" ".join([_CLASSES_TAG] + [quote(str(c), safe="") for c in classes]))
+    writer = _write_pcd if ext == ".pcd" else _write_ply
+    with open(path, "wb") as fh:
+        writer(fh, n, columns, comments, binary)
+    return path
+
+
+def class_colors(classes):
+    """Distinct colours for ``classes`` classes (a fixed qualitative palette).
+
+    The first 20 are matplotlib's ``tab20`` (its ten strong colours, then
+    their light partners), hard-coded so matplotlib is not needed; beyond 20,
+    hues follow the golden ratio.  Colour ``k`` is always the same, so
+    classes keep their colours across scenes.
+
+    Parameters
+    ----------
+    classes : int or sequence
+        The number of classes ``K``, or the classes themselves.
+
+    Returns
+    -------
+    colors : ndarray of shape (K, 3)
+        RGB floats in [0, 1].
+
+    Examples
+    --------
+    >>> from sklearn_scenecrf.pointcloud import class_colors
+    >>> class_colors(["wall", "floor", "table"]).round(3)
+    array([[0.122, 0.467, 0.706],
+           [1.   , 0.498, 0.055],
+           [0.173, 0.627, 0.173]])
+    """
+    k = classes if isinstance(classes, (int, np.integer)) else len(classes)
+    if k < 0:
+        raise ValueError(f"the number of classes must be >= 0, got {k}")
+    if k <= len(_PALETTE):
+        return _PALETTE[:k].copy()
+    extra = np.arange(k - len(_PALETTE))
+    # Golden-ratio hue steps spread any number of hues; vary value/saturation
+    # in a short cycle so neighbouring extra colours differ in more than hue.
+    hue = (0.13 + extra * 0.6180339887498949) % 1.0
+    sat = 0.55 + 0.35 * ((extra // 3) % 2)
+    val = 0.95 - 0.25 * (extra % 3) / 2
+    return np.vstack([_PALETTE, _hsv_to_rgb(hue, sat, val)])
+
+
+def write_labelled_scene(scene, path, labels_per_point=None, *, classes=None, binary=True):
+    """Write a scene coloured by class, with the labels stored as a field.
+
+    For viewing predictions or ground truth in any point-cloud viewer.  The
+    file holds everything :func:`write_scene` writes, except that the colours
+    are the class colours (:func:`class_colors`; :data:`UNLABELLED_COLOR` for
+    unlabelled points) and the labels are ``labels_per_point``.
+
+    Parameters
+    ----------
+    scene : Scene
+    path : str or path-like
+        Ending in ``.pcd`` or ``.ply``.
+    labels_per_point : array-like of shape (n_points,), default=None
+        Labels to write (e.g. predictions); ``scene.labels`` by default.
+    classes : sequence, default=None
+        Every class, in colour order: class ``classes[k]`` gets colour ``k``.
+        Pass the same list for several files to colour them alike.  By
+        default int labels ``k >= 0`` get colour ``k`` and string labels are
+        coloured in the order of ``scene.metadata["classes"]`` (when it holds
+        them all) or sorted.
+    binary : bool, default=True
+
+    Returns
+    -------
+    path : pathlib.Path
+
+    Examples
+    --------
+    >>> import tempfile, os
+    >>> import numpy as np
+    >>> from sklearn_scenecrf.pointcloud import Scene
+    >>> from sklearn_scenecrf.pointcloud import read_scene, write_labelled_scene
+    >>> s = Scene(np.random.default_rng(0).random((4, 3)))
+    >>> with tempfile.TemporaryDirectory() as d:
+    ...     t = read_scene(write_labelled_scene(s, os.path.join(d, "p.ply"),
+    ...                                         ["wall", "floor", "wall", ""]))
+    >>> t.labels.tolist(), t.metadata["classes"]
+    (['wall', 'floor', 'wall', ''], ['floor', 'wall'])
+    """
+    if not isinstance(scene, Scene):
+        raise TypeError(f"scene must be a Scene, got {type(scene).__name__}")
+    labels = scene.labels if labels_per_point is None else labels_per_point
+    if labels is None:
+        raise ValueError("the scene has no labels: pass labels_per_point")
+    labelled = scene.replace(labels=labels)  # validates length and type
+    labels = labelled.labels
+    is_str = labels.dtype.kind in "US"
+    if classes is not None:
+        classes = list(classes)
+        index = _label_codes(labels, classes) if is_str else _int_codes(labels, classes)
+    elif is_str:
+        classes = _class_list(labels, scene.metadata.get("classes"))
+        index = _label_codes(labels, classes)
+    else:
+        index = labels.astype(np.int64)
+    index = np.where(index < 0, -1, index)
+    palette = np.vstack([class_colors(int(index.max()) + 1 if index.size else 0),
+                         [UNLABELLED_COLOR]])
+    colors = palette[index]  # -1 picks the appended unlabelled colour
+    metadata = dict(scene.metadata)
+    if is_str:
+        metadata["classes"] = list(classes)
+    return write_scene(labelled.replace(metadata=metadata), path, colors=colors, binary=binary)
+
+
+# -- reading ----------------------------------------------------------------------
+def _as_path(path):
+    if not isinstance(path, (str, bytes)) and not hasattr(path, "__fspath__"):
+        raise TypeError(f"path must be a str or path-like, got {type(path).__name__}")
+    return Path(path.decode() if isinstance(path, bytes) else path)
+
+
+def _check_extension(path):
+    ext = path.suffix.lower()
+    if ext not in SUPPORTED_EXTENSIONS:
+        raise ValueError(f"{path}: unsupported point-cloud extension {path.suffix!r}; "
+                         f"supported: {', '.join(SUPPORTED_EXTENSIONS)}")
+    return ext
+
+
+def _header_lines(path, raw, kind, stop):
+    """Yield ``(line, end)`` for the header, ``end`` the offset after the line.
+
+    Stops after the line for which ``stop(line)`` holds; raises if the header
+    never ends (garbage or truncated file).
+    """
+    pos = 0
+    for _ in range(_MAX_HEADER_LINES):
+        end = raw.find(b"\n", pos)
+        if end < 0:
+            end = len(raw) - 1  # last line without newline: accept if it ends the header
+        try:
+            line = raw[pos:end + 1].decode("ascii").strip()
+        except UnicodeDecodeError:
+            raise ValueError(f"{path}: bad {kind} header: non-text bytes in line "
+                             f"{raw[pos:end + 1][:40]!r}") from None
+        yield line, end + 1
+        if stop(line):
+            return
+        if end + 1 >= len(raw):
+            break
+        pos = end + 1
+    raise ValueError(f"{path}: bad {kind} header: it never ends "
+                     f"(no {'DATA' if kind == 'PCD' else 'end_header'} line)")
+
+
+def _read_pcd(path, raw):
+    head = {}
+    comments = []
+    keys = {"VERSION", "FIELDS", "SIZE", "TYPE", "COUNT", "WIDTH", "HEIGHT",
+            "VIEWPOINT", "POINTS", "DATA"}
+    offset = 0
+    is_data = lambda s: s.split(" ", 1)[0].upper() == "DATA"  # noqa: E731
+    for line, offset in _header_lines(path, raw, "PCD", is_data):  # noqa: B007 - read after
+        if not line:
+            continue
+        if line.startswith("#"):
+            comments.append(line[1:].strip())
+            continue
+        key, _, rest = line.partition(" ")
+        if key.upper() not in keys:
+            raise ValueError(f"{path}: bad PCD header: unexpected line {line[:60]!r}")
+        head[key.upper()] = rest.split()
+
+    def ints(key, default=None):
+        if key not in head:
+            if default is None:
+                raise ValueError(f"{path}: bad PCD header: no {key} line")
+            return default
+        try:
+            return [int(t) for t in head[key]]
+        except ValueError:
+            raise ValueError(f"{path}: bad PCD header: {key} {' '.join(head[key])!r} "
+                             "is not integers") from None
+
+    if "FIELDS" not in head or not head["FIELDS"]:
+        raise ValueError(f"{path}: bad PCD header: no FIELDS line")
+    names = head["FIELDS"]
+    sizes = ints("SIZE")
+    types = head.get("TYPE")
+    counts = ints("COUNT", [1] * len(names))
+    if types is None:
+        raise ValueError(f"{path}: bad PCD header: no TYPE line")
+    if not len(names) == len(sizes) == len(types) == len(counts):
+        raise ValueError(f"{path}: bad PCD header: {len(names)} FIELDS but {len(sizes)} SIZE, "
+                         f"{len(types)} TYPE and {len(counts)} COUNT entries")
+    width = (ints("WIDTH", [0]) or [0])[0]
+    height = (ints("HEIGHT", [1]) or [1])[0]
+    n = (ints("POINTS", [width * height]) or [0])[0]  # POINTS wins; PCL keeps them equal
+    fmt = head["DATA"][0].lower() if head["DATA"] else ""
+    dtypes = []
+    for f, t, s, c in zip(names, types, sizes, counts):
+        code = _PCD_TYPES.get((t.upper(), s))
+        if code is None or c < 1:
+            raise ValueError(f"{path}: bad PCD header: field {f!r} has TYPE {t} SIZE {s} "
+                             f"COUNT {c}")
+        dtypes.append(code)
+    # PCL pads records with fields named "_"; give them unique names to drop.
+    names = [f"__pad{i}" if f == "_" else f for i, f in enumerate(names)]
+    if len(set(names)) != len(names):
+        raise ValueError(f"{path}: bad PCD header: repeated field names in {names}")
+    if n <= 0:
+        raise ValueError(f"{path}: the PCD file holds 0 points")
+
+    if fmt == "ascii":
+        cols = _parse_ascii(path, raw[offset:], n, names, dtypes, counts, exact_rows=True)
+    elif fmt == "binary":
+        record = np.dtype([(f, "<" + d, (c,)) if c > 1 else (f, "<" + d)
+                           for f, d, c in zip(names, dtypes, counts)])
+        cols = _parse_binary(path, raw, offset, n, record)
+    elif fmt == "binary_compressed":
+        cols = _decode_compressed_pcd(path, n, names, dtypes)
+    else:
+        raise ValueError(f"{path}: bad PCD header: DATA {fmt!r} is not ascii, binary or "
+                         "binary_compressed")
+    cols = {f: v for f, v in cols.items() if not f.startswith("__pad")}
+    kinds = {f: np.dtype(d) for f, d in zip(names, dtypes)}
+    return cols, kinds, comments, f"pcd {fmt}"
+
+
+def _parse_ascii(path, data, n, names, dtypes, counts, exact_rows, skip_rows=0):
+    """Columns from whitespace-separated rows (numpy's C parser, no Python loop)."""
+    width = int(sum(counts))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # "no data" / blank-line warnings: we check below
+        try:
+            table = np.loadtxt(_stdio.StringIO(data.decode("latin-1")), dtype=np.float64,
+                               ndmin=2, comments="#", skiprows=skip_rows,
+                               max_rows=n + 1 if exact_rows else n)
+        except ValueError as exc:
+            raise ValueError(f"{path}: bad ASCII data: {exc}") from None
+    if len(table) == 0:
+        raise ValueError(f"{path}: truncated: the header declares {n} points, "
+                         "but there are no data rows")
+    if table.shape[1] != width:
+        raise ValueError(f"{path}: bad ASCII data: rows hold {table.shape[1]} values, "
+                         f"the header declares {width}")
+    if len(table) < n:
+        raise ValueError(f"{path}: truncated: the header declares {n} points, "
+                         f"the data has {len(table)} rows")
+    if len(table) > n:
+        raise ValueError(f"{path}: bad ASCII data: more data rows than the {n} points "
+                         "the header declares")
+    cols = {}
+    start = 0
+    for f, d, c in zip(names, dtypes, counts):
+        v = table[:, start] if c == 1 else table[:, start:start + c]
+        start += c
+        d = np.dtype(d)
+        if f in _PACKED_COLOR and d.kind == "f":
+            v = _ascii_packed_bits(v)
+        elif d.kind in "iu" and np.all(np.isfinite(v)) and np.all(v == np.round(v)):
+            v = v.astype(d)
+        # Floats stay float64: the text is the value (no rounding to float32).
+        cols[f] = v
+    return cols
+
+
+def _ascii_packed_bits(v):
+    """The uint32 bits of an ASCII ``rgb`` column declared ``TYPE F``.
+
+    Old PCL (the Cornell files) prints the float32 itself (a tiny number
+    such as ``2.3418052e-38``); PCL >= 1.8 prints its bits as an unsigned
+    integer, because opaque colours are NaN as floats.  A packed float is
+    never an integer >= 1, so integral values are taken as the bits.
+    """
+    as_int = np.isfinite(v) & (v == np.round(v)) & (v >= 0) & (v < 2.0 ** 32)
+    with np.errstate(over="ignore", invalid="ignore"):
+        float_bits = v.astype(np.float32).view(np.uint32)
+    return np.where(as_int, np.where(as_int, v, 0).astype(np.uint32), float_bits)
+
+
+def _parse_binary(path, raw, offset, n, record):
+    available = len(raw) - offset
+    needed = n * record.itemsize
+    if available < needed:
+        raise ValueError(f"{path}: truncated: the header declares {n} points of "
+                         f"{record.itemsize} bytes ({needed} bytes), the data holds "
+                         f"{max(available, 0)} bytes ({max(available, 0) // record.itemsize} "
+                         "points)")
+    arr = np.frombuffer(raw, dtype=record, count=n, offset=offset)
+    # Copy to owned, native-endian arrays (frombuffer views are read-only).
+    return {f: arr[f].astype(arr[f].dtype.newbyteorder("="), copy=True) for f in record.names}
+
+
+def _decode_compressed_pcd(path, n, names, dtypes):
+    """LZF-compressed PCD data, decoded by Open3D (its header already checked)."""
+    try:
+        import open3d as o3d
+    except ImportError:  # pragma: no cover - open3d is a dependency
+        raise ValueError(f"{path}: DATA binary_compressed needs Open3D to decode; re-save "
+                         "the file as binary or ascii") from None
+    with o3d.utility.VerbosityContextManager(o3d.utility.VerbosityLevel.Error):
+        cloud = o3d.t.io.read_point_cloud(str(path))
+    attrs = {k: cloud.point[k].numpy() for k in cloud.point}
+    got = len(attrs["positions"]) if "positions" in attrs else 0
+    if got != n:
+        raise ValueError(f"{path}: could not decode the binary_compressed data (Open3D read "
+                         f"{got} of the {n} declared points): the file is corrupt or "
+                         "truncated")
+    # Open3D renames x y z, normal_*, rgb/rgba; map them back to the header's names.
+    for group, key in ((_XYZ, "positions"), (_NORMAL_GROUPS[0], "normals")):
+        if key in attrs:
+            for i, f in enumerate(group):
+                attrs[f] = attrs[key][:, i]
+    if "colors" in attrs:
+        c = attrs["colors"].astype(np.uint32)
+        for f in _PACKED_COLOR:
+            attrs[f] = (c[:, 0] << 16) | (c[:, 1] << 8) | c[:, 2]
+    cols = {}
+    for f, _ in zip(names, dtypes):
+        if f.startswith("__pad"):
+            continue
+        if f not in attrs:
+            raise ValueError(f"{path}: Open3D did not decode the field {f!r} of this "
+                             "binary_compressed file; re-save it as binary or ascii")
+        v = attrs[f]
+        cols[f] = v.reshape(n) if v.ndim == 2 and v.shape[1] == 1 else v
+    return cols
+
+
+def _read_ply(path, raw):
+    if not raw.startswith(b"ply"):
+        raise ValueError(f"{path}: bad PLY header: the file does not start with 'ply'")
+    fmt = None
+    comments = []
+    elements = []  # [name, count, [(prop, dtype code or None for a list)]]
+    offset = 0
+    for i, (line, offset) in enumerate(_header_lines(path, raw, "PLY",  # noqa: B007
+                                                     lambda s: s == "end_header")):
+        toks = line.split()
+        if i == 0:
+            if line != "ply":
+                raise ValueError(f"{path}: bad PLY header: first line {line[:60]!r}")
+            continue
+        if not toks or toks[0] == "end_header":
+            continue
+        bad = ValueError(f"{path}: bad PLY header: unexpected line {line[:60]!r}")
+        if toks[0] == "comment":
+            comments.append(line[len("comment"):].strip())
+        elif toks[0] == "obj_info":
+            pass
+        elif toks[0] == "format":
+            if len(toks) != 3 or toks[1] not in ("ascii", "binary_little_endian",
+                                                 "binary_big_endian"):
+                raise bad
+            fmt = toks[1]
+        elif toks[0] == "element":
+            if len(toks) != 3 or not toks[2].isdigit():
+                raise bad
+            elements.append([toks[1], int(toks[2]), []])
+        elif toks[0] == "property":
+            if not elements:
+                raise bad
+            if len(toks) == 5 and toks[1] == "list":
+                elements[-1][2].append((toks[4], None))
+            elif len(toks) == 3 and toks[1] in _PLY_TYPES:
+                elements[-1][2].append((toks[2], _PLY_TYPES[toks[1]]))
+            else:
+                raise bad
+        else:
+            raise bad
+    if fmt is None:
+        raise ValueError(f"{path}: bad PLY header: no format line")
+    names_ = [e[0] for e in elements]
+    if "vertex" not in names_:
+        raise ValueError(f"{path}: bad PLY header: no vertex element")
+    iv = names_.index("vertex")
+    _, n, props = elements[iv]
+    if n <= 0:
+        raise ValueError(f"{path}: the PLY file holds 0 points")
+    if any(d is None for _, d in props):
+        raise ValueError(f"{path}: PLY vertex list properties are not supported")
+    names = [p for p, _ in props]
+    dtypes = [d for _, d in props]
+    if len(set(names)) != len(names):
+        raise ValueError(f"{path}: bad PLY header: repeated vertex properties in {names}")
+    before = elements[:iv]
+    if fmt == "ascii":
+        # One line per element instance: skip the elements before the vertices.
+        cols = _parse_ascii(path, raw[offset:], n, names, dtypes, [1] * len(names),
+                            exact_rows=False, skip_rows=sum(e[1] for e in before))
+    else:
+        if any(d is None for e in before for _, d in e[2]):
+            raise ValueError(f"{path}: binary PLY with list properties before the vertex "
+                             "element is not supported")
+        order = "<" if fmt == "binary_little_endian" else ">"
+        for e in before:
+            offset += e[1] * np.dtype([(p, order + d) for p, d in e[2]]).itemsize
+        record = np.dtype([(p, order + d) for p, d in zip(names, dtypes)])
+        cols = _parse_binary(path, raw, offset, n, record)
+    kinds = {f: np.dtype(d) for f, d in zip(names, dtypes)}
+    return cols, kinds, comments, f"ply {fmt}"
+
+
+def _scene_from_columns(path, cols, kinds, comments, fmt, *, remove_nonfinite, name):
+    """Interpret named per-point columns as a Scene (see the module docstring)."""
+    missing = [a for a in _XYZ if a not in cols]
+    if missing:
+        raise ValueError(f"{path}: no {' '.join(missing)} field(s); fields: {' '.join(cols)}")
+    used = set(_XYZ)
+    n = len(cols["x"])
+    per_point = {"points": np.column_stack([cols[a] for a in _XYZ]).astype(float)}
+
+    group = next((g for g in _COLOR_GROUPS if all(a in cols for a in g)), None)
+    if group is not None:
+        c = np.column_stack([cols[a] for a in group]).astype(float)
+        kind = kinds[group[0]]
+        if kind.kind in "iu":
+            c = c / np.iinfo(kind).max  # uchar 0-255 -> [0, 1]
+        per_point["colors"] = c
+        used.update(group)
+        used.update(a for a in _PACKED_COLOR if a in cols)  # redundant 8-bit copy
+    else:
+        packed = next((a for a in _PACKED_COLOR if a in cols), None)
+        if packed is not None:
+            per_point["colors"] = _unpack_rgb(cols[packed])
+            used.add(packed)
+    group = next((g for g in _NORMAL_GROUPS if all(a in cols for a in g)), None)
+    if group is not None:
+        per_point["normals"] = np.column_stack([cols[a] for a in group]).astype(float)
+        used.update(group)
+    for key, aliases in (("camera_index", _CAMERA), ("segments", _SEGMENTS)):
+        a = next((a for a in aliases if a in cols), None)
+        if a is not None:
+            per_point[key] = cols[a]
+            used.add(a)
+
+    classes = None
+    for c in comments:
+        toks = c.split()
+        if toks and toks[0] == _CLASSES_TAG:
+            classes = [unquote(t) for t in toks[1:]]
+    if "labels" in cols:
+        labels = cols["labels"]
+        used.add("labels")
+    elif "label" in cols:
+        labels = cols["label"]
+        used.add("label")
+        if np.issubdtype(labels.dtype, np.integer):
+            labels = labels.astype(np.int64)
+        labels = np.where(labels == 0, -1, labels)  # Cornell/PCL/ScanNet: 0 = unlabelled
+    else:
+        labels = None
+    if labels is not None:
+        per_point["labels"] = labels
+
+    # Non-finite rows: the float fields, and ASCII int fields that failed to cast.
+    bad = np.zeros(n, bool)
+    for v in per_point.values():
+        if v.dtype.kind == "f":
+            bad |= ~np.isfinite(v.reshape(n, -1)).all(axis=1)
+    n_bad = int(bad.sum())
+    extra = {f: v for f, v in cols.items() if f not in used}
+    if n_bad:
+        if not remove_nonfinite:
+            raise ValueError(f"{path}: {n_bad} of {n} points hold NaN or inf (coordinates, "
+                             "colours, normals or integer fields); pass "
+                             "remove_nonfinite=True to drop them")
+        if n_bad == n:
+            raise ValueError(f"{path}: all {n} points hold NaN or inf: no finite points")
+        keep = ~bad
+        per_point = {k: v[keep] for k, v in per_point.items()}
+        extra = {k: v[keep] for k, v in extra.items()}
+
+    if "labels" in per_point:
+        labels = per_point["labels"]
+        if labels.dtype.kind == "f" and np.all(labels == np.round(labels)):
+            labels = labels.astype(np.int64)
+        if labels.dtype.kind in "iu":
+            labels = labels.astype(np.int64)
+            if classes is not None:
+                if labels.size and (labels.min() < -1 or labels.max() >= len(classes)):
+                    raise ValueError(f"{path}: label codes must lie in -1..{len(classes) - 1} "
+                                     f"for the {len(classes)} classes of the "
+                                     f"{_CLASSES_TAG} comment")
+                labels = np.array(classes + [""], dtype=str)[labels]  # -1 -> ""
+        per_point["labels"] = labels
+
+    metadata = {"path": str(path), "format": fmt}
+    if classes is not None:
+        metadata["classes"] = classes
+    if "distance" in extra:
+        metadata["distance"] = extra.pop("distance")
+    if extra:
+        metadata["extra_fields"] = extra
+    if n_bad:
+        metadata["n_removed_nonfinite"] = n_bad
+    try:
+        return Scene(name=name, metadata=metadata, **per_point)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{path}: {exc}") from None
+
+
+def _unpack_rgb(v):
+    """Colours in [0, 1] from PCL's packed ``0x00RRGGBB`` float32 or uint32."""
+    v = np.asarray(v)
+    if v.dtype.kind == "f":
+        bits = v.astype("<f4").view("<u4")  # the float's bit pattern is the colour
+    else:
+        bits = v.astype(np.int64) & 0xFFFFFFFF
+    rgb = np.column_stack([(bits >> 16) & 255, (bits >> 8) & 255, bits & 255])
+    return rgb / 255.0
+
+
+# -- writing ----------------------------------------------------------------------
+def _pack_rgb(colors):
+    """PCL's packed float32 ``rgb`` (bits ``0x00RRGGBB``) from colours in [0, 1]."""
+    c = np.round(np.asarray(colors) * 255).astype(np.uint32)
+    bits = (c[:, 0] << 16) | (c[:, 1] << 8) | c[:, 2]
+    return bits.astype("<u4").view("<f4")
+
+
+def _int32(name, values):
+    v = np.asarray(values).astype(np.int64)
+    info = np.iinfo(np.int32)
+    if v.size and (v.min() < info.min or v.max() > info.max):
+        raise ValueError(f"{name} does not fit in int32, the integer type written")
+    return v.astype(np.int32)
+
+
+def _class_list(labels, known=None):
+    """Classes in code order: ``known`` first (kept stable), then the rest sorted."""
+    present = np.unique(labels[labels != ""]).tolist()
+    known = [str(c) for c in known] if known is not None else []
+    known = [c for c in dict.fromkeys(known) if c != ""]
+    return known + [c for c in present if c not in set(known)]
+
+
+def _label_codes(labels, classes):
+    """Int codes of string labels (``""`` -> -1)."""
+    classes = [str(c) for c in classes]
+    order = np.argsort(classes)
+    sorted_classes = np.asarray(classes, dtype=str)[order]
+    labels = np.asarray(labels, dtype=str)
+    pos = np.clip(np.searchsorted(sorted_classes, labels), 0, max(len(classes) - 1, 0))
+    found = (sorted_classes[pos] == labels) if len(classes) else np.zeros(len(labels), bool)
+    unknown = ~found & (labels != "")
+    if unknown.any():
+        raise ValueError(f"labels {sorted(set(labels[unknown].tolist()))[:5]} are not in "
+                         "classes")
+    return np.where(found, order[pos], -1).astype(np.int32)
+
+
+def _int_codes(labels, classes):
+    """Positions of int labels in ``classes`` (-1 for unlabelled -1)."""
+    classes = np.asarray(classes)
+    order = np.argsort(classes, kind="stable")
+    pos = np.clip(np.searchsorted(classes[order], labels), 0, max(len(classes) - 1, 0))
+    found = (classes[order][pos] == labels) if len(classes) else np.zeros(len(labels), bool)
+    unknown = ~found & (labels != -1)
+    if unknown.any():
+        raise ValueError(f"labels {np.unique(labels[unknown])[:5].tolist()} are not in classes")
+    return np.where(found, order[pos], -1)
+
+
+def _metadata_columns(scene, ext):
+    """``metadata["distance"]`` and ``metadata["extra_fields"]`` as file columns."""
+    n = scene.n_points
+    wanted = []
+    if scene.metadata.get("distance") is not None:
+        wanted.append(("distance", scene.metadata["distance"]))
+    wanted += list((scene.metadata.get("extra_fields") or {}).items())
+    taken = {"x", "y", "z", "rgb", "rgba", "camera_index", "segments", "labels",
+             *_COLOR_GROUPS[0], *_COLOR_GROUPS[1], *_NORMAL_GROUPS[0], *_NORMAL_GROUPS[1]}
+    columns = []
+    for key, value in wanted:
+        v = np.asarray(value)
+        why = None
+        if not isinstance(key, str) or not key or any(ch.isspace() for ch in key) or key in taken:
+            why = "its name cannot be a field name"
+        elif v.dtype.kind not in "biuf":
+            why = f"its dtype {v.dtype} is not numeric"
+        elif len(v) != n or v.ndim not in (1, 2):
+            why = f"its shape {v.shape} is not ({n},) or ({n}, k) (subset scene?)"
+        elif v.ndim == 2 and ext == ".ply":
+            why = "PLY vertex properties are scalars"
+        if why is not None:
+            warnings.warn(f"metadata field {key!r} not written: {why}", stacklevel=3)
+            continue
+        if v.dtype.kind == "f":
+            code = "f4" if v.dtype.itemsize == 4 else "f8"
+        elif v.dtype.kind == "b" or (v.dtype.itemsize == 1 and v.dtype.kind == "u"):
+            code = "u1"
+        else:
+            code = v.dtype.kind + str(v.dtype.itemsize) if v.dtype.itemsize < 8 else "i4"
+            if code == "i4":
+                v = _int32(key, v)
+        taken.add(key)
+        columns.append((key, v.astype(code), code))
+    return columns
+
+
+def _pcd_type(code):
+    d = np.dtype(code)
+    return {"f": "F", "i": "I", "u": "U"}[d.kind], d.itemsize
+
+
+def _write_pcd(fh, n, columns, comments, binary):
+    counts = [1 if v.ndim == 1 else v.shape[1] for _, v, _ in columns]
+    header = ["# .PCD v0.7 - Point Cloud Data file format"]
+    header += [f"# {c}" for c in comments]
+    header += ["VERSION 0.7",
+               "FIELDS " + " ".join(f for f, _, _ in columns),
+               "SIZE " + " ".join(str(_pcd_type(c)[1]) for _, _, c in columns),
+               "TYPE " + " ".join(_pcd_type(c)[0] for _, _, c in columns),
+               "COUNT " + " ".join(map(str, counts)),
+               f"WIDTH {n}", "HEIGHT 1", "VIEWPOINT 0 0 0 1 0 0 0", f"POINTS {n}",
+               f"DATA {'binary' if binary else 'ascii'}"]
+    fh.write(("\n".join(header) + "\n").encode("ascii"))
+    _write_data(fh, n, columns, counts, binary)
+
+
+def _write_ply(fh, n, columns, comments, binary):
+    header = ["ply", f"format {'binary_little_endian' if binary else 'ascii'} 1.0"]
+    header += [f"comment {c}" for c in comments]
+    header += [f"element vertex {n}"]
+    header += [f"property {_PLY_NAMES[c]} {f}" for f, _, c in columns]
+    header += ["end_header"]
+    fh.write(("\n".join(header) + "\n").encode("ascii"))
+    _write_data(fh, n, columns, [1] * len(columns), binary)
+
+
+def _write_data(fh, n, columns, counts, binary):
+    if binary:
+        record = np.dtype([(f, "<" + c, (k,)) if k > 1 else (f, "<" + c)
+                           for (f, _, c), k in zip(columns, counts)])
+        rec = np.empty(n, dtype=record)
+        for f, v, _ in columns:
+            rec[f] = v
+        fh.write(rec.tobytes())
+        return
+    # ASCII: one float64 table; "%s" prints numpy's shortest round-trip decimal,
+    # so float64 values (and float32 ones, widened exactly) parse back unchanged.
+    table = np.column_stack([v.astype(np.float64).reshape(n, -1) for _, v, _ in columns])
+    fmt = [("%s" if np.dtype(c).kind == "f" else "%d")
+           for (_, _, c), k in zip(columns, counts) for _ in range(k)]
+    np.savetxt(fh, table, fmt=fmt, delimiter=" ", newline="\n")
+
+
+def _hsv_to_rgb(h, s, v):
+    """Vectorised HSV -> RGB (all arrays in [0, 1])."""
+    h = np.asarray(h) * 6.0
+    i = np.floor(h).astype(int) % 6
+    f = h - np.floor(h)
+    p, q, t = v * (1 - s), v * (1 - s * f), v * (1 - s * (1 - f))
+    v = np.broadcast_to(v, h.shape)
+    table = np.stack([np.stack(x, axis=-1) for x in
+                      ((v, t, p), (q, v, p), (p, v, t), (p, q, v), (t, p, v), (v, p, q))])
+    return table[i, np.arange(len(h))]

@@ -1,0 +1,357 @@
+import pickle
+
+import numpy as np
+import pytest
+from sklearn.base import clone
+from sklearn.utils._param_validation import InvalidParameterError
+
+from sklearn_scenecrf.pointcloud import Scene
+from sklearn_scenecrf.pointcloud._segmentation import (
+    SceneSegmenter,
+    _smallest_eigenvector,
+    segment_labels,
+    segment_purity,
+)
+
+DENSITY = 8000  # points per square metre
+NOISE = 0.002  # metres
+
+
+def rect(rng, origin, u, v, density=DENSITY):
+    """Uniform samples of the parallelogram origin + a u + b v, a, b in [0, 1]."""
+    origin, u, v = (np.asarray(x, float) for x in (origin, u, v))
+    n = int(round(np.linalg.norm(np.cross(u, v)) * density))
+    a, b = rng.random((2, n))
+    return origin + a[:, None] * u + b[:, None] * v
+
+
+def box_faces(rng, lo, hi, density=DENSITY):
+    """The top and the four sides of an axis-aligned box (no bottom)."""
+    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+    X, Y, Z = np.diag(hi - lo)
+    return [rect(rng, lo + Z, X, Y, density),
+            rect(rng, lo, X, Z, density), rect(rng, lo + Y, X, Z, density),
+            rect(rng, lo, Y, Z, density), rect(rng, lo + X, Y, Z, density)]
+
+
+def make_scene(parts, labels, rng, noise=NOISE, **kw):
+    points = np.concatenate(parts)
+    lab = np.concatenate([np.full(len(p), l) for p, l in zip(parts, labels)])
+    return Scene(points + rng.normal(0, noise, points.shape), labels=lab, **kw)
+
+
+def majority_share(segments, truth):
+    """For each true part: the share of its points in its most common segment."""
+    out = {}
+    for t in np.unique(truth):
+        s = segments[truth == t]
+        out[t] = np.bincount(s[s >= 0]).max() / len(s) if np.any(s >= 0) else 0.0
+    return out
+
+
+@pytest.fixture
+def corner(rng):
+    """A 1 m floor meeting a 1 m wall at y=0."""
+    floor = rect(rng, [0, 0, 0], [1, 0, 0], [0, 1, 0])
+    wall = rect(rng, [0, 0, 0], [1, 0, 0], [0, 0, 1])
+    return make_scene([floor, wall], ["floor", "wall"], rng)
+
+
+# -- geometry ---------------------------------------------------------------------
+def test_perpendicular_planes_split_at_the_corner(corner):
+    out = SceneSegmenter().fit_transform([corner])[0]
+    seg = out.segments
+    assert seg.shape == (corner.n_points,) and seg.max() + 1 == 2
+    labels, purity = segment_labels(out, return_purity=True)
+    assert sorted(labels) == ["floor", "wall"]
+    assert np.all(purity > 0.98)
+    # the split follows the corner: away from it every point is on its side
+    p = corner.points
+    floor_id, wall_id = np.flatnonzero(labels == "floor")[0], np.flatnonzero(labels == "wall")[0]
+    # (a few points on the outer rim, with poor normals, may be left out: -1)
+    on_floor = (p[:, 1] > 0.04) & (p[:, 2] < 0.02)
+    on_wall = (p[:, 2] > 0.04) & (p[:, 1] < 0.02)
+    assert not np.any(seg[on_floor] == wall_id) and not np.any(seg[on_wall] == floor_id)
+    assert np.mean(seg[on_floor] == floor_id) > 0.99 and np.mean(seg[on_wall] == wall_id) > 0.99
+    assert np.mean(seg >= 0) > 0.99
+
+
+def test_box_faces_separate_from_the_table_top(rng):
+    lo, hi = np.array([0.35, 0.35, 0.0]), np.array([0.65, 0.65, 0.2])
+    table = rect(rng, [0, 0, 0], [1, 0, 0], [0, 1, 0])
+    inside = np.all((table[:, :2] > lo[:2]) & (table[:, :2] < hi[:2]), axis=1)
+    faces = [table[~inside]] + box_faces(rng, lo, hi)  # the box hides the table below it
+    scene = make_scene(faces, ["table", "top", "side0", "side1", "side2", "side3"], rng)
+    out = SceneSegmenter().transform([scene])[0]
+    labels, purity = segment_labels(out, return_purity=True)
+    big = np.bincount(out.segments[out.segments >= 0]) >= 100
+    # every face is the majority of its own segment, and the segments are pure
+    assert sorted(labels[big]) == sorted(["table", "top", "side0", "side1", "side2", "side3"])
+    assert np.all(purity[big] > 0.9)
+    share = majority_share(out.segments, scene.labels)
+    assert all(v > 0.8 for v in share.values()), share
+    assert segment_purity(out) > 0.95
+
+
+def test_coplanar_patches_apart_are_two_segments(rng):
+    a = rect(rng, [0, 0, 0], [0.5, 0, 0], [0, 0.5, 0])
+    b = rect(rng, [1.0, 0, 0], [0.5, 0, 0], [0, 0.5, 0])  # 0.5 m gap
+    scene = make_scene([a, b], ["a", "b"], rng)
+    out = SceneSegmenter().transform([scene])[0]
+    assert out.segments.max() + 1 == 2
+    assert segment_purity(out) == 1.0
+    assert np.mean(out.segments >= 0) > 0.99
+
+
+def test_a_step_below_the_radius_is_cut_by_the_distance_test(rng):
+    # parallel patches, 2 cm apart in height, touching in plan: neighbours
+    # across the step lie off each other's plane
+    a = rect(rng, [0, 0, 0], [0.4, 0, 0], [0, 0.4, 0])
+    b = rect(rng, [0.4, 0, 0.02], [0.4, 0, 0], [0, 0.4, 0])
+    scene = make_scene([a, b], ["low", "high"], rng, noise=0.001)
+    out = SceneSegmenter().transform([scene])[0]
+    assert out.segments.max() + 1 == 2 and segment_purity(out) > 0.97
+    # with exact normals only the distance test can cut the step
+    flat = scene.replace(normals=np.tile([0, 0, 1.0], (scene.n_points, 1)))
+    out = SceneSegmenter().transform([flat])[0]
+    assert out.segments.max() + 1 == 2 and segment_purity(out) == 1.0
+    merged = SceneSegmenter(distance_threshold=0.05).transform([flat])[0]
+    assert merged.segments.max() + 1 == 1
+
+
+@pytest.mark.parametrize("turn", [60, 90, 135])
+def test_sharp_creases_are_cut(rng, turn):
+    t = np.radians(turn)  # the angle between the two faces' normals
+    a = rect(rng, [0, 0, 0], [0.6, 0, 0], [0, 0.5, 0])
+    b = rect(rng, [0, 0, 0], [0.6, 0, 0], [0, -0.5 * np.cos(t), 0.5 * np.sin(t)])
+    out = SceneSegmenter().transform([make_scene([a, b], ["a", "b"], rng)])[0]
+    assert out.segments.max() + 1 == 2 and segment_purity(out) > 0.97
+
+
+def test_a_smooth_cylinder_stays_whole(rng):
+    n = 6000
+    theta, z = rng.uniform(0, 2 * np.pi, n), rng.uniform(0, 0.4, n)
+    p = np.c_[0.3 * np.cos(theta), 0.3 * np.sin(theta), z]
+    out = SceneSegmenter().transform([Scene(p + rng.normal(0, NOISE, p.shape))])[0]
+    assert out.segments.max() + 1 == 1 and np.mean(out.segments == 0) > 0.99
+
+
+def test_purity_on_a_labelled_scene_of_boxes(rng):
+    parts, labels = [rect(rng, [0, 0, 0], [2, 0, 0], [0, 1.5, 0])], ["floor"]
+    for lo, hi, name in [([0.2, 0.2, 0], [0.6, 0.5, 0.4], "cabinet"),
+                         ([1.0, 0.3, 0], [1.5, 0.9, 0.3], "bed"),
+                         ([1.2, 1.1, 0], [1.45, 1.35, 0.25], "box")]:
+        for f in box_faces(rng, lo, hi):
+            parts.append(f)
+            labels.append(name)
+    scene = make_scene(parts, labels, rng)
+    out = SceneSegmenter().transform([scene])[0]
+    assert segment_purity(out) >= 0.9
+    seg_labels = segment_labels(out)
+    assert set(seg_labels) >= {"floor", "cabinet", "bed", "box"}
+    assert np.mean(out.segments >= 0) > 0.95
+
+
+def test_small_segments_become_unsegmented(rng):
+    plane = rect(rng, [0, 0, 0], [0.5, 0, 0], [0, 0.5, 0])
+    speck = rect(rng, [2, 2, 1], [0.08, 0, 0], [0, 0.08, 0])  # ~50 points far away
+    scene = make_scene([plane, speck], ["plane", "speck"], rng)
+    out = SceneSegmenter(min_size=len(speck) + 1).transform([scene])[0]
+    assert out.segments.max() == 0 and np.all(out.segments[len(plane):] == -1)
+    assert np.mean(out.segments[:len(plane)] == 0) > 0.99
+    kept = SceneSegmenter(min_size=10).transform([scene])[0].segments
+    assert kept.max() + 1 == 2 and np.mean(kept[len(plane):] == 1) > 0.9
+    assert not np.any(kept[:len(plane)] == 1)
+
+
+# -- normals, voxels, determinism ------------------------------------------------
+def test_estimated_normals_face_the_camera(corner):
+    cam = np.eye(4)
+    cam[:3, 3] = [0.5, 2.0, 1.5]  # in front of the wall, above the floor
+    scene = corner.replace(cameras=cam[None], camera_index=np.zeros(corner.n_points, int))
+    out = SceneSegmenter().transform([scene])[0]
+    n = out.normals
+    assert n.shape == (scene.n_points, 3)
+    np.testing.assert_allclose(np.linalg.norm(n, axis=1), 1, atol=1e-6)
+    view = cam[:3, 3] - scene.points
+    assert np.all(np.einsum("ij,ij->i", n, view) > 0)
+    floor = (scene.labels == "floor") & (scene.points[:, 1] > 0.1)
+    assert np.median(n[floor, 2]) > 0.99
+    # without a camera the normals still face up, towards a point above the scene
+    plain = SceneSegmenter().transform([corner])[0]
+    assert np.median(plain.normals[floor, 2]) > 0.99
+
+
+def test_given_normals_are_used_and_kept(corner):
+    normals = np.where((corner.labels == "floor")[:, None], [0, 0, 1.0], [0, 1.0, 0])
+    scene = corner.replace(normals=normals)
+    out = SceneSegmenter().transform([scene])[0]
+    assert out.normals is scene.normals
+    assert out.segments.max() + 1 == 2 and segment_purity(out) > 0.99
+
+
+def test_voxel_path_gives_every_point_its_voxel_segment(corner):
+    vs = 0.015
+    out = SceneSegmenter(voxel_size=vs).transform([corner])[0]
+    seg = out.segments
+    assert seg.shape == (corner.n_points,) and seg.max() + 1 == 2
+    assert segment_purity(out) > 0.98 and np.mean(seg >= 0) > 0.99
+    keys = np.floor((corner.points - corner.points.min(axis=0)) / vs).astype(int)
+    _, voxel = np.unique(keys, axis=0, return_inverse=True)
+    voxel = voxel.reshape(-1)
+    order = np.argsort(voxel, kind="stable")
+    v, s = voxel[order], seg[order]
+    same_voxel = v[1:] == v[:-1]
+    assert np.all(s[1:][same_voxel] == s[:-1][same_voxel])
+    assert out.normals.shape == (corner.n_points, 3)
+    # min_size counts points of the scene, not voxels
+    assert np.all(np.bincount(seg[seg >= 0]) >= 50)
+
+
+def test_segmentation_is_deterministic(corner):
+    a = SceneSegmenter().transform([corner])[0]
+    b = SceneSegmenter(n_jobs=2).transform([corner])[0]
+    np.testing.assert_array_equal(a.segments, b.segments)
+    np.testing.assert_array_equal(a.normals, b.normals)
+    c = SceneSegmenter(voxel_size=0.01).transform([corner, corner])
+    np.testing.assert_array_equal(c[0].segments, c[1].segments)
+
+
+def test_segments_are_numbered_by_size(rng):
+    big = rect(rng, [0, 0, 0], [0.6, 0, 0], [0, 0.6, 0])
+    small = rect(rng, [2, 0, 0], [0.3, 0, 0], [0, 0.3, 0])
+    scene = make_scene([small, big], ["small", "big"], rng)
+    out = SceneSegmenter().transform([scene])[0]
+    assert list(segment_labels(out)) == ["big", "small"]
+
+
+def test_transform_does_not_modify_its_input(corner):
+    out = SceneSegmenter().transform([corner])[0]
+    assert corner.segments is None and corner.normals is None
+    assert out is not corner and out.points is corner.points
+
+
+def test_smallest_eigenvector_matches_eigh(rng):
+    a = rng.normal(size=(500, 3, 5))
+    a[:100, 2] *= 0.01  # near-planar
+    cov = a @ a.transpose(0, 2, 1)
+    v = _smallest_eigenvector(*(cov[:, i, j] for i, j in
+                                [(0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2)]))
+    ref = np.linalg.eigh(cov)[1][:, :, 0]
+    np.testing.assert_allclose(np.abs(np.einsum("ij,ij->i", v, ref)), 1, atol=1e-6)
+    iso = _smallest_eigenvector(*(np.ones(1) if k in (0, 3, 5) else np.zeros(1)
+                                  for k in range(6)))
+    np.testing.assert_allclose(np.linalg.norm(iso, axis=1), 1)
+
+
+# -- scikit-learn API -------------------------------------------------------------
+def test_sklearn_api(corner, sklearn_api_checks):
+    seg = SceneSegmenter(radius=0.05, voxel_size=0.01)
+    assert clone(seg).get_params() == seg.get_params()
+    assert seg.set_params(min_size=10).min_size == 10
+    assert "radius=0.05" in repr(seg)
+    sklearn_api_checks(SceneSegmenter())
+    assert seg.fit([corner]) is seg and seg.is_fitted_
+    assert not seg.__sklearn_tags__().requires_fit
+    a = SceneSegmenter().fit_transform([corner])[0]
+    b = pickle.loads(pickle.dumps(SceneSegmenter())).transform([corner])[0]
+    np.testing.assert_array_equal(a.segments, b.segments)
+
+
+@pytest.mark.parametrize("params", [dict(radius=0), dict(angle_threshold=120),
+                                    dict(distance_threshold=-1), dict(min_size=0),
+                                    dict(min_size=2.5), dict(voxel_size=0),
+                                    dict(normal_neighbors=2), dict(radius="big"),
+                                    dict(chunk_size=0), dict(chunk_size=1.5)])
+def test_invalid_parameters(corner, params):
+    with pytest.raises(InvalidParameterError):
+        SceneSegmenter(**params).fit([corner])
+
+
+def test_voxel_size_must_be_below_radius(corner):
+    with pytest.raises(ValueError, match="smaller than radius"):
+        SceneSegmenter(voxel_size=0.05).transform([corner])
+
+
+def test_bad_input(corner):
+    seg = SceneSegmenter()
+    with pytest.raises(TypeError, match="single Scene"):
+        seg.fit_transform(corner)
+    with pytest.raises(TypeError, match="list of Scene"):
+        seg.transform(corner.points)
+    with pytest.raises(TypeError, match=r"X\[1\]"):
+        seg.transform([corner, corner.points])
+    with pytest.raises(ValueError, match="at least 3"):
+        seg.transform([Scene(np.zeros((2, 3)))])
+    with pytest.raises(ValueError, match="empty"):
+        seg.transform([])
+
+
+# -- agreement with labels ---------------------------------------------------------
+def test_segment_labels_by_hand():
+    s = Scene(np.zeros((8, 3)), segments=[0, 0, 0, 1, 1, 2, -1, 0],
+              labels=["wall", "wall", "floor", "", "", "b", "floor", ""])
+    labels, purity = segment_labels(s, return_purity=True)
+    assert labels.tolist() == ["wall", "", "b"]
+    np.testing.assert_allclose(purity, [2 / 3, np.nan, 1.0])
+    assert segment_purity(s) == pytest.approx(3 / 4)
+    # integer labels, -1 unlabelled; a tie goes to the smaller label
+    t = Scene(np.zeros((6, 3)), segments=[1, 1, 1, 1, 0, 0], labels=[3, 2, 2, 3, -1, -1])
+    labels, purity = segment_labels(t, return_purity=True)
+    assert labels.tolist() == [-1, 2] and labels.dtype.kind == "i"
+    np.testing.assert_allclose(purity, [np.nan, 0.5])
+    assert segment_purity(t) == 0.5
+
+
+def test_segment_labels_edge_cases():
+    none = Scene(np.zeros((3, 3)), segments=[-1, -1, -1], labels=["a", "b", "a"])
+    labels, purity = segment_labels(none, return_purity=True)
+    assert labels.shape == (0,) and purity.shape == (0,)
+    assert np.isnan(segment_purity(none))
+    with pytest.raises(ValueError, match="no segments"):
+        segment_labels(Scene(np.zeros((3, 3)), labels=["a", "b", "a"]))
+    with pytest.raises(ValueError, match="no labels"):
+        segment_purity(Scene(np.zeros((3, 3)), segments=[0, 0, 1]))
+    with pytest.raises(TypeError):
+        segment_labels([none])
+
+
+def test_color_threshold_splits_a_coplanar_two_colour_plane():
+    # a dark mat on a light desk, flush with it: the plane test sees one surface
+    rng = np.random.default_rng(0)
+    xy = rng.random((6000, 2))
+    pts = np.column_stack([xy, 0.001 * rng.standard_normal(6000)])
+    dark = xy[:, 0] < 0.4
+    colors = np.where(dark[:, None], 0.1, 0.8) + 0.01 * rng.standard_normal((6000, 3))
+    scene = Scene(pts, np.clip(colors, 0, 1))
+    kw = dict(radius=0.05, distance_threshold=0.01, min_size=100)
+    [plain] = SceneSegmenter(**kw).fit_transform([scene])
+    [split] = SceneSegmenter(color_threshold=0.15, **kw).fit_transform([scene])
+    assert plain.segments.max() == 0
+    assert split.segments.max() == 1
+    for part in (dark, ~dark):  # each colour is one segment
+        assert len(np.unique(split.segments[part])) == 1
+    # a colourless scan ignores the threshold
+    [grey] = SceneSegmenter(color_threshold=0.15, **kw).fit_transform([Scene(pts)])
+    assert np.array_equal(grey.segments, plain.segments)
+
+
+def test_voxel_keys_group_points_as_their_voxels_do():
+    from sklearn_scenecrf.utils._voxels import voxel_keys
+
+    rng = np.random.default_rng(0)
+    P = rng.random((500, 3))
+    groups = rng.integers(0, 4, 500)
+    key = voxel_keys(P, 0.25, groups)
+    cells = np.column_stack([groups, np.floor((P - P.min(axis=0)) / 0.25)])
+    same_key = key[:, None] == key[None, :]
+    assert np.array_equal(same_key, np.all(cells[:, None] == cells[None, :], axis=2))
+    assert np.array_equal(np.argsort(key, kind="stable"), np.lexsort(cells.T[::-1]))
+    # a grid too big for one int64 packing: ranks of the rows, in the same order
+    far = np.vstack([P, [[1e9, 1e9, 1e9]]])
+    key = voxel_keys(far, 1e-3)
+    cells = np.floor((far - far.min(axis=0)) / 1e-3)
+    assert key.shape == (501,)
+    assert np.array_equal(key[:, None] == key[None, :],
+                          np.all(cells[:, None] == cells[None, :], axis=2))
+    assert np.array_equal(np.argsort(key, kind="stable"), np.lexsort(cells.T[::-1]))
