@@ -2,6 +2,7 @@
 (QPBO) and its completions, move making, message passing (MPLP), the compiled
 graph-cut kernels, and the registry with its fallback chain.
 """
+from ..utils._lazy import lazy_getattr
 from ._graphcut import (
     CompiledKernelWarning,
     TriangleMessages,
@@ -47,15 +48,7 @@ _LAZY = {
     "NUMBA_AVAILABLE": "_graphcut",
 }
 
-
-def __getattr__(name):
-    if name in _LAZY:
-        import importlib
-
-        value = getattr(importlib.import_module(f".{_LAZY[name]}", __name__), name)
-        globals()[name] = value
-        return value
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+__getattr__ = lazy_getattr(__name__, _LAZY)
 
 
 __all__ = [

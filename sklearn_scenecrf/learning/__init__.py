@@ -2,6 +2,7 @@
 block-coordinate Frank-Wolfe, the multi-plane learner, and the exact multiclass
 (Crammer-Singer) SVM of the node-only model.
 """
+from ..utils._lazy import lazy_getattr
 from ._cutting_plane import OneSlackResult, one_slack_cutting_plane, primal_bound, solve_dual_qp
 from ._fw import pairwise_fw
 from ._learners import LEARNERS, BCFWLearner, LearnerResult, MultiPlaneLearner, OneSlackLearner
@@ -23,15 +24,7 @@ _LAZY = {
     "HAVE_NUMBA": "_crammer_singer",
 }
 
-
-def __getattr__(name):
-    if name in _LAZY:
-        import importlib
-
-        value = getattr(importlib.import_module(f".{_LAZY[name]}", __name__), name)
-        globals()[name] = value
-        return value
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+__getattr__ = lazy_getattr(__name__, _LAZY)
 
 
 __all__ = [
