@@ -19,6 +19,7 @@ import tracemalloc
 import numpy as np
 
 from sklearn_scenecrf import make_indoor_scenes, make_scene_pipeline
+from sklearn_scenecrf.utils._atomic import atomic_open
 
 
 def stage(fn, *args):
@@ -77,7 +78,7 @@ def main(argv=None):
         print(" ".join(f"{r[h]:14.2f}" if isinstance(r[h], float) else f"{r[h]:14d}"
                        for h in head))
     if args.json:
-        with open(args.json, "w") as fh:
+        with atomic_open(args.json, "w") as fh:
             json.dump({"rows": rows}, fh, indent=1)
     return 0
 

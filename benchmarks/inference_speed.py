@@ -36,6 +36,7 @@ import numpy as np
 
 from sklearn_scenecrf import get_inference, make_scene_graphs
 from sklearn_scenecrf.experiments import COMPARED_INFERENCE, mrf_model
+from sklearn_scenecrf.utils._atomic import atomic_open
 
 # their ``optimal`` says the relaxation was solved, not that the labelling is best
 RELAXATIONS = ("lp", "qpbo")
@@ -162,7 +163,7 @@ def main(argv=None):
               f"{r['max_ms']:9.1f}  {folds_ms:28s} {r['labelled']:>5d}/{r['segments']:<3d} "
               f"{r['correct']:8d} {at_best:>8s} {_or_dash(r['scenes_optimal']):>7s}")
     if a.json:
-        with open(a.json, "w") as fh:
+        with atomic_open(a.json, "w") as fh:
             json.dump({"source": source, "repeat": a.repeat, "rows": rows}, fh, indent=1)
     return rows
 

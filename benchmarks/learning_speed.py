@@ -67,7 +67,6 @@ import json
 import os
 import signal
 import sys
-import tempfile
 import time
 import warnings
 from contextlib import contextmanager, redirect_stdout
@@ -220,17 +219,12 @@ def _jsonable(o):
 
 
 def _atomic_write(path, write):
+    from sklearn_scenecrf.utils._atomic import atomic_path
+
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix="." + path.name + ".", suffix=".tmp")
-    os.close(fd)
-    try:
+    with atomic_path(path) as tmp:
         write(tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
 
 
 def _history(clf):

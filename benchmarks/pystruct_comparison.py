@@ -89,6 +89,7 @@ import numpy as np
 
 from sklearn_scenecrf import ParsimoniousMRFClassifier, SceneGraph, make_scene_graphs
 from sklearn_scenecrf.crf._potentials import _edge_block
+from sklearn_scenecrf.utils._atomic import atomic_open
 
 DEFAULT_BENCH = Path(__file__).resolve().parents[2] / "shared" / "bench" / "ssvm_graphs.npz"
 DEFAULT_PYSTRUCT_C = 0.1
@@ -457,7 +458,7 @@ def main(argv=None):
             print(f"| {r['learner']} | {r['fit_seconds']} | {r['iterations']} | "
                   f"{r['test_acc']} | {r['oracle_ms']} | {r['x_linearsvc']} |")
     if args.json:
-        with open(args.json, "w") as fh:
+        with atomic_open(args.json, "w") as fh:
             json.dump({"settings": vars(args), "rows": rows}, fh, indent=1)
 
 

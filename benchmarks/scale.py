@@ -285,7 +285,9 @@ def main(argv=None):
     _print_table(f"Against scenes ({args.scene_points} points each, n_jobs={args.n_jobs})",
                  out["scenes"], head)
     if args.json:
-        with open(args.json, "w") as fh:
+        from sklearn_scenecrf.utils._atomic import atomic_open
+
+        with atomic_open(args.json, "w") as fh:
             json.dump(out, fh, indent=1)
     return 0
 

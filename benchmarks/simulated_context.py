@@ -22,6 +22,7 @@ from sklearn.model_selection import GroupKFold
 from sklearn_scenecrf import make_indoor_scenes, make_scene_pipeline
 from sklearn_scenecrf.metrics import fold_average, labelling_scores
 from sklearn_scenecrf.pointcloud import HOME_OBJECT_PARTS, OFFICE_OBJECT_PARTS
+from sklearn_scenecrf.utils._atomic import atomic_open
 
 
 def main(argv=None):
@@ -74,7 +75,7 @@ def main(argv=None):
               f"{r['macro_precision']:8.2f} {r['macro_recall']:8.2f}  "
               + " ".join(f"{v:.1f}" for v in r["per_fold_micro"]))
     if args.json:
-        with open(args.json, "w") as fh:
+        with atomic_open(args.json, "w") as fh:
             json.dump({"args": vars(args), "rows": rows}, fh, indent=1)
     return 0
 

@@ -24,7 +24,15 @@ from .inference import (
 )
 from .metrics import SCORERS, attribute_scores, bootstrap_intervals, fold_average, labelling_scores
 from .model import ParsimoniousMRFClassifier, make_scene_pipeline
-from .persistence import ModelVersionError, check_model_version, load_model, save_model
+from .persistence import (
+    ModelVersionError,
+    UntrustedModelError,
+    check_model_version,
+    convert_model,
+    load_model,
+    read_model,
+    save_model,
+)
 from .plotting import plot_confusion_matrix, plot_labelled_scene, plot_objects, point_labels
 from .pointcloud import (
                        Scene,
@@ -64,6 +72,9 @@ __all__ = [
     "fallback_chain",
     "save_model",
     "load_model",
+    "read_model",
+    "convert_model",
+    "UntrustedModelError",
     "check_model_version",
     "ModelVersionError",
     "labelling_scores",

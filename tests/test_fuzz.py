@@ -2,11 +2,24 @@
 
 Random energies and scene graphs go through every inference backend, random
 small scenes through every transformer, and corrupted files through every
-reader.  The runs are derandomised (the same examples every time, no example
-database) and kept small: see ``max_examples`` on each test.
+reader (PCD ascii / binary / binary_compressed, PLY ascii / binary in both
+byte orders, svm_struct scenes, raw node features): bit flips, truncation,
+inserted and deleted bytes, edited header numbers.  Only ValueError may come
+out of a bad file, and a header declaring far more than the file holds must
+be refused in bounded memory (measured in a subprocess, where a crash fails
+the test).  The runs are derandomised (the same examples every time, no
+example database) and kept small: see ``max_examples`` on each test.
 """
 
 import itertools
+import json
+import os
+import re
+import shutil
+import struct
+import subprocess
+import sys
+import tempfile
 import warnings
 
 import numpy as np
@@ -27,7 +40,7 @@ from sklearn_scenecrf import (
     get_inference,
     make_scene_graphs,
 )
-from sklearn_scenecrf.datasets import read_svmstruct_scene
+from sklearn_scenecrf.datasets import read_raw_node_features, read_svmstruct_scene
 from sklearn_scenecrf.features import EDGE_FEATURE_NAMES
 from sklearn_scenecrf.inference import solve_qpbo, sum_to_one_reparametrization
 from sklearn_scenecrf.pointcloud import read_scene, write_scene
@@ -361,9 +374,69 @@ def test_write_read_round_trip(tmp_path, scene, fmt, more):
             np.testing.assert_array_equal(a, b, err_msg=key)
 
 
+# Every reader's documented exceptions for a bad file: ValueError (naming the file), and
+# OSError for a path it cannot read; nothing else may come out, and no crash.
+FILE_KINDS = ["pcd-binary", "pcd-ascii", "pcd-binary_compressed", "ply-binary",
+              "ply-ascii", "ply-binary_big_endian", "svm_struct", "nodefeats"]
+
+
+def _lzf_literals(data):
+    """A valid LZF stream of literal runs only (no compressor needed)."""
+    return b"".join(bytes([len(data[i:i + 32]) - 1]) + data[i:i + 32]
+                    for i in range(0, len(data), 32))
+
+
+def _compressed_pcd(s):
+    """A ``DATA binary_compressed`` PCD of ``s``: Open3D's (LZF back references), else
+    a literal-only stream made here."""
+    n = s.n_points
+    try:
+        import open3d as o3d
+    except ImportError:
+        o3d = None
+    if o3d is not None:
+        pc = o3d.t.geometry.PointCloud()
+        pc.point.positions = o3d.core.Tensor(s.points.astype(np.float32))
+        pc.point.colors = o3d.core.Tensor(np.round(s.colors * 255).astype(np.uint8))
+        pc.point["segment"] = o3d.core.Tensor(s.segments.astype(np.int32).reshape(-1, 1))
+        pc.point["label"] = o3d.core.Tensor((np.arange(n) % 3).astype(np.int32).reshape(-1, 1))
+        tmp = tempfile.mkdtemp()
+        path = os.path.join(tmp, "c.pcd")
+        o3d.t.io.write_point_cloud(path, pc, compressed=True)
+        with open(path, "rb") as fh:
+            raw = fh.read()
+        shutil.rmtree(tmp)
+        return raw
+    cols = [s.points[:, i].astype("<f4") for i in range(3)] + [s.segments.astype("<i4")]
+    body = b"".join(c.tobytes() for c in cols)
+    comp = _lzf_literals(body)
+    return (f"VERSION 0.7\nFIELDS x y z segment\nSIZE 4 4 4 4\nTYPE F F F I\n"
+            f"COUNT 1 1 1 1\nWIDTH {n}\nHEIGHT 1\nPOINTS {n}\nDATA binary_compressed\n"
+            ).encode() + struct.pack("<II", len(comp), len(body)) + comp
+
+
+def _big_endian_ply(s):
+    """A ``binary_big_endian`` PLY (our writer writes little-endian), with a face
+    element after the vertices."""
+    n = s.n_points
+    rec = np.dtype([("x", ">f4"), ("y", ">f4"), ("z", ">f4"), ("red", "u1"), ("green", "u1"),
+                    ("blue", "u1"), ("segments", ">i4")])
+    v = np.zeros(n, rec)
+    for i, a in enumerate("xyz"):
+        v[a] = s.points[:, i]
+    for i, a in enumerate(("red", "green", "blue")):
+        v[a] = np.round(s.colors[:, i] * 255)
+    v["segments"] = s.segments
+    head = (f"ply\nformat binary_big_endian 1.0\nelement vertex {n}\nproperty float x\n"
+            "property float y\nproperty float z\nproperty uchar red\nproperty uchar green\n"
+            "property uchar blue\nproperty int segments\nelement face 1\n"
+            "property list uchar int vertex_indices\nend_header\n").encode()
+    return head + v.tobytes() + bytes([3]) + np.array([0, 1, 2], ">i4").tobytes()
+
+
 @pytest.fixture(scope="module")
 def valid_files(tmp_path_factory):
-    """The bytes of one valid file per format, to corrupt."""
+    """The bytes of one valid file per format, to corrupt: (file name, bytes)."""
     tmp_path = tmp_path_factory.mktemp("valid")
     rng = np.random.default_rng(0)
     n = 12
@@ -372,67 +445,210 @@ def valid_files(tmp_path_factory):
               segments=rng.integers(-1, 4, n), labels=rng.choice(["wall", "floor", ""], n),
               metadata={"distance": rng.random(n)})
     files = {f"{ext}-{'binary' if binary else 'ascii'}":
-             (ext, write_scene(s, tmp_path / f"v.{ext}", binary=binary).read_bytes())
+             (f"c.{ext}", write_scene(s, tmp_path / f"v.{ext}", binary=binary).read_bytes())
              for ext, binary in FORMATS}
-    files["svm_struct"] = ("txt", (
+    files["pcd-binary_compressed"] = ("c.pcd", _compressed_pcd(s))
+    files["ply-binary_big_endian"] = ("c.ply", _big_endian_ply(s))
+    files["svm_struct"] = ("datas_1.txt", (
         "3 2 17 1\n1 7 1:1 2:0 3:1\n3 8 1:0 2:1 3:1\n16 9 1:1 2:1 3:0\n"
         "3 16 8 9 1:1 2:0 3:1\n16 3 9 8 1:0 2:1 3:1\n").encode())
+    files["nodefeats"] = ("home_data_nodefeats.txt", (
+        "#scene\n#segment\n#label\n#height\n#hue\n@DATA\n1 7 3 0.5 0.25\n1 8 1 1.5 -2\n"
+        "2 7 3 0.125 1e-3\n").encode())
+    for kind, (name, raw) in files.items():  # each valid as it is
+        path = tmp_path / name
+        path.write_bytes(raw)
+        _read(kind, path)
     return files
+
+
+def _read(kind, path):
+    if kind == "svm_struct":
+        return read_svmstruct_scene(path)
+    if kind == "nodefeats":
+        return read_raw_node_features(path)
+    return read_scene(path)
+
+
+# numbers to put in headers: off by one, zero, negative, and far too large for the file
+HEADER_NUMBERS = [b"0", b"1", b"-1", b"2", b"11", b"13", b"24", b"100", b"400", b"1000000",
+                  b"2147483648", b"4294967297", b"9223372036854775808", b"1" + b"0" * 30]
 
 
 @st.composite
 def mutations(draw, raw):
-    """Up to four edits of a file: truncate, overwrite bytes, insert bytes, delete
-    a span, or change a digit (counts and sizes in headers)."""
+    """Up to four edits of a file: truncate, flip a bit, overwrite bytes, insert bytes,
+    delete a span, change a digit, or replace a whole number (a count or size in a
+    header; in text files anywhere) with one of ``HEADER_NUMBERS``."""
     b = bytearray(raw)
     for _ in range(draw(st.integers(1, 4))):
-        op = draw(st.sampled_from(["truncate", "overwrite", "insert", "delete", "digit"]))
+        op = draw(st.sampled_from(["truncate", "flip", "overwrite", "insert", "delete",
+                                   "digit", "number", "number"]))
         if not b:
             break
         i = draw(st.integers(0, len(b) - 1))
         if op == "truncate":
             del b[i:]
+        elif op == "flip":
+            b[i] ^= 1 << draw(st.integers(0, 7))
         elif op == "overwrite":
             new = draw(st.binary(min_size=1, max_size=4))
             b[i:i + len(new)] = new
         elif op == "insert":
             b[i:i] = draw(st.one_of(st.binary(min_size=1, max_size=6), st.sampled_from(
-                [b"nan ", b"inf ", b"-1 ", b"\n", b"# x\n", b"1:2 ", b"99999999 ", b" "])))
+                [b"nan ", b"inf ", b"-1 ", b"\n", b"# x\n", b"1:2 ", b"99999999 ", b" ",
+                 b"300 ", b"1e30 ", b"2.5 "])))
         elif op == "delete":
             del b[i:i + draw(st.integers(1, 16))]
-        else:
+        elif op == "digit":
             digits = [k for k, c in enumerate(b) if 48 <= c <= 57]
             if digits:
                 b[digits[draw(st.integers(0, len(digits) - 1))]] = draw(st.integers(48, 57))
+        else:
+            end = bytes(b).find(b"end_header\n")
+            end = bytes(b).find(b"DATA ") if end < 0 else end
+            head = bytes(b[:end if end > 0 else len(b)])  # the header, or the whole text
+            spans = [m.span() for m in re.finditer(rb"[0-9]+", head)]
+            if spans:
+                lo, hi = spans[draw(st.integers(0, len(spans) - 1))]
+                b[lo:hi] = draw(st.sampled_from(HEADER_NUMBERS))
     return bytes(b)
 
 
-@pytest.mark.parametrize("kind", ["pcd-binary", "pcd-ascii", "ply-binary", "ply-ascii",
-                                  "svm_struct"])
-@settings(max_examples=150, **SETTINGS)
+@pytest.mark.parametrize("kind", FILE_KINDS)
+@settings(max_examples=300, **SETTINGS)
 @given(data=st.data())
 def test_corrupted_files_give_clean_errors(tmp_path, valid_files, kind, data):
-    ext, raw = valid_files[kind]
-    path = tmp_path / ("datas_1.txt" if ext == "txt" else f"c.{ext}")
+    name, raw = valid_files[kind]
+    path = tmp_path / name
     path.write_bytes(data.draw(mutations(raw), label="bytes"))
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # a reader warning instead of an error is a failure too
         try:
-            out = read_svmstruct_scene(path) if ext == "txt" else read_scene(path)
-        except (ValueError, TypeError) as exc:
-            event("clean error")
+            out = _read(kind, path)
+        except ValueError as exc:  # the one documented exception for a bad file
             assert str(path) in str(exc)  # names the file
-            return
+            if "remove_nonfinite=True" not in str(exc):
+                event("clean error")
+                return
+            try:  # NaN or inf points: dropping them must work, or fail cleanly too
+                out = read_scene(path, remove_nonfinite=True)
+            except ValueError as exc:
+                event("clean error")
+                assert str(path) in str(exc)
+                return
+            event("parsed without the non-finite points")
     event("parsed")
     # what parses must be a valid, finite result
-    if ext == "txt":
+    if kind == "svm_struct":
         assert out.n_nodes >= 1 and np.all(np.isfinite(out.node_features))
+    elif kind == "nodefeats":
+        assert len(out.segment) >= 1 and np.all(np.isfinite(out.data))
     else:
         assert out.n_points >= 1 and np.all(np.isfinite(out.points))
         out.validate()
 
 
+def _declared_count_cases(valid_files, tmp_path):
+    """(kind, path, count) of valid files whose header declares far more than the file
+    holds; ``count``, when not None, is the number the error message must name."""
+    cases = []
+
+    def add(kind, raw, tag, count=None):
+        name = valid_files[kind][0]
+        path = tmp_path / f"{len(cases)}-{tag}-{name}"
+        path.write_bytes(raw)
+        cases.append((kind, str(path), None if count is None else str(count)))
+
+    for kind in ("pcd-binary", "pcd-ascii", "pcd-binary_compressed"):
+        raw = valid_files[kind][1]
+        for count in (100, 400, 1_000_000, 10**9, 2**32 + 12, 10**30):
+            c = str(count).encode()
+            add(kind, raw.replace(b"POINTS 12\n", b"POINTS " + c + b"\n").replace(
+                b"WIDTH 12\n", b"WIDTH " + c + b"\n"), "points", count)
+            add(kind, raw.replace(b"POINTS 12\n", b"POINTS " + c + b"\n"), "only", count)
+        add(kind, re.sub(rb"COUNT 1", b"COUNT 1000000000", raw, count=1), "count")
+        if kind != "pcd-ascii":  # the first field's size, 8 <-> 4 (its TYPE F allows both)
+            add(kind, re.sub(rb"SIZE (\d)", lambda m: b"SIZE %d" % (12 - int(m[1])), raw,
+                             count=1), "size")
+    raw = valid_files["pcd-binary_compressed"][1]
+    at = raw.index(b"binary_compressed\n") + len(b"binary_compressed\n")
+    csize, usize = struct.unpack_from("<II", raw, at)
+    for sizes, tag in (((2**32 - 1, usize), "csize"), ((csize, 2**32 - 1), "usize"),
+                       ((csize, usize * 100), "usize100")):
+        add("pcd-binary_compressed", raw[:at] + struct.pack("<II", *sizes) + raw[at + 8:], tag)
+    for kind in ("ply-binary", "ply-ascii", "ply-binary_big_endian"):
+        raw = valid_files[kind][1]
+        for count in (1_000_000, 10**9, 10**30):
+            add(kind, raw.replace(b"element vertex 12", b"element vertex %d" % count),
+                "vertex", count)
+        add(kind, raw.replace(b"element vertex 12", b"element junk 1000000000\n"
+                              b"property uchar a\nelement vertex 12"), "before")
+    raw = valid_files["svm_struct"][1]
+    for new in (b"1000000000 2 17 1\n", b"3 1000000000 17 1\n", b"3 2 17 1000000000\n"):
+        add("svm_struct", raw.replace(b"3 2 17 1\n", new, 1), "header", 1000000000)
+    for idx in (99999999, 100001, 10**30):
+        add("svm_struct", raw.replace(b"3 8 1:0", b"3 8 %d:0" % idx), "index", idx)
+    return cases
+
+
+_MEASURE = """
+import json, sys, tracemalloc
+from sklearn_scenecrf.datasets import read_raw_node_features, read_svmstruct_scene
+from sklearn_scenecrf.pointcloud import read_scene
+readers = {"svm_struct": read_svmstruct_scene, "nodefeats": read_raw_node_features}
+for kind, path in json.loads(sys.stdin.read()):
+    tracemalloc.start()
+    try:
+        readers.get(kind, read_scene)(path)
+        result = ["parsed", ""]
+    except Exception as exc:
+        result = [type(exc).__name__, str(exc)]
+    peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
+    print(json.dumps([kind, path] + result + [peak]), flush=True)
+"""
+
+
+def test_declared_counts_beyond_the_file_in_bounded_memory(valid_files, tmp_path):
+    # In a subprocess, so that a crash (Open3D's binary_compressed reader segfaulted on
+    # POINTS 1000000 with the data of 12 points) fails this test instead of killing
+    # pytest; tracemalloc there measures each read's peak (numpy reports to it).
+    cases = _declared_count_cases(valid_files, tmp_path)
+    proc = subprocess.run([sys.executable, "-c", _MEASURE],
+                          input=json.dumps([c[:2] for c in cases]),
+                          capture_output=True, text=True, timeout=300)
+    lines = [json.loads(ln) for ln in proc.stdout.splitlines() if ln.startswith("[")]
+    done = {path for _, path, *_ in lines}
+    assert proc.returncode == 0, (
+        f"the reader crashed (return code {proc.returncode}) on "
+        f"{[p for _, p, _ in cases if p not in done][:1]}: {proc.stderr[-2000:]}")
+    assert len(lines) == len(cases)
+    for (_, path, exc_type, message, peak), (_, _, count) in zip(lines, cases):
+        size = os.path.getsize(path)
+        assert exc_type == "ValueError", (path, exc_type, message)
+        assert path in message, message
+        assert count is None or count in message, (count, message)  # names the count
+        assert peak <= 64 * 2**20 + 20 * size, (path, f"peak {peak / 2**20:.1f} MiB")
+
+
 # -- regressions found by these tests ----------------------------------------------------------
+def test_regression_signalling_nan_in_binary_float32(tmp_path):
+    # a flipped bit can make a float32 a signalling NaN, whose widening to float64 warned
+    # "invalid value encountered in cast" (an error under -W error) before the clean error
+    snan = np.array([0x7FA00000], "<u4").view("<f4")
+    data = np.array([[0, 0, 0], [1, 1, 1]], "<f4")
+    data[1, 1] = snan[0]
+    path = tmp_path / "s.pcd"
+    path.write_bytes(b"VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\n"
+                     b"WIDTH 2\nHEIGHT 1\nPOINTS 2\nDATA binary\n" + data.tobytes())
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with pytest.raises(ValueError, match="1 of 2 points hold NaN"):
+            read_scene(path)
+        assert read_scene(path, remove_nonfinite=True).n_points == 1
+
+
 def test_regression_binner_on_a_graph_without_edges():
     # a one-segment scene has edge-feature types but no edges: fit_transform raised
     # "edge-feature type 'associative' was not seen in fit"

@@ -20,6 +20,7 @@ from sklearn_scenecrf import (
     Scene,
     SceneGraph,
     SceneGraphBinner,
+    SceneGraphStacker,
     SceneSegmenter,
     attribute_scores,
     fold_average,
@@ -27,6 +28,7 @@ from sklearn_scenecrf import (
     labelling_scores,
     load_cornell,
     make_scene_graphs,
+    make_scene_pipeline,
 )
 from sklearn_scenecrf.crf import JointFeatureMap, class_pair_mask
 from sklearn_scenecrf.datasets import (
@@ -444,7 +446,7 @@ CASES = [
     ("file", "ply binary truncated", lambda t: read_scene(written(t, "ply", cut=7)), ValueError,
      "w.ply: truncated: the header declares 20 points"),
     ("file", "pcd ascii truncated", lambda t: read_scene(write(t, "a.pcd", pcd_ascii("0 0 0\n"))),
-     ValueError, "truncated: the header declares 3 points, the data has 1 rows"),
+     ValueError, "truncated: the header declares 3 points.*the data holds 6 bytes in 1 lines"),
     ("file", "ply ascii truncated", lambda t: read_scene(write(t, "a.ply", ply_ascii("0 0 0\n"))),
      ValueError, "a.ply: truncated"),
     ("file", "pcd ascii extra rows", lambda t: read_scene(write(t, "a.pcd", pcd_ascii(
@@ -498,15 +500,15 @@ CASES = [
     ("file", "svm_struct not UTF-8", lambda t: svm(t, b"3 2 17 1\n\xff\xfe\n"), ValueError,
      "datas_1.txt: not UTF-8 text"),
     ("file", "svm_struct header 3 ints", lambda t: svm(t, "3 2 17\n"), ValueError,
-     "line 1 must be 'N E K A' \\(four integers\\)"),
+     "datas_1.txt:1: the header must be 'N E K A' \\(four integers\\)"),
     ("file", "svm_struct header text", lambda t: svm(t, "a b c d\n"), ValueError,
-     "line 1 must be 'N E K A'"),
+     "datas_1.txt:1: the header must be 'N E K A'"),
     ("file", "svm_struct N=0", lambda t: svm(t, "0 0 17 1\n"), ValueError,
      "N=0: the scene has no nodes"),
     ("file", "svm_struct E<0", lambda t: svm(t, SVM.replace("3 2 17 1", "3 -2 17 1")),
      ValueError, "need E >= 0, K >= 1 and A >= 0, got E=-2"),
     ("file", "svm_struct truncated", lambda t: svm(t, SVM.rsplit("\n", 2)[0]), ValueError,
-     "truncated file: header announces 3 nodes and 2 edges, found 4 data lines"),
+     "truncated file: header announces 3 nodes and 2 edges .*found 4 data lines, the last"),
     ("file", "svm_struct extra lines", lambda t: svm(t, SVM + "1 2 3\n"), ValueError,
      "datas_1.txt:7: more data lines than the 3 nodes and 2 edges"),
     ("file", "svm_struct non-numeric feature", lambda t: svm(t, SVM.replace("1:1 2:0 3:1\n3 8",
@@ -685,6 +687,19 @@ CASES = [
      ValueError, "unknown potentials 'foo'"),
     ("parameter", "class_colors negative", lambda t: class_colors(-1), ValueError,
      "the number of classes must be >= 0"),
+    # n_jobs=0 means nothing to joblib: refused at fit, as scikit-learn does
+    ("parameter", "SceneSegmenter n_jobs=0", lambda t: SceneSegmenter(n_jobs=0).fit([scene()]),
+     ValueError, "'n_jobs' parameter"),
+    ("parameter", "NodeFeaturizer n_jobs=0", lambda t: NodeFeaturizer(n_jobs=0).fit([scene()]),
+     ValueError, "'n_jobs' parameter"),
+    ("parameter", "EdgeGraphBuilder n_jobs=0", lambda t: EdgeGraphBuilder(n_jobs=0).fit(_GS),
+     ValueError, "'n_jobs' parameter"),
+    ("parameter", "SceneGraphStacker n_jobs=0", lambda t: SceneGraphStacker(n_jobs=0).fit(_GS),
+     ValueError, "'n_jobs' parameter"),
+    ("parameter", "classifier n_jobs=0", lambda t: ParsimoniousMRFClassifier(n_jobs=0).fit(_GS),
+     ValueError, "'n_jobs' parameter"),
+    ("parameter", "make_scene_pipeline n_jobs=0", lambda t: make_scene_pipeline(n_jobs=0).fit(
+        [scene()]), ValueError, "'n_jobs' parameter"),
 ]
 
 KINDS = ("scene", "graph", "energy", "file", "labels", "parameter")

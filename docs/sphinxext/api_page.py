@@ -34,8 +34,8 @@ API_SECTIONS = [
      ["search"]),
     ("Pictures", "Ground truth beside prediction, confusion matrices.", ["plotting"]),
     ("Saving models",
-     "Model files that record the package version, classes and feature names, and refuse "
-     "an incompatible release.",
+     "Model files that load without running code from the file, record the package "
+     "version, classes and feature names, and refuse an incompatible release.",
      ["persistence"]),
     ("Data sets", "Synthetic scene graphs and the readers of the authors' Cornell features.",
      ["datasets"]),

@@ -17,19 +17,33 @@ Subcommands:
   (centroid, extent, score).
 - ``simulate``: write simulated labelled scans as ``.ply`` files.
 - ``reproduce``: Table 1 of the paper on the Cornell data.
+- ``convert-model``: rewrite a model file of the legacy pickle format in the
+  current one (with ``--trusted``: reading a pickle runs code from it).
 
-Exit codes: 0 success, 1 failure (missing or corrupt file, a file that is
-not a model, a failed run), 2 bad arguments (including an unknown class
-name), 130 interrupted.  Errors are one line on stderr; ``--traceback``
-shows the Python traceback instead.  Progress goes to stderr, results to
-stdout.
+Exit codes: 0 success; 2 the command cannot run as asked: bad arguments
+(including an unknown class name or a parameter the estimators refuse), a
+missing, unreadable, damaged or untrusted input file, an output that would
+overwrite an input, an output that cannot be written; 1 a failure during
+the run (a bug, a full disk, ...); 130 interrupted.  Every error is one line
+on stderr, ``scenecrf COMMAND: error: ...``; ``--debug`` (or its alias
+``--traceback``) also prints the Python traceback.  Progress goes to stderr,
+results to stdout.
+
+Nothing is lost: before any work, a command refuses (exit 2) an output path
+that is one of its input files (the same path once resolved, or the same
+file through a symbolic or hard link), and the CLI's own tables (CSV,
+JSON) and labelled clouds are written atomically: the old file stays until
+the new one is whole.
 """
 
 import argparse
+import contextlib
 import csv
 import json
+import os
 import sys
 import time
+import traceback
 import warnings
 from pathlib import Path
 
@@ -39,8 +53,15 @@ from sklearn.model_selection import GroupKFold
 from .._version import __version__
 from ..metrics import fold_average, labelling_scores
 from ..model import ParsimoniousMRFClassifier, make_scene_pipeline
-from ..persistence import MODEL_FORMAT  # the ``format`` entry of every model file
+from ..persistence import (
+    MODEL_FORMAT,  # the ``format`` entry of every model file
+    UntrustedModelError,
+    convert_model,
+    read_model,
+)
+from ..persistence import save_model as _save_model
 from ..utils._arguments import nonnegative_float, positive_float, positive_int
+from ..utils._atomic import atomic_open, atomic_path, atomic_write_text
 
 __all__ = ["main", "build_parser", "save_model", "load_model", "Progress", "CLIError",
            "MODEL_FORMAT"]
@@ -59,9 +80,9 @@ _SCAN_EXTENSIONS = (".pcd", ".ply")
 
 
 class CLIError(Exception):
-    """A problem the user can fix: printed as one line, exit ``code``."""
+    """A problem the user can fix: printed as one line, exit ``code`` (default 2)."""
 
-    def __init__(self, message, code=1):
+    def __init__(self, message, code=2):
         super().__init__(message)
         self.code = code
 
@@ -199,9 +220,20 @@ def demo(args):
             print(msg, file=sys.stderr, flush=True)
 
     out_dir = Path(args.out)
-    out_dir.mkdir(parents=True, exist_ok=True)
+    kinds = args.kinds.split(",")
+    unknown = [k for k in kinds if k not in _CONTEXT_RANGE]
+    if unknown:
+        raise CLIError(f"unknown kinds {unknown} in --kinds; choose from "
+                       f"{', '.join(_CONTEXT_RANGE)}")
+    data_files = _files_under(args.data) if args.data else []
+    _refuse_overwriting([(f"{kind} {what}", out_dir / f"{kind}_prediction.{ext}")
+                         for kind in kinds for what, ext in [("cloud", "ply"), ("picture", "png")]],
+                        [("Cornell data file", f) for f in data_files])
+    if args.data and not Path(args.data).is_dir():
+        raise CLIError(f"Cornell data directory {args.data} does not exist")
+    _output_dir(out_dir)
     t_start = time.perf_counter()
-    for k, kind in enumerate(args.kinds.split(",")):
+    for k, kind in enumerate(kinds):
         t = time.perf_counter()
         scenes = make_indoor_scenes(args.n_scenes, kind=kind,
                                     random_state=args.random_state + k)
@@ -229,8 +261,10 @@ def demo(args):
         pred = point_labels(scenes[i], graphs[i], model.predict([graphs[i]])[0])
         ply = out_dir / f"{kind}_prediction.ply"
         png = out_dir / f"{kind}_prediction.png"
-        write_labelled_scene(scenes[i], ply, pred)
-        plot_labelled_scene(scenes[i], pred, path=png)
+        with _writing("labelled cloud", ply), atomic_path(ply) as tmp:
+            write_labelled_scene(scenes[i], tmp, pred)
+        with _writing("picture", png):
+            plot_labelled_scene(scenes[i], pred, path=png)
         log(f"{kind}: wrote {ply} and {png}")
     log(f"done in {time.perf_counter() - t_start:.0f}s")
     if args.data:
@@ -255,7 +289,7 @@ def _py(v):
 
 
 def save_model(path, pipeline, **info):
-    """Write a fitted pipeline and what it was trained on to a joblib file.
+    """Write a fitted pipeline and what it was trained on to a model file.
 
     :func:`sklearn_scenecrf.persistence.save_model`, whose record also holds
     the keyword arguments (``scenecrf train`` gives ``kind``,
@@ -274,39 +308,66 @@ def save_model(path, pipeline, **info):
     -------
     path : Path
     """
-    from ..persistence import save_model as _save
-
-    return _save(path, pipeline, **info)
+    return _save_model(path, pipeline, **info)
 
 
-def load_model(path):
+def _is_zip(path):
+    """Whether a file begins as a zip archive, the current model format (the legacy
+    format is a joblib pickle)."""
+    try:
+        with open(path, "rb") as fh:
+            return fh.read(4) in (b"PK\x03\x04", b"PK\x05\x06")
+    except OSError:
+        return False
+
+
+def _model_error(exc, path, command=None):
+    """A refusal of :func:`~sklearn_scenecrf.persistence.read_model` or
+    ``convert_model`` as a one-line CLIError, in the command line's words."""
+    if isinstance(exc, UntrustedModelError) and not _is_zip(path):
+        # a legacy pickle without --trusted (a zip naming foreign types is refused
+        # whatever --trusted says: its message names them)
+        how = (f"rerun with --trusted, or convert it once with `scenecrf convert-model {path} "
+               "NEW --trusted`" if command is None else "rerun with --trusted")
+        return CLIError(f"{path} is a pickle (joblib) file, the legacy model format: reading "
+                        "it runs whatever code it holds, so it is read only with --trusted; "
+                        f"if you made the file or trust where it came from, {how}")
+    return CLIError(str(exc))
+
+
+def load_model(path, *, trusted=False):
     """Read a model file written by :func:`save_model` (``scenecrf train``).
 
-    Unpickling runs code from the file: load only model files you trust.
+    :func:`sklearn_scenecrf.persistence.read_model`: a file of the current
+    format loads without running code from it; one of the legacy pickle
+    format runs code from the file when it is read, so it is read only with
+    ``trusted=True`` (``--trusted``).
 
     Returns
     -------
     record : dict
-        The record of :func:`sklearn_scenecrf.persistence.load_model`, with
+        The record of :func:`sklearn_scenecrf.persistence.read_model`, with
         the pipeline under ``"pipeline"`` as well as ``"estimator"``.
 
     Raises
     ------
     CLIError
         If the file is missing, damaged, not a model file of this package,
-        or written by an incompatible release of it (the message says which).
+        written by an incompatible release of it, or a legacy file not
+        ``trusted`` (the message says which).
     """
-    from ..persistence import load_model as _load
-
     try:
         with warnings.catch_warnings():
             # one line per problem on stderr, not a Python warning
             warnings.simplefilter("ignore")
-            record = _load(path)
+            record = read_model(path, trusted=trusted)
     except FileNotFoundError:
         raise CLIError(f"no such model file: {path}") from None
-    except ValueError as exc:  # ModelVersionError too: it is a ValueError
-        raise CLIError(str(exc)) from None
+    except ValueError as exc:  # ModelVersionError and UntrustedModelError too
+        raise _model_error(exc, path) from None
+    except OSError as exc:  # a directory, an unreadable file
+        raise CLIError(f"cannot read the model file {path}: {exc.strerror or exc}",
+                       code=_os_error_code(exc)) from None
     record["pipeline"] = record["estimator"]
     return record
 
@@ -364,6 +425,9 @@ def _read(path, **kwargs):
         raise CLIError(str(exc)) from None
     except ValueError as exc:
         raise CLIError(f"cannot read the scan: {exc}") from None
+    except OSError as exc:  # a directory, no permission
+        raise CLIError(f"cannot read the scan {path}: {exc.strerror or exc}",
+                       code=_os_error_code(exc)) from None
 
 
 def _read_object_parts(path):
@@ -408,12 +472,76 @@ def _check_writable(path, what):
         raise CLIError(f"{what} {path} is a directory; give a file name")
     if not path.parent.exists():
         raise CLIError(f"cannot write the {what} {path}: directory {path.parent} does not exist")
+    if not path.parent.is_dir():
+        raise CLIError(f"cannot write the {what} {path}: {path.parent} is not a directory")
     return path
+
+
+def _same_file(a, b):
+    """Whether writing ``a`` would write ``b``: the same path once resolved (symbolic
+    links followed), or, both existing, the same file (hard links too)."""
+    a, b = Path(a), Path(b)
+    try:
+        if a.resolve() == b.resolve():
+            return True
+    except (OSError, RuntimeError):  # a symbolic-link loop: compare the files
+        pass
+    try:
+        return a.exists() and b.exists() and os.path.samefile(a, b)
+    except OSError:
+        return False
+
+
+def _refuse_overwriting(outputs, inputs):
+    """Refuse (CLIError, exit 2) an output that is one of the inputs, or two outputs
+    that are one file, before any work.
+
+    ``outputs`` and ``inputs`` are ``(what, path)`` pairs; a None path is skipped.
+    An output directory is given by the files that would be written in it.
+    """
+    outputs = [(what, Path(p)) for what, p in outputs if p is not None]
+    inputs = [(what, Path(p)) for what, p in inputs if p is not None]
+    for what, out in outputs:
+        for in_what, src in inputs:
+            if _same_file(out, src):
+                same = "" if os.path.abspath(out) == os.path.abspath(src) else \
+                    f" (the same file as {out})"
+                raise CLIError(f"refusing to write the {what} {out} over the {in_what} "
+                               f"{src}{same}, an input of this command; write it elsewhere")
+    for i, (what, out) in enumerate(outputs):
+        for other, earlier in outputs[:i]:
+            if _same_file(out, earlier):
+                raise CLIError(f"the {other} and the {what} would both be written to {out}; "
+                               "give them different paths")
+
+
+def _files_under(folder):
+    """The files in a data directory and its subdirectories (an input of demo, reproduce)."""
+    folder = Path(folder)
+    if not folder.is_dir():
+        return []
+    return [f for f in folder.rglob("*") if f.is_file()]
+
+
+@contextlib.contextmanager
+def _writing(what, path):
+    """An OSError while writing ``path`` as one line naming it (exit 2)."""
+    try:
+        yield
+    except OSError as exc:
+        raise CLIError(f"cannot write the {what} {path}: {exc.strerror or exc}",
+                       code=_os_error_code(exc)) from None
+
+
+def _os_error_code(exc):
+    """2 for a path the user can fix (missing, a directory, no permission), else 1."""
+    return 2 if isinstance(exc, (FileNotFoundError, FileExistsError, IsADirectoryError,
+                                 NotADirectoryError, PermissionError)) else 1
 
 
 def _load_and_check(args, progress):
     with progress.stage("loading the model") as st:
-        record = load_model(args.model)
+        record = load_model(args.model, trusted=args.trusted)
         st.note = f"{len(record['classes'])} classes"
     if record.get("version") != __version__:
         progress.note(f"{args.model} was saved by sklearn-scenecrf "
@@ -457,7 +585,10 @@ def cmd_train(args, parser):
         raise CLIError("give labelled scans (files or directories) or --simulate N, "
                        "not both" if args.scans else
                        "nothing to train on: give labelled scans (files or directories) or "
-                       "--simulate N", code=2)
+                       "--simulate N")
+    files = _scan_files(args.scans) if args.simulate is None else []
+    _refuse_overwriting([("model file", args.out)],
+                        [("scan", f) for f in files] + [("object-parts file", args.object_parts)])
     out = _check_writable(args.out, "model file")
     parts = _read_object_parts(args.object_parts) if args.object_parts else None
     kind = args.kind or ("office" if args.simulate is not None else None)
@@ -476,7 +607,6 @@ def cmd_train(args, parser):
             st.note = f"{sum(s.n_points for s in scenes)} points"
         source = f"simulated {kind} scans (random_state={args.random_state})"
     else:
-        files = _scan_files(args.scans)
         scenes = []
         with progress.stage(f"reading {len(files)} scans", total=len(files)) as st:
             for f in files:
@@ -527,7 +657,7 @@ def cmd_train(args, parser):
                    f"{_learning_state(clf)}")
     for msg in dict.fromkeys(str(w.message) for w in caught):
         progress.note(f"{msg}")
-    with progress.stage("saving") as st:
+    with progress.stage("saving") as st, _writing("model file", out):
         save_model(out, pipe, kind=kind, context_range=float(context_range),
                    object_parts=[[_py(c) for c in obj] for obj in parts] if parts else None,
                    potentials=args.potentials, source=source, n_scenes=len(scenes),
@@ -575,13 +705,17 @@ def cmd_label(args, parser):
     from ..pointcloud import write_labelled_scene
 
     scan_path = Path(args.scan)
-    out_dir = _output_dir(args.out_dir)
-    ply = _check_writable(args.ply or out_dir / f"{scan_path.stem}_labelled.ply", "labelled cloud")
-    table = _check_writable(args.csv or out_dir / f"{scan_path.stem}_segments.csv",
-                            "segment table")
-    png = _check_writable(args.png or out_dir / f"{scan_path.stem}_labelled.png", "picture")
-    if scan_path.exists() and ply.resolve() == scan_path.resolve():
-        raise CLIError(f"the labelled cloud would overwrite the scan {scan_path}; give --ply")
+    out_dir = Path(args.out_dir)
+    ply = Path(args.ply or out_dir / f"{scan_path.stem}_labelled.ply")
+    table = Path(args.csv or out_dir / f"{scan_path.stem}_segments.csv")
+    png = Path(args.png or out_dir / f"{scan_path.stem}_labelled.png")
+    _refuse_overwriting([("labelled cloud", ply), ("segment table", table), ("picture", png)],
+                        [("model file", args.model), ("scan", scan_path)])
+    if ply.suffix.lower() not in _SCAN_EXTENSIONS:
+        raise CLIError(f"the labelled cloud {ply} must end in .ply or .pcd")
+    _output_dir(out_dir)
+    for path, what in [(ply, "labelled cloud"), (table, "segment table"), (png, "picture")]:
+        _check_writable(path, what)
     progress = Progress(n_stages=4, quiet=args.quiet)
     record = _load_and_check(args, progress)
     with progress.stage("reading the scan") as st:
@@ -591,8 +725,10 @@ def cmd_label(args, parser):
     classes = [_py(c) for c in pred.classes]
     with progress.stage("writing") as st:
         per_point = pred.point_labels()
-        write_labelled_scene(pred.scene, ply, per_point, classes=classes)
-        with open(table, "w", newline="") as fh:
+        with _writing("labelled cloud", ply), atomic_path(ply) as tmp:
+            write_labelled_scene(pred.scene, tmp, per_point, classes=classes)
+        with _writing("segment table", table), \
+                atomic_open(table, "w", newline="", encoding="utf-8") as fh:
             w = csv.writer(fh)
             w.writerow(["segment_id", "label", "n_points", "centroid_x", "centroid_y",
                         "centroid_z", "score"])
@@ -605,7 +741,8 @@ def cmd_label(args, parser):
         from ..plotting import plot_labelled_scene
 
         # ground truth beside the prediction when the scan has labels
-        plt.close(plot_labelled_scene(pred.scene, per_point, path=png))
+        with _writing("picture", png):
+            plt.close(plot_labelled_scene(pred.scene, per_point, path=png))
         st.note = f"{ply}, {table}, {png}"
 
     n_free = int(np.sum(pred.scene.segments < 0))
@@ -632,17 +769,20 @@ def cmd_label(args, parser):
 def cmd_find(args, parser):
     from ..search import find_objects
 
+    json_path = args.json if args.json and args.json != "-" else None
+    _refuse_overwriting([("JSON file", json_path), ("picture", args.png)],
+                        [("model file", args.model), ("scan", args.scan),
+                         ("object-parts file", args.object_parts)])
+    if json_path:
+        _check_writable(json_path, "JSON file")
+    if args.png:
+        _check_writable(args.png, "picture")
     progress = Progress(n_stages=3, quiet=args.quiet)
     record = _load_and_check(args, progress)
     names = [str(c) for c in record["classes"]]
     if args.label not in names:
-        raise CLIError(f"unknown class {args.label!r}; the model knows: {', '.join(names)}",
-                       code=2)
+        raise CLIError(f"unknown class {args.label!r}; the model knows: {', '.join(names)}")
     parts = _read_object_parts(args.object_parts) if args.object_parts else None
-    if args.json and args.json != "-":
-        _check_writable(args.json, "JSON file")
-    if args.png:
-        _check_writable(args.png, "picture")
     with progress.stage("reading the scan") as st:
         scan = _read(args.scan)
         st.note = f"{scan.n_points} points"
@@ -677,13 +817,15 @@ def cmd_find(args, parser):
         if to_stdout:
             print(text)
         else:
-            Path(args.json).write_text(text + "\n")
+            with _writing("JSON file", json_path):
+                atomic_write_text(json_path, text + "\n")
             print(f"wrote {args.json}", file=out)
     if args.png:
         from ..plotting import plot_objects
 
-        plot_objects(pred.scene, objects, path=args.png,
-                     title=f"{args.label} in {Path(args.scan).name}")
+        with _writing("picture", args.png):
+            plot_objects(pred.scene, objects, path=args.png,
+                         title=f"{args.label} in {Path(args.scan).name}")
         print(f"wrote {args.png}", file=out)
     return 0
 
@@ -700,7 +842,10 @@ def cmd_simulate(args, parser):
     with progress.stage("writing", total=len(scenes)) as st:
         paths = []
         for s in scenes:
-            paths.append(write_scene(s, out_dir / f"{args.prefix}{s.name}.ply"))
+            path = out_dir / f"{args.prefix}{s.name}.ply"
+            with _writing("scan", path), atomic_path(path) as tmp:
+                write_scene(s, tmp)
+            paths.append(path)
             st.advance()
     for s, p in zip(scenes, paths):
         print(f"{p}: {s.n_points} points, {len(np.unique(s.labels))} classes")
@@ -723,6 +868,8 @@ def cmd_reproduce(args, parser):
     elif not Path(args.data).is_dir():
         raise CLIError(f"Cornell data directory {args.data} does not exist")
     if args.json:
+        _refuse_overwriting([("JSON file", args.json)],
+                            [("Cornell data file", f) for f in _files_under(args.data)])
         _check_writable(args.json, "JSON file")
     progress = Progress(quiet=args.quiet)
     progress.log(f"Cornell data: {args.data}")
@@ -735,7 +882,51 @@ def cmd_reproduce(args, parser):
     return 0
 
 
+# -- convert-model --------------------------------------------------------------------
+def cmd_convert_model(args, parser):
+    src, dst = Path(args.old), Path(args.new)
+    _refuse_overwriting([("new model file", dst)], [("old model file", src)])
+    if not src.exists():
+        raise CLIError(f"no such model file: {src}")
+    if not src.is_file():
+        raise CLIError(f"the model file {src} is not a file")
+    if _is_zip(src):
+        raise CLIError(f"{src} is not a legacy model file (it is a zip archive, the current "
+                       "format, or no model file): there is nothing to convert; `label` and "
+                       "`find` read a model file of the current format without --trusted")
+    _check_writable(dst, "new model file")
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # one line per problem, not a Python warning
+            with _writing("new model file", dst):
+                convert_model(src, dst, trusted=args.trusted)
+    except ValueError as exc:  # not a model file, another release, untrusted
+        raise _model_error(exc, src, "convert-model") from None
+    print(f"wrote {dst} (converted from {src})")
+    return 0
+
+
 # -- parser ---------------------------------------------------------------------------
+class _Parser(argparse.ArgumentParser):
+    """An argument error is one line on stderr (exit 2), not the usage and the error."""
+
+    def error(self, message):
+        message = " ".join(str(message).split())
+        self.exit(2, f"{self.prog}: error: {message} (see `{self.prog} --help`)\n")
+
+
+def _debug_options(p, default):
+    """``--debug`` and its alias ``--traceback``, before or after the subcommand."""
+    p.add_argument("--debug", "--traceback", dest="debug", action="store_true", default=default,
+                   help="on an error, also print the Python traceback")
+
+
+def _trusted_option(p):
+    p.add_argument("--trusted", action="store_true",
+                   help="read a model file of the legacy pickle (joblib) format, which runs "
+                        "whatever code the file holds: only for files you made or trust")
+
+
 class _FORMATTER(argparse.ArgumentDefaultsHelpFormatter):
     """Shows a default only where there is one worth showing."""
 
@@ -776,14 +967,18 @@ def _add_model_options(p):
 
 def build_parser():
     """The ``scenecrf`` argument parser with every subcommand."""
-    p = argparse.ArgumentParser(prog="scenecrf", description=__doc__,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = _Parser(prog="scenecrf", description=__doc__,
+                formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--version", action="version", version=f"sklearn-scenecrf {__version__}")
-    p.add_argument("--traceback", action="store_true",
-                   help="on an error, show the Python traceback instead of one line")
+    _debug_options(p, default=False)
+    common = argparse.ArgumentParser(add_help=False)
+    _debug_options(common, default=argparse.SUPPRESS)  # keeps a --debug given before
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
-    d = sub.add_parser("demo", help="cross-validate the four models on built-in data")
+    def add(name, **kwargs):
+        return sub.add_parser(name, parents=[common], **kwargs)
+
+    d = add("demo", help="cross-validate the four models on built-in data")
     d.add_argument("--n-scenes", type=int, default=8, help="simulated scenes per kind")
     d.add_argument("--kinds", default="office,home")
     d.add_argument("--C", type=float, default=1.0)
@@ -801,10 +996,10 @@ def build_parser():
     d.add_argument("--quiet", action="store_true")
     d.set_defaults(func=lambda args, parser: _run_demo(args, d))
 
-    t = sub.add_parser(
+    t = add(
         "train", formatter_class=_FORMATTER,
         help="learn a model from labelled scans and save it",
-        description="Learn a model from labelled scans and save it with joblib.  The "
+        description="Learn a model from labelled scans and save it as a model file.  The "
                     "pipeline is the demo's: segmentation by normal smoothness and "
                     "continuity, node features N1-N9, context edges E1-E8, quantile-stump "
                     "binning, and the MRF learned by the 1-slack structural SVM.  Scans come "
@@ -812,7 +1007,7 @@ def build_parser():
                     "names, or Cornell's integer 'label' field) or are simulated "
                     "(--simulate); simulated scans are used as a .ply file holds them (no "
                     "images or camera poses), so the model suits scans read from files.",
-        epilog="example: scenecrf train --simulate 8 --kind office --out office.joblib")
+        epilog="example: scenecrf train --simulate 8 --kind office --out office.skops")
     t.add_argument("scans", nargs="*", metavar="SCAN",
                    help=".pcd/.ply files with per-point labels, or directories of them")
     t.add_argument("--simulate", type=positive_int, default=None, metavar="N",
@@ -825,13 +1020,13 @@ def build_parser():
     t.add_argument("--image-size", type=_image_size, default=(160, 120), metavar="WxH",
                    help="pixels per simulated view (default: 160x120)")
     t.add_argument("--random-state", type=int, default=0, help="seed of the simulation")
-    t.add_argument("--out", default="model.joblib", help="model file to write")
+    t.add_argument("--out", default="model.skops", help="model file to write")
     _add_model_options(t)
     t.add_argument("--n-jobs", type=int, default=1, help="worker processes")
     t.add_argument("-q", "--quiet", action="store_true", help="no progress on stderr")
     t.set_defaults(func=cmd_train)
 
-    lab = sub.add_parser(
+    lab = add(
         "label", formatter_class=_FORMATTER,
         help="label the segments of a scan with a saved model",
         description="Segment a scan, label every segment with a model from `scenecrf "
@@ -839,9 +1034,10 @@ def build_parser():
                     "'segments' fields, and a PNG picture) and a CSV with one row per segment: "
                     "segment_id, label, n_points, centroid_x, centroid_y, centroid_z, score (the "
                     "model's confidence: how much its score drops if the segment alone "
-                    "took its next-best class).  A summary goes to stdout.  Unpickling a "
-                    "model runs code from it: use only model files you trust.",
-        epilog="example: scenecrf label office.joblib scan.ply --out-dir labelled/")
+                    "took its next-best class).  A summary goes to stdout.  No output may be "
+                    "the model or the scan.  A model file of the legacy pickle format "
+                    "is read only with --trusted (reading it runs code from it).",
+        epilog="example: scenecrf label office.skops scan.ply --out-dir labelled/")
     lab.add_argument("model", help="model file from `scenecrf train`")
     lab.add_argument("scan", help="a .pcd or .ply scan")
     lab.add_argument("--out-dir", default=".", help="directory of the outputs")
@@ -854,10 +1050,11 @@ def build_parser():
                           "its own labels if it has them (default OUT_DIR/<scan>_labelled.png)")
     lab.add_argument("--inference", type=_inference_name, default=None,
                      help="override the model's inference backend (e.g. mip)")
+    _trusted_option(lab)
     lab.add_argument("-q", "--quiet", action="store_true", help="no progress on stderr")
     lab.set_defaults(func=cmd_label)
 
-    f = sub.add_parser(
+    f = add(
         "find", formatter_class=_FORMATTER,
         help="locate the objects of a class in a scan",
         description="Label a scan with a saved model, join the segments whose classes are "
@@ -865,9 +1062,10 @@ def build_parser():
                     "and that touch (closest points less than --max-gap apart), and report "
                     "every object holding CLASS: its score (the model's mean confidence), "
                     "points, segments, centroid, extent and parts, best first.  Finding "
-                    "nothing is not an error (exit 0, empty list).  Unpickling a model runs "
-                    "code from it: use only model files you trust.",
-        epilog="example: scenecrf find office.joblib scan.ply chairBase --json chairs.json")
+                    "nothing is not an error (exit 0, empty list).  A model file of the legacy "
+                    "pickle format is read only with --trusted (reading it runs code from "
+                    "it).",
+        epilog="example: scenecrf find office.skops scan.ply chairBase --json chairs.json")
     f.add_argument("model", help="model file from `scenecrf train`")
     f.add_argument("scan", help="a .pcd or .ply scan")
     f.add_argument("label", metavar="CLASS", help="class to look for, e.g. keyboard")
@@ -882,10 +1080,11 @@ def build_parser():
                    help="also write the objects as JSON ('-': to stdout, table to stderr)")
     f.add_argument("--png", default=None, metavar="PATH",
                    help="draw the scan with the objects boxed")
+    _trusted_option(f)
     f.add_argument("-q", "--quiet", action="store_true", help="no progress on stderr")
     f.set_defaults(func=cmd_find)
 
-    s = sub.add_parser(
+    s = add(
         "simulate", formatter_class=_FORMATTER,
         help="write simulated labelled scans as .ply files",
         description="Simulate Kinect scans of furnished rooms (make_indoor_scenes) and "
@@ -904,7 +1103,7 @@ def build_parser():
 
     from ..experiments import add_arguments
 
-    r = sub.add_parser(
+    r = add(
         "reproduce", formatter_class=argparse.RawDescriptionHelpFormatter,
         help="reproduce the paper's Table 1 on the Cornell data",
         description="Cross-validate the rows of Table 1 of Koppula et al. (2011) on the "
@@ -916,6 +1115,20 @@ def build_parser():
     add_arguments(r, data_required=False)
     r.add_argument("-q", "--quiet", action="store_true", help="no progress on stderr")
     r.set_defaults(func=cmd_reproduce)
+
+    c = add(
+        "convert-model", formatter_class=_FORMATTER,
+        help="rewrite a legacy (pickle) model file in the current format",
+        description="Read a model file of the legacy pickle (joblib) format and write it "
+                    "again in the current format, which `label` and `find` read without "
+                    "--trusted.  Reading a pickle runs whatever code the file holds, so "
+                    "the conversion needs --trusted: give it only for files you made or "
+                    "trust.  NEW must not be OLD.",
+        epilog="example: scenecrf convert-model office.joblib office.skops --trusted")
+    c.add_argument("old", metavar="OLD", help="the model file to read")
+    c.add_argument("new", metavar="NEW", help="the model file to write")
+    _trusted_option(c)
+    c.set_defaults(func=cmd_convert_model)
     return p
 
 
@@ -925,31 +1138,49 @@ def _run_demo(args, parser):
     return demo(args)
 
 
+def _one_line(text):
+    """A message on one line (an exception's text may span several)."""
+    return " ".join(ln.strip() for ln in str(text).splitlines() if ln.strip())
+
+
+def _error(exc):
+    """The exit code and the one-line message of an exception that ended a command."""
+    if isinstance(exc, CLIError):
+        return exc.code, _one_line(exc)
+    if isinstance(exc, OSError):
+        what = exc.strerror or _one_line(exc) or type(exc).__name__
+        where = f"{exc.filename}: " if exc.filename is not None else ""
+        return _os_error_code(exc), f"{where}{what}"
+    msg = _one_line(exc) or type(exc).__name__
+    # bad files and parameters the package refuses: the user's to fix
+    code = 2 if isinstance(exc, (ValueError, TypeError)) else 1
+    return code, f"{msg} ({type(exc).__name__}; rerun with --debug for the traceback)"
+
+
 def main(argv=None):
-    """Run ``scenecrf`` with ``argv`` (default ``sys.argv[1:]``); returns the exit code."""
+    """Run ``scenecrf`` with ``argv`` (default ``sys.argv[1:]``); returns the exit code.
+
+    An argument error exits (``SystemExit(2)``) after one line on stderr, as
+    ``--help`` and ``--version`` exit after their text; any other error is
+    one line on stderr, ``scenecrf COMMAND: error: ...``, and its exit code
+    returned (the traceback too with ``--debug``).
+    """
     parser = build_parser()
     args = parser.parse_args(argv)
+    prog = f"scenecrf {args.command}"
     try:
         return args.func(args, parser)
-    except CLIError as exc:
-        if args.traceback:
-            raise
-        print(f"scenecrf {args.command}: error: {exc}", file=sys.stderr)
-        return exc.code
     except KeyboardInterrupt:
-        print(f"\nscenecrf {args.command}: interrupted", file=sys.stderr)
+        print(f"\n{prog}: interrupted", file=sys.stderr)
         return 130
     except BrokenPipeError:
         # the reader of our output went away (e.g. `| head`): stop quietly, as
         # the Python docs advise, without a second error when stdout is flushed
-        import os
-
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 1
     except Exception as exc:  # one line, not a traceback, for whatever went wrong
-        if args.traceback:
-            raise
-        msg = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        print(f"scenecrf {args.command}: error: {msg} ({type(exc).__name__}; rerun with "
-              "--traceback for the details)", file=sys.stderr)
-        return 1
+        code, msg = _error(exc)
+        if args.debug:
+            traceback.print_exc()
+        print(f"{prog}: error: {msg}", file=sys.stderr, flush=True)
+        return code

@@ -59,6 +59,15 @@ PAPER_EDGE_FEATURES = {
 #: The ``edge_features`` choices of :func:`load_cornell`.
 EDGE_FEATURE_SETS = ("file", "paper", "paper+occupancy")
 
+# The svm_struct header gives no feature dimension, so feature indices have a
+# fixed bound (the authors' files use up to 520), and the dense feature
+# matrices must stay in proportion to the file: an index typo such as
+# 99999999 must not allocate gigabytes.
+_MAX_FEATURE_INDEX = 100_000
+_DENSE_BUDGET_FACTOR = 16
+_DENSE_BUDGET_MIN = 32 * 2**20
+_INT64 = (-(2**63), 2**63 - 1)
+
 
 def default_data_dir():
     """Where the Cornell features are, if they are anywhere.
@@ -111,26 +120,29 @@ def _parse_sparse(tokens, n_features, where):
     row = np.zeros(n_features)
     if not tokens:
         return row
-    idx, vals = _split_pairs(tokens, where)
-    if idx.min() < 1 or idx.max() > n_features:
-        raise ValueError(f"{where}: feature index outside 1..{n_features}")
+    idx, vals = _split_pairs(tokens, where, max_index=n_features)
     row[idx - 1] = vals
     return row
 
 
-def _split_pairs(tokens, where):
-    """Indices (ints >= 1) and finite values of 'idx:val' tokens."""
+def _split_pairs(tokens, where, max_index=_MAX_FEATURE_INDEX):
+    """Indices (ints in 1..max_index) and finite values of 'idx:val' tokens."""
     parts = [t.split(":") for t in tokens]
     if any(len(q) != 2 for q in parts):
         raise ValueError(f"{where}: features must be 'index:value' pairs")
     try:
-        idx = np.array([int(q[0]) for q in parts])
+        ints = [int(q[0]) for q in parts]
         vals = np.array([float(q[1]) for q in parts])
     except ValueError:
         raise ValueError(f"{where}: features must be 'index:value' pairs with an integer "
                          "index and a numeric value") from None
-    if idx.min() < 1:
-        raise ValueError(f"{where}: feature indices start at 1, got {idx.min()}")
+    # checked as Python ints, before numpy sees them (10**30 would be an object array)
+    if min(ints) < 1:
+        raise ValueError(f"{where}: feature indices start at 1, got {min(ints)}")
+    if max(ints) > max_index:
+        raise ValueError(f"{where}: feature index {max(ints)} is beyond {max_index}, the "
+                         "largest this reader accepts (a typo?)")
+    idx = np.array(ints, dtype=np.intp)
     if len(np.unique(idx)) != len(idx):
         raise ValueError(f"{where}: repeated feature index")
     if not np.all(np.isfinite(vals)):
@@ -165,10 +177,17 @@ def read_svmstruct_scene(path, class_names=None):
     ValueError
         If the file is not this format, naming the file and line: a header
         that is not four integers with ``N >= 1``, ``E >= 0``, ``K >= 1``,
-        ``0 <= A``; fewer or more lines than announced; non-numeric or
-        non-finite values, repeated feature indices; classes outside
-        ``1..K``; repeated segment ids; edges naming unknown segments, self
-        loops, or edge classes that differ from their nodes' classes.
+        ``0 <= A <= 100000``; fewer or more lines than announced (checked
+        before anything is allocated for them); malformed or truncated lines,
+        non-numeric or non-finite values, integers beyond int64, repeated
+        feature indices; feature indices outside ``1..100000`` (the header
+        gives no dimension, so this is the bound), or so large that the dense
+        feature matrices would take more than 16 times the file's size (and
+        32 MB); classes outside ``1..K``; repeated segment ids; edges naming
+        unknown segments, self loops, or edge classes that differ from their
+        nodes' classes.  No other exception comes out of a bad file.
+    OSError
+        If the file cannot be read (permissions, I/O errors).
 
     Examples
     --------
@@ -190,29 +209,34 @@ def read_svmstruct_scene(path, class_names=None):
     {'associative': (2, 1), 'non_associative': (2, 1)}
     """
     path = Path(path)
-    numbered = [(no, ln.split()) for no, ln in
-                enumerate(_read_text(path, "svm_struct scene").splitlines(), 1) if ln.strip()]
+    text = _read_text(path, "svm_struct scene")
+    # lines split one at a time below: a list of every token would take ~15x the file
+    numbered = [(no, ln) for no, ln in enumerate(text.splitlines(), 1) if ln.strip()]
     if not numbered:
         raise ValueError(f"{path}: empty file")
-    head = numbered[0][1]
+    head_no, head = numbered[0][0], numbered[0][1].split()
     try:
         if len(head) != 4:
             raise ValueError
         n, e, k, a = (int(v) for v in head)
     except ValueError:
         raise ValueError(
-            f"{path}: line 1 must be 'N E K A' (four integers), got {' '.join(head)[:80]!r}"
-        ) from None
+            f"{path}:{head_no}: the header must be 'N E K A' (four integers), got "
+            f"{' '.join(head)[:80]!r}") from None
     if n < 1:
-        raise ValueError(f"{path}: line 1: N={n}: the scene has no nodes")
+        raise ValueError(f"{path}:{head_no}: N={n}: the scene has no nodes")
     if e < 0 or k < 1 or a < 0:
-        raise ValueError(f"{path}: line 1: need E >= 0, K >= 1 and A >= 0, got E={e}, K={k}, "
-                         f"A={a}")
+        raise ValueError(f"{path}:{head_no}: need E >= 0, K >= 1 and A >= 0, got E={e}, "
+                         f"K={k}, A={a}")
+    if a > _MAX_FEATURE_INDEX:
+        raise ValueError(f"{path}:{head_no}: A={a} associative features, beyond the "
+                         f"{_MAX_FEATURE_INDEX} features this reader accepts")
+    # the counts against the lines there, before anything is allocated for them
     if len(numbered) < 1 + n + e:
         raise ValueError(
-            f"{path}: truncated file: header announces {n} nodes and {e} edges, "
-            f"found {len(numbered) - 1} data lines"
-        )
+            f"{path}: truncated file: header announces {n} nodes and {e} edges "
+            f"({n + e} data lines), found {len(numbered) - 1} data lines, the last at line "
+            f"{numbered[-1][0]}")
     if len(numbered) > 1 + n + e:
         raise ValueError(
             f"{path}:{numbered[1 + n + e][0]}: more data lines than the {n} nodes and {e} "
@@ -220,45 +244,67 @@ def read_svmstruct_scene(path, class_names=None):
     node_rows = numbered[1:1 + n]
     edge_rows = numbered[1 + n:]
 
+    def integers(toks, where, what):
+        try:
+            vals = [int(t) for t in toks]
+        except ValueError:
+            raise ValueError(f"{where}: {what} must be integers, got {' '.join(toks)[:80]!r}"
+                             ) from None
+        if any(not _INT64[0] <= v <= _INT64[1] for v in vals):
+            raise ValueError(f"{where}: {what} {' '.join(toks)[:80]!r} do not fit in int64")
+        return vals
+
     labels = np.empty(n, dtype=int)
-    segs = np.empty(n, dtype=int)
+    segs = np.empty(n, dtype=np.int64)
     node_feats = []
-    for r, (no, toks) in enumerate(node_rows):
+    for r, (no, line) in enumerate(node_rows):
         where = f"{path}:{no}"
+        toks = line.split()
         if len(toks) < 2:
             raise ValueError(f"{where}: node line needs '<class> <segment> features'")
-        try:
-            labels[r], segs[r] = int(toks[0]), int(toks[1])
-        except ValueError:
-            raise ValueError(f"{where}: class and segment id must be integers") from None
-        if not 1 <= labels[r] <= k:
-            raise ValueError(f"{where}: node class {labels[r]} outside 1..{k}")
+        label, seg = integers(toks[:2], where, "class and segment id")
+        if not 1 <= label <= k:
+            raise ValueError(f"{where}: node class {label} outside 1..{k}")
+        labels[r], segs[r] = label, seg
         node_feats.append(_split_pairs(toks[2:], where) if len(toks) > 2 else None)
-    pos = {s: i for i, s in enumerate(segs)}
+    pos = {int(s): i for i, s in enumerate(segs)}
     if len(pos) != n:
         raise ValueError(f"{path}: repeated segment ids")
     edges = np.empty((e, 2), dtype=np.intp)
     edge_labels = np.empty((e, 2), dtype=int)
     edge_feats = []
-    for r, (no, toks) in enumerate(edge_rows):
+    for r, (no, line) in enumerate(edge_rows):
         where = f"{path}:{no}"
+        toks = line.split()
         if len(toks) < 4:
             raise ValueError(
                 f"{where}: edge line needs '<class_i> <class_j> <seg_i> <seg_j> features'")
+        ci, cj, si, sj = integers(toks[:4], where, "edge classes and segment ids")
         try:
-            edge_labels[r] = int(toks[0]), int(toks[1])
-            edges[r] = pos[int(toks[2])], pos[int(toks[3])]
-        except ValueError:
-            raise ValueError(f"{where}: edge classes and segment ids must be integers") from None
+            i, j = pos[si], pos[sj]
         except KeyError as exc:
             raise ValueError(f"{where}: edge names unknown segment {exc.args[0]}") from None
-        if edges[r, 0] == edges[r, 1]:
+        if i == j:
             raise ValueError(f"{where}: edge joins segment {toks[2]} to itself")
-        if np.any(edge_labels[r] != labels[edges[r]]):
-            raise ValueError(f"{where}: edge classes {tuple(edge_labels[r].tolist())} differ "
-                             f"from the classes {tuple(labels[edges[r]].tolist())} of its "
-                             "segments")
+        if (ci, cj) != (labels[i], labels[j]):
+            raise ValueError(f"{where}: edge classes {(ci, cj)} differ from the classes "
+                             f"{(int(labels[i]), int(labels[j]))} of its segments")
+        edges[r] = i, j
+        edge_labels[r] = ci, cj
         edge_feats.append(_split_pairs(toks[4:], where) if len(toks) > 4 else None)
+
+    # The dense matrices must stay in proportion to the file (sparse lines can
+    # name a high index in a few bytes).
+    budget = max(_DENSE_BUDGET_MIN, _DENSE_BUDGET_FACTOR * len(text))
+    for parsed, rows, what in ((node_feats, node_rows, "node"), (edge_feats, edge_rows, "edge")):
+        widths = [int(q[0].max()) if q is not None else 0 for q in parsed]
+        if widths and 8 * len(widths) * max(widths) > budget:
+            r = int(np.argmax(widths))
+            raise ValueError(
+                f"{path}:{rows[r][0]}: feature index {widths[r]} makes the {len(widths)} "
+                f"{what} rows dense {len(widths)} x {widths[r]} floats "
+                f"({8 * len(widths) * widths[r]} bytes), out of proportion to the "
+                f"{len(text)}-byte file (a typo in an index?)")
 
     def dense(parsed, rows):
         d = max((int(q[0].max()) for q in parsed if q is not None), default=0)
@@ -476,7 +522,7 @@ def read_raw_node_features(path):
     ValueError
         If there is no ``@DATA`` section, fewer than four columns, a row of
         another length, a non-numeric or non-finite value, or a
-        non-integer scene, segment or label.
+        non-integer (or beyond int64) scene, segment or label.
 
     Examples
     --------
@@ -514,8 +560,12 @@ def read_raw_node_features(path):
         raise ValueError(f"{path}: no @DATA section with rows")
     a = np.asarray(rows)
     ids = a[:, :3]
-    if np.any(ids != np.round(ids)):
-        raise ValueError(f"{path}: the scene, segment and label columns must hold integers")
+    # integers that fit int64 (2**63 is exact as a float): 1e30 would wrap in the cast
+    bad = (ids != np.round(ids)) | (ids < -(2.0**63)) | (ids >= 2.0**63)
+    if np.any(bad):
+        r = int(np.argmax(bad.any(axis=1)))
+        raise ValueError(f"{path}: the scene, segment and label columns must hold integers "
+                         f"(int64); data row {r + 1} holds {ids[r].tolist()}")
     return Bunch(scene=a[:, 0].astype(int), segment=a[:, 1].astype(int),
                  raw_label=a[:, 2].astype(int), data=a[:, 3:],
                  feature_names=np.array(names[3:]))

@@ -33,6 +33,7 @@ from ..graphs import SceneGraph
 from ..inference import INFERENCE_METHODS
 from ..metrics import bootstrap_intervals, fold_average, labelling_scores
 from ..model import ParsimoniousMRFClassifier
+from ..utils._atomic import atomic_open
 from ..utils._checks import check_int
 
 __all__ = ["PAPER", "ALL_ROWS", "NODE_ROWS", "MRF_ROWS", "COMPARED_INFERENCE", "run_table1",
@@ -747,7 +748,7 @@ def run_from_args(args, log):
         inner_repeats=args.inner_repeats, outer_shuffle=args.outer_shuffle, log=log)
     print(format_table(table))
     if args.json:
-        with open(args.json, "w") as fh:
+        with atomic_open(args.json, "w") as fh:
             # the whole record but the fold count, which the rows do not need
             json.dump({k: v for k, v in table.items() if k != "n_folds"}, fh, indent=1)
     return table

@@ -18,6 +18,7 @@ from sklearn.utils.validation import check_is_fitted
 
 from ..graphs import SceneGraph, check_graphs
 from ..pointcloud import check_scenes, segment_labels
+from ..utils._checks import N_JOBS
 from ..utils._voxels import voxel_keys
 from ._hog import N_HOG, felzenszwalb_hog
 
@@ -255,7 +256,7 @@ class NodeFeaturizer(TransformerMixin, BaseEstimator):
 
     _parameter_constraints = {
         "hog_cell_size": [Interval(Integral, 2, None, closed="left"), StrOptions({"auto"})],
-        "n_jobs": [Integral, None],
+        "n_jobs": N_JOBS,
     }
 
     def __init__(self, *, hog_cell_size="auto", n_jobs=None):
@@ -530,7 +531,7 @@ class EdgeGraphBuilder(TransformerMixin, BaseEstimator):
     _parameter_constraints = {
         "context_range": [Interval(Real, 0, None, closed="neither")],
         "resolution": [Interval(Real, 0, None, closed="neither"), None],
-        "n_jobs": [Integral, None],
+        "n_jobs": N_JOBS,
     }
 
     def __init__(self, *, context_range=0.6, resolution=0.02, n_jobs=None):

@@ -23,6 +23,7 @@ from sklearn.utils.parallel import Parallel, delayed
 from sklearn.utils.validation import check_is_fitted
 
 from ..graphs import check_graphs, check_targets
+from ..utils._checks import N_JOBS
 
 __all__ = ["SceneGraphStacker"]
 
@@ -94,7 +95,7 @@ class SceneGraphStacker(TransformerMixin, BaseEstimator):
     _parameter_constraints = {
         "estimator": [HasMethods(["fit", "predict_proba"]), None],
         "cv": [Interval(Integral, 2, None, closed="left"), "cv_object"],
-        "n_jobs": [Integral, None],
+        "n_jobs": N_JOBS,
         "random_state": ["random_state"],
     }
 

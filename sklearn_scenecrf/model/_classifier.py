@@ -27,6 +27,7 @@ from ..inference import (
 )
 from ..metrics import UNLABELLED
 from ..persistence import check_model_version
+from ..utils._checks import N_JOBS
 from ._inference_chain import (
     UNARY_ARGMAX,
     _captured,
@@ -304,9 +305,7 @@ default="auto"
         "stabilization": [Interval(Real, 0, 1, closed="right")],
         "time_limit": [Interval(Real, 0, None, closed="neither"), None],
         "pairwise_scale": [Interval(Real, 0, None, closed="left")],
-        # joblib gives 0 no meaning; -1 all cores, -2 all but one, ...
-        "n_jobs": [Interval(Integral, None, -1, closed="right"),
-                   Interval(Integral, 1, None, closed="left"), None],
+        "n_jobs": N_JOBS,
         "verbose": ["verbose"],
         "random_state": ["random_state"],
     }

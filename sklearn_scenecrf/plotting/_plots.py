@@ -9,9 +9,19 @@
   or writing a labelled cloud.
 """
 
+from pathlib import Path
+
 import numpy as np
 
+from ..utils._atomic import atomic_path
+
 __all__ = ["point_labels", "plot_labelled_scene", "plot_objects", "plot_confusion_matrix"]
+
+
+def _save(fig, path):
+    """Write the figure to ``path`` atomically (the old picture stays if this fails)."""
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110, format=Path(path).suffix.lstrip(".") or "png")
 
 _GREY = (0.75, 0.75, 0.75)
 
@@ -184,7 +194,7 @@ def plot_labelled_scene(scene, predicted=None, *, path=None, classes=None, max_p
     fig.legend(handles=handles, loc="center right", fontsize=8, frameon=False)
     fig.subplots_adjust(left=0, right=0.85, wspace=0)
     if path is not None:
-        fig.savefig(path, dpi=110)
+        _save(fig, path)
     return fig
 
 
@@ -285,7 +295,7 @@ def plot_objects(scene, objects, *, path=None, labels=None, max_points=60000, el
     fig.subplots_adjust(left=0, right=1, top=0.93, bottom=0.04 + 0.035 * min(
         len(handles), 3 if len(handles) <= 3 else (len(handles) + 1) // 2))
     if path is not None:
-        fig.savefig(path, dpi=110)
+        _save(fig, path)
     return fig
 
 
@@ -424,5 +434,5 @@ def plot_confusion_matrix(y_true, y_pred, *, labels=None, path=None, normalize=N
     fig.tight_layout()
     fig.confusion_display = disp
     if path is not None:
-        fig.savefig(path, dpi=110)
+        _save(fig, path)
     return fig

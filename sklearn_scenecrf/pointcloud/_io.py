@@ -7,9 +7,40 @@ and :func:`write_labelled_scene` writes a cloud coloured by class for viewing.
 The parsers are our own numpy code, not Open3D's: Open3D cannot store
 comments (where the class names go), quantises PCD colours to 8 bits, prints
 only 6-10 digits in ASCII files, and accepts truncated ASCII PCD files or
-returns an empty cloud with only a printed warning for broken ones.  Open3D
-is used for one thing only: decoding ``DATA binary_compressed`` PCD files
-(LZF), whose header is still parsed and checked here.
+returns an empty cloud with only a printed warning for broken ones.  Its
+``binary_compressed`` reader trusts the header's counts: a ``POINTS`` line
+that disagrees with the compressed data gives garbage points or a crash.  So
+``DATA binary_compressed`` (LZF) is decoded here too, in pure Python (about
+30 MB of output a second).
+
+A bad file gives a ValueError naming it, never garbage: every count is
+checked against the bytes there before anything is allocated.
+
+* PCD: ``POINTS`` must equal ``WIDTH x HEIGHT``.  Binary data must hold
+  ``POINTS`` records of the declared size, and no room for another (a few
+  trailing bytes, such as a newline, are ignored).  In
+  ``binary_compressed`` files the compressed block's own sizes must agree:
+  it must decompress to exactly ``POINTS`` times the sum of the field sizes
+  (``SIZE x COUNT``; PCL's padding fields ``_`` are not stored), and it
+  must fit in the file.
+* PLY: the vertex records (and the fixed-size elements before them) must
+  fit in the file.
+* ASCII (both formats): a declared count the file's size cannot hold (each
+  value takes at least a byte) is refused before parsing; fewer data rows
+  than declared is an error.
+* Integer fields: ASCII values must be integers within the declared type
+  (300 in a ``uchar``, -1 in an unsigned field, 2**31 in an ``int``), and
+  labels, segments and camera indices must fit the int64 they are read
+  into.  The error names the field and the first bad row (0-based point
+  index).
+* Memory stays in proportion to the file: at most a few times its size (up
+  to 88 times for LZF, whose output is at most that much larger than its
+  input).
+
+:func:`write_scene` checks the same ranges on writing (a label beyond int32,
+a value that does not fit the field's type) and writes atomically: to a
+temporary file beside the target, renamed over it only once complete, so a
+failed or interrupted write leaves the old file as it was.
 
 Fields
 ------
@@ -63,12 +94,15 @@ skipped when reading).
 """
 
 import io as _stdio
+import re
+import struct
 import warnings
 from pathlib import Path
 from urllib.parse import quote, unquote
 
 import numpy as np
 
+from ..utils._atomic import atomic_open
 from ._scene import Scene
 
 __all__ = ["read_scene", "write_scene", "write_labelled_scene", "class_colors",
@@ -109,6 +143,13 @@ _PLY_NAMES = {"i1": "char", "u1": "uchar", "i2": "short", "u2": "ushort",
               "i4": "int", "u4": "uint", "f4": "float", "f8": "double"}
 
 _MAX_HEADER_LINES = 10_000
+# LZF's largest expansion: a 3-byte back reference writes 264 bytes.
+_LZF_MAX_RATIO = 88
+# String labels take 4 bytes a character a point: refuse class names that
+# would make them out of proportion to the file (a corrupt comment line).
+_LABEL_BUDGET_FACTOR = 16
+_LABEL_BUDGET_MIN = 64 * 2**20
+_INT = re.compile(r"[+-]?[0-9]+")
 
 
 # -- public API -------------------------------------------------------------------
@@ -141,11 +182,17 @@ def read_scene(path, *, remove_nonfinite=False, name=None):
     ------
     FileNotFoundError
         If ``path`` does not exist.
+    OSError
+        If the file cannot be read (permissions, I/O errors).
     ValueError
         If the extension is not ``.pcd`` or ``.ply``, or the file is corrupt:
-        bad header, fewer data than declared, non-numeric values, no points,
-        or non-finite points without ``remove_nonfinite``.  The message names
-        the file.
+        bad header, counts that disagree (``POINTS`` and ``WIDTH x HEIGHT``,
+        the header and the compressed block) or that the data cannot hold,
+        fewer data than declared, non-numeric values, integers outside their
+        field's type, no points, or non-finite points without
+        ``remove_nonfinite``.  The message names the file, and the counts or
+        the field and first bad row.  No other exception comes out of a bad
+        file.
 
     Examples
     --------
@@ -172,13 +219,16 @@ def read_scene(path, *, remove_nonfinite=False, name=None):
     raw = path.read_bytes()
     if not raw or raw.isspace():
         raise ValueError(f"{path}: the file is empty")
-    if ext == ".pcd":
-        cols, kinds, comments, fmt = _read_pcd(path, raw)
-    else:
-        cols, kinds, comments, fmt = _read_ply(path, raw)
-    return _scene_from_columns(path, cols, kinds, comments, fmt,
-                               remove_nonfinite=remove_nonfinite,
-                               name=path.stem if name is None else name)
+    # A float32 signalling NaN (a flipped bit) warns "invalid value" when widened; it
+    # is a NaN like any other here, handled as such.
+    with np.errstate(invalid="ignore"):
+        if ext == ".pcd":
+            cols, kinds, comments, fmt = _read_pcd(path, raw)
+        else:
+            cols, kinds, comments, fmt = _read_ply(path, raw)
+        return _scene_from_columns(path, cols, kinds, comments, fmt, size=len(raw),
+                                   remove_nonfinite=remove_nonfinite,
+                                   name=path.stem if name is None else name)
 
 
 def write_scene(scene, path, *, colors=None, binary=True):
@@ -204,6 +254,20 @@ def write_scene(scene, path, *, colors=None, binary=True):
     Returns
     -------
     path : pathlib.Path
+
+    Raises
+    ------
+    ValueError
+        If a value does not fit the type of its field (labels, segments or
+        camera indices beyond int32, an extra field's value beyond the type
+        written), or ``colors`` lie outside [0, 1]; the message names the
+        file, the field and the first bad row.  Nothing is written then.
+
+    Notes
+    -----
+    The write is atomic: the file is written beside ``path`` under a
+    temporary name and renamed over ``path`` once complete, so ``path``
+    holds either its old content or the whole new file, never a part.
 
     Examples
     --------
@@ -232,8 +296,12 @@ def write_scene(scene, path, *, colors=None, binary=True):
         colors = np.asarray(colors, dtype=float)
         if colors.shape != (n, 3):
             raise ValueError(f"colors must have shape ({n}, 3), got {colors.shape}")
-        if not np.all(np.isfinite(colors)) or colors.min() < 0 or colors.max() > 1:
-            raise ValueError("colors must be finite and lie in [0, 1]")
+        bad = ~(np.isfinite(colors) & (colors >= 0) & (colors <= 1)).all(axis=1)
+        if bad.any():
+            i = int(np.argmax(bad))
+            raise ValueError(f"{path}: colors must be finite and lie in [0, 1] (uint8 "
+                             f"colours: pass a uint8 array); row {i} holds "
+                             f"{colors[i].tolist()}")
     else:
         colors = scene.colors
 
@@ -252,22 +320,24 @@ def write_scene(scene, path, *, colors=None, binary=True):
         columns += [(a, scene.normals[:, i], "f8") for i, a in enumerate(names)]
     for key, value in (("camera_index", scene.camera_index), ("segments", scene.segments)):
         if value is not None:
-            columns.append((key, _int32(key, value), "i4"))
+            columns.append((key, value, "i4"))
     classes = None
     if scene.labels is not None:
         if scene.labels.dtype.kind in "US":
             classes = _class_list(scene.labels, scene.metadata.get("classes"))
             codes = _label_codes(scene.labels, classes)
         else:
-            codes = _int32("labels", scene.labels)
+            codes = scene.labels
         columns.append(("labels", codes, "i4"))
     columns += _metadata_columns(scene, ext)
+    # Every value must fit its field's type (no wraparound), checked before writing.
+    columns = [(f, _fit(path, f, v, c), c) for f, v, c in columns]
 
     comments = ["created by sklearn-scenecrf"]
     if classes is not None:
         comments.append(" ".join([_CLASSES_TAG] + [quote(str(c), safe="") for c in classes]))
     writer = _write_pcd if ext == ".pcd" else _write_ply
-    with open(path, "wb") as fh:
+    with atomic_open(path, "wb") as fh:  # the old file stays until the new one is whole
         writer(fh, n, columns, comments, binary)
     return path
 
@@ -442,11 +512,17 @@ def _read_pcd(path, raw):
             if default is None:
                 raise ValueError(f"{path}: bad PCD header: no {key} line")
             return default
-        try:
-            return [int(t) for t in head[key]]
-        except ValueError:
-            raise ValueError(f"{path}: bad PCD header: {key} {' '.join(head[key])!r} "
-                             "is not integers") from None
+        if not all(_INT.fullmatch(t) for t in head[key]):
+            raise ValueError(f"{path}: bad PCD header: {key} {' '.join(head[key])[:60]!r} "
+                             "is not integers")
+        return [int(t) for t in head[key]]
+
+    def one(key, default=None):
+        v = ints(key, None if default is None else [default])
+        if len(v) != 1 or v[0] < 0:
+            raise ValueError(f"{path}: bad PCD header: {key} {' '.join(head[key])[:60]!r} "
+                             "is not one integer >= 0")
+        return v[0]
 
     if "FIELDS" not in head or not head["FIELDS"]:
         raise ValueError(f"{path}: bad PCD header: no FIELDS line")
@@ -459,9 +535,15 @@ def _read_pcd(path, raw):
     if not len(names) == len(sizes) == len(types) == len(counts):
         raise ValueError(f"{path}: bad PCD header: {len(names)} FIELDS but {len(sizes)} SIZE, "
                          f"{len(types)} TYPE and {len(counts)} COUNT entries")
-    width = (ints("WIDTH", [0]) or [0])[0]
-    height = (ints("HEIGHT", [1]) or [1])[0]
-    n = (ints("POINTS", [width * height]) or [0])[0]  # POINTS wins; PCL keeps them equal
+    height = one("HEIGHT", 1)
+    if "WIDTH" in head:
+        width = one("WIDTH")
+        n = one("POINTS", width * height)
+        if n != width * height:  # PCL refuses these files too
+            raise ValueError(f"{path}: bad PCD header: POINTS {n} is not WIDTH x HEIGHT = "
+                             f"{width} x {height} = {width * height}")
+    else:
+        n = one("POINTS")
     fmt = head["DATA"][0].lower() if head["DATA"] else ""
     dtypes = []
     for f, t, s, c in zip(names, types, sizes, counts):
@@ -480,11 +562,19 @@ def _read_pcd(path, raw):
     if fmt == "ascii":
         cols = _parse_ascii(path, raw[offset:], n, names, dtypes, counts, exact_rows=True)
     elif fmt == "binary":
+        record_size = sum(s * c for s, c in zip(sizes, counts))
+        _check_room(path, n, record_size, len(raw) - offset)
+        extra = len(raw) - offset - n * record_size
+        if extra >= record_size:  # room for more records: a count or size is wrong
+            raise ValueError(f"{path}: bad PCD header: it declares {n} points of "
+                             f"{record_size} bytes ({n * record_size} bytes), but the data "
+                             f"holds {len(raw) - offset} bytes, room for "
+                             f"{(len(raw) - offset) // record_size} points")
         record = np.dtype([(f, "<" + d, (c,)) if c > 1 else (f, "<" + d)
                            for f, d, c in zip(names, dtypes, counts)])
         cols = _parse_binary(path, raw, offset, n, record)
     elif fmt == "binary_compressed":
-        cols = _decode_compressed_pcd(path, n, names, dtypes)
+        cols = _read_compressed_pcd(path, raw, offset, n, names, dtypes, counts)
     else:
         raise ValueError(f"{path}: bad PCD header: DATA {fmt!r} is not ascii, binary or "
                          "binary_compressed")
@@ -493,9 +583,33 @@ def _read_pcd(path, raw):
     return cols, kinds, comments, f"pcd {fmt}"
 
 
+def _check_room(path, n, record_size, available):
+    """Refuse ``n`` binary records of ``record_size`` bytes that ``available`` cannot hold."""
+    needed = n * record_size  # Python ints: no overflow, whatever the header says
+    available = max(available, 0)
+    if available < needed:
+        raise ValueError(f"{path}: truncated: the header declares {n} points of "
+                         f"{record_size} bytes ({needed} bytes), the data holds "
+                         f"{available} bytes ({available // record_size} points)")
+
+
 def _parse_ascii(path, data, n, names, dtypes, counts, exact_rows, skip_rows=0):
     """Columns from whitespace-separated rows (numpy's C parser, no Python loop)."""
     width = int(sum(counts))
+    if not data.strip():
+        raise ValueError(f"{path}: truncated: the header declares {n} points, "
+                         "but there are no data rows")
+    # Each value takes at least a byte, each skipped line its newline: refuse a
+    # count the file cannot hold before numpy allocates anything for it.  (A
+    # tighter bound, two bytes a value, would preempt loadtxt's better messages
+    # for a short row.)
+    least = skip_rows + n * width
+    if least > len(data):
+        lines = data.count(b"\n") + (not data.endswith(b"\n"))
+        raise ValueError(f"{path}: truncated: the header declares {n} points of {width} "
+                         f"values{f' after {skip_rows} other rows' if skip_rows else ''}, "
+                         f"at least {least} bytes of text, but the data holds {len(data)} "
+                         f"bytes in {lines} lines")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # "no data" / blank-line warnings: we check below
         try:
@@ -524,8 +638,15 @@ def _parse_ascii(path, data, n, names, dtypes, counts, exact_rows, skip_rows=0):
         d = np.dtype(d)
         if f in _PACKED_COLOR and d.kind == "f":
             v = _ascii_packed_bits(v)
-        elif d.kind in "iu" and np.all(np.isfinite(v)) and np.all(v == np.round(v)):
-            v = v.astype(d)
+        elif d.kind in "iu":
+            # NaN / inf rows stay float (dropped with remove_nonfinite); every other
+            # value must be an integer of the declared type: no silent wraparound.
+            finite = np.isfinite(v)
+            bad = _out_of_range(np.where(finite, v, 0), d)
+            if bad.any() and not f.startswith("__pad"):
+                raise _range_error(path, f, v, d, bad, "bad ASCII data in")
+            if finite.all():
+                v = v.astype(d)
         # Floats stay float64: the text is the value (no rounding to float32).
         cols[f] = v
     return cols
@@ -546,52 +667,99 @@ def _ascii_packed_bits(v):
 
 
 def _parse_binary(path, raw, offset, n, record):
-    available = len(raw) - offset
-    needed = n * record.itemsize
-    if available < needed:
-        raise ValueError(f"{path}: truncated: the header declares {n} points of "
-                         f"{record.itemsize} bytes ({needed} bytes), the data holds "
-                         f"{max(available, 0)} bytes ({max(available, 0) // record.itemsize} "
-                         "points)")
+    _check_room(path, n, record.itemsize, len(raw) - offset)
     arr = np.frombuffer(raw, dtype=record, count=n, offset=offset)
     # Copy to owned, native-endian arrays (frombuffer views are read-only).
     return {f: arr[f].astype(arr[f].dtype.newbyteorder("="), copy=True) for f in record.names}
 
 
-def _decode_compressed_pcd(path, n, names, dtypes):
-    """LZF-compressed PCD data, decoded by Open3D (its header already checked)."""
-    try:
-        import open3d as o3d
-    except ImportError:  # pragma: no cover - open3d is a dependency
-        raise ValueError(f"{path}: DATA binary_compressed needs Open3D to decode; re-save "
-                         "the file as binary or ascii") from None
-    with o3d.utility.VerbosityContextManager(o3d.utility.VerbosityLevel.Error):
-        cloud = o3d.t.io.read_point_cloud(str(path))
-    attrs = {k: cloud.point[k].numpy() for k in cloud.point}
-    got = len(attrs["positions"]) if "positions" in attrs else 0
-    if got != n:
-        raise ValueError(f"{path}: could not decode the binary_compressed data (Open3D read "
-                         f"{got} of the {n} declared points): the file is corrupt or "
-                         "truncated")
-    # Open3D renames x y z, normal_*, rgb/rgba; map them back to the header's names.
-    for group, key in ((_XYZ, "positions"), (_NORMAL_GROUPS[0], "normals")):
-        if key in attrs:
-            for i, f in enumerate(group):
-                attrs[f] = attrs[key][:, i]
-    if "colors" in attrs:
-        c = attrs["colors"].astype(np.uint32)
-        for f in _PACKED_COLOR:
-            attrs[f] = (c[:, 0] << 16) | (c[:, 1] << 8) | c[:, 2]
+def _read_compressed_pcd(path, raw, offset, n, names, dtypes, counts):
+    """Columns of ``DATA binary_compressed``: every count checked, then LZF-decoded.
+
+    The data is two little-endian uint32 (compressed and decompressed size),
+    then the LZF block, which decompresses to the fields one after the other
+    (all x, then all y, ...), PCL's padding fields ``_`` left out.
+    """
+    fields = [(f, d, c) for f, d, c in zip(names, dtypes, counts) if not f.startswith("__pad")]
+    record = sum(np.dtype(d).itemsize * c for _, d, c in fields)
+    declared = n * record
+    available = len(raw) - offset
+    if available < 8:
+        raise ValueError(f"{path}: truncated binary_compressed data: {max(available, 0)} "
+                         "bytes after the header, not even the 8 bytes of the block's sizes")
+    compressed, decompressed = struct.unpack_from("<II", raw, offset)
+    if decompressed != declared:
+        raise ValueError(f"{path}: corrupt binary_compressed data: the header declares {n} "
+                         f"points of {record} bytes ({declared} bytes), but the compressed "
+                         f"block says it decompresses to {decompressed} bytes "
+                         f"({decompressed / record:g} points)")
+    if compressed > available - 8:
+        raise ValueError(f"{path}: truncated binary_compressed data: the compressed block "
+                         f"declares {compressed} bytes, the file holds {available - 8}")
+    if decompressed > _LZF_MAX_RATIO * compressed:
+        raise ValueError(f"{path}: corrupt binary_compressed data: {compressed} compressed "
+                         f"bytes cannot decompress to {decompressed} (LZF expands at most "
+                         f"{_LZF_MAX_RATIO} times)")
+    buf = _lzf_decompress(path, raw, offset + 8, compressed, decompressed)
     cols = {}
-    for f, _ in zip(names, dtypes):
-        if f.startswith("__pad"):
-            continue
-        if f not in attrs:
-            raise ValueError(f"{path}: Open3D did not decode the field {f!r} of this "
-                             "binary_compressed file; re-save it as binary or ascii")
-        v = attrs[f]
-        cols[f] = v.reshape(n) if v.ndim == 2 and v.shape[1] == 1 else v
+    start = 0
+    for f, d, c in fields:
+        v = np.frombuffer(buf, dtype="<" + d, count=n * c, offset=start)
+        start += v.nbytes
+        v = v.astype(np.dtype(d), copy=True)
+        cols[f] = v.reshape(n, c) if c > 1 else v
     return cols
+
+
+def _lzf_decompress(path, src, start, length, size):
+    """Decompress the LZF block ``src[start:start + length]``, which must give ``size`` bytes.
+
+    liblzf's format: a control byte below 32 starts a run of ``ctrl + 1``
+    literal bytes; above, its top 3 bits (7: plus the next byte) are the
+    length - 2 of a copy from ``((ctrl & 31) << 8) + next byte + 1`` bytes
+    back in the output.  Every read and copy is bounds-checked.
+    """
+    out = bytearray()
+    ip, end = start, start + length
+
+    def corrupt(why):
+        return ValueError(f"{path}: corrupt binary_compressed data: {why} at byte "
+                          f"{ip - start} of the {length}-byte compressed block")
+
+    while ip < end:
+        ctrl = src[ip]
+        ip += 1
+        if ctrl < 32:
+            k = ctrl + 1
+            if ip + k > end:
+                raise corrupt(f"a literal run of {k} bytes goes past the end")
+            out += src[ip:ip + k]
+            ip += k
+        else:
+            k = ctrl >> 5
+            if k == 7:
+                if ip >= end:
+                    raise corrupt("the block ends inside a back reference")
+                k += src[ip]
+                ip += 1
+            if ip >= end:
+                raise corrupt("the block ends inside a back reference")
+            back = ((ctrl & 31) << 8) + src[ip] + 1
+            ip += 1
+            k += 2
+            if back > len(out):
+                raise corrupt(f"a back reference {back} bytes back, before the start")
+            ref = len(out) - back
+            if back >= k:
+                out += out[ref:ref + k]
+            else:  # overlapping copy: the last ``back`` bytes repeat
+                out += (bytes(out[ref:]) * (k // back + 1))[:k]
+        if len(out) > size:
+            raise corrupt(f"the output runs past the declared {size} bytes")
+    if len(out) != size:
+        raise ValueError(f"{path}: corrupt binary_compressed data: the block decompresses to "
+                         f"{len(out)} bytes, the header declares {size}")
+    return bytes(out)
 
 
 def _read_ply(path, raw):
@@ -621,7 +789,7 @@ def _read_ply(path, raw):
                 raise bad
             fmt = toks[1]
         elif toks[0] == "element":
-            if len(toks) != 3 or not toks[2].isdigit():
+            if len(toks) != 3 or not _INT.fullmatch(toks[2]) or toks[2][0] in "+-":
                 raise bad
             elements.append([toks[1], int(toks[2]), []])
         elif toks[0] == "property":
@@ -644,6 +812,8 @@ def _read_ply(path, raw):
     _, n, props = elements[iv]
     if n <= 0:
         raise ValueError(f"{path}: the PLY file holds 0 points")
+    if not props:
+        raise ValueError(f"{path}: bad PLY header: the vertex element has no properties")
     if any(d is None for _, d in props):
         raise ValueError(f"{path}: PLY vertex list properties are not supported")
     names = [p for p, _ in props]
@@ -660,16 +830,19 @@ def _read_ply(path, raw):
             raise ValueError(f"{path}: binary PLY with list properties before the vertex "
                              "element is not supported")
         order = "<" if fmt == "binary_little_endian" else ">"
-        for e in before:
-            offset += e[1] * np.dtype([(p, order + d) for p, d in e[2]]).itemsize
+        for e in before:  # sizes as Python ints: a huge count cannot overflow
+            offset += e[1] * sum(np.dtype(d).itemsize for _, d in e[2])
         record = np.dtype([(p, order + d) for p, d in zip(names, dtypes)])
         cols = _parse_binary(path, raw, offset, n, record)
     kinds = {f: np.dtype(d) for f, d in zip(names, dtypes)}
     return cols, kinds, comments, f"ply {fmt}"
 
 
-def _scene_from_columns(path, cols, kinds, comments, fmt, *, remove_nonfinite, name):
-    """Interpret named per-point columns as a Scene (see the module docstring)."""
+def _scene_from_columns(path, cols, kinds, comments, fmt, *, size, remove_nonfinite, name):
+    """Interpret named per-point columns as a Scene (see the module docstring).
+
+    ``size`` is the file's size in bytes, to keep the string labels in proportion.
+    """
     missing = [a for a in _XYZ if a not in cols]
     if missing:
         raise ValueError(f"{path}: no {' '.join(missing)} field(s); fields: {' '.join(cols)}")
@@ -695,10 +868,12 @@ def _scene_from_columns(path, cols, kinds, comments, fmt, *, remove_nonfinite, n
     if group is not None:
         per_point["normals"] = np.column_stack([cols[a] for a in group]).astype(float)
         used.update(group)
+    source = {}  # Scene field -> the file's field, for the messages
     for key, aliases in (("camera_index", _CAMERA), ("segments", _SEGMENTS)):
         a = next((a for a in aliases if a in cols), None)
         if a is not None:
             per_point[key] = cols[a]
+            source[key] = a
             used.add(a)
 
     classes = None
@@ -709,10 +884,13 @@ def _scene_from_columns(path, cols, kinds, comments, fmt, *, remove_nonfinite, n
     if "labels" in cols:
         labels = cols["labels"]
         used.add("labels")
+        source["labels"] = "labels"
     elif "label" in cols:
         labels = cols["label"]
         used.add("label")
+        source["labels"] = "label"
         if np.issubdtype(labels.dtype, np.integer):
+            _check_int64(path, "label", labels)  # a uint64 beyond int64 would wrap
             labels = labels.astype(np.int64)
         labels = np.where(labels == 0, -1, labels)  # Cornell/PCL/ScanNet: 0 = unlabelled
     else:
@@ -737,18 +915,32 @@ def _scene_from_columns(path, cols, kinds, comments, fmt, *, remove_nonfinite, n
         keep = ~bad
         per_point = {k: v[keep] for k, v in per_point.items()}
         extra = {k: v[keep] for k, v in extra.items()}
+    # The int fields go into int64 arrays: integers that do not fit (a uint64
+    # beyond 2**63, a float such as 1e30) would wrap around in the cast.
+    for key in ("camera_index", "segments"):
+        if key in per_point:
+            _check_int64(path, source[key], per_point[key])
 
     if "labels" in per_point:
         labels = per_point["labels"]
         if labels.dtype.kind == "f" and np.all(labels == np.round(labels)):
+            _check_int64(path, source["labels"], labels)
             labels = labels.astype(np.int64)
         if labels.dtype.kind in "iu":
+            _check_int64(path, source["labels"], labels)
             labels = labels.astype(np.int64)
             if classes is not None:
                 if labels.size and (labels.min() < -1 or labels.max() >= len(classes)):
                     raise ValueError(f"{path}: label codes must lie in -1..{len(classes) - 1} "
                                      f"for the {len(classes)} classes of the "
                                      f"{_CLASSES_TAG} comment")
+                longest = max((len(c) for c in classes), default=0)
+                budget = max(_LABEL_BUDGET_MIN, _LABEL_BUDGET_FACTOR * size)
+                if 4 * longest * len(labels) > budget:
+                    raise ValueError(f"{path}: a class name of {longest} characters in the "
+                                     f"{_CLASSES_TAG} comment would make the {len(labels)} "
+                                     f"string labels take {4 * longest * len(labels)} bytes, "
+                                     f"out of proportion to the {size}-byte file")
                 labels = np.array(classes + [""], dtype=str)[labels]  # -1 -> ""
         per_point["labels"] = labels
 
@@ -765,6 +957,12 @@ def _scene_from_columns(path, cols, kinds, comments, fmt, *, remove_nonfinite, n
         return Scene(name=name, metadata=metadata, **per_point)
     except (TypeError, ValueError) as exc:
         raise ValueError(f"{path}: {exc}") from None
+
+
+def _check_int64(path, field, values):
+    bad = _out_of_range(values, np.int64)
+    if bad.any():
+        raise _range_error(path, field, values, np.int64, bad, "bad value in")
 
 
 def _unpack_rgb(v):
@@ -786,12 +984,44 @@ def _pack_rgb(colors):
     return bits.astype("<u4").view("<f4")
 
 
-def _int32(name, values):
-    v = np.asarray(values).astype(np.int64)
-    info = np.iinfo(np.int32)
-    if v.size and (v.min() < info.min or v.max() > info.max):
-        raise ValueError(f"{name} does not fit in int32, the integer type written")
-    return v.astype(np.int32)
+def _out_of_range(values, dtype):
+    """Rows of ``values`` that are not exact values of the integer ``dtype``.
+
+    NaN and inf count as bad; floats must be integral.  The comparisons are
+    exact for every numpy integer type (no cast that could wrap around).
+    """
+    v = np.asarray(values)
+    info = np.iinfo(dtype)
+    if v.dtype.kind == "b":
+        bad = np.zeros(v.shape, bool) if info.max >= 1 else v.copy()
+    elif v.dtype.kind in "iu":
+        bad = (v < info.min) | (v > info.max)
+    else:
+        with np.errstate(invalid="ignore"):
+            # max + 1 is a power of two, so exact as a float, unlike max itself
+            bad = ~np.isfinite(v) | (v != np.round(v)) | (v < info.min) | (v >= info.max + 1)
+    return bad.reshape(len(v), -1).any(axis=1) if v.ndim else bad.reshape(1)
+
+
+def _range_error(path, field, values, dtype, bad, action):
+    i = int(np.argmax(bad))
+    info = np.iinfo(dtype)
+    value = np.asarray(values)[i]
+    value = value.tolist() if hasattr(value, "tolist") else value
+    return ValueError(f"{path}: {action} field {field!r}: row {i} (0-based point index) "
+                      f"holds {value!r}, not an integer in {info.min}..{info.max} "
+                      f"({np.dtype(dtype).name}); {int(bad.sum())} of {len(bad)} rows do not fit")
+
+
+def _fit(path, field, values, code):
+    """``values`` cast to ``code``; a ValueError naming the first row that does not fit."""
+    d = np.dtype(code)
+    v = np.asarray(values)
+    if d.kind in "iu":
+        bad = _out_of_range(v, d)
+        if bad.any():
+            raise _range_error(path, field, v, d, bad, "cannot write")
+    return v.astype(d)
 
 
 def _class_list(labels, known=None):
@@ -857,12 +1087,10 @@ def _metadata_columns(scene, ext):
             code = "f4" if v.dtype.itemsize == 4 else "f8"
         elif v.dtype.kind == "b" or (v.dtype.itemsize == 1 and v.dtype.kind == "u"):
             code = "u1"
-        else:
+        else:  # 64-bit ints are written as int32 (PLY has no 64-bit type): range-checked
             code = v.dtype.kind + str(v.dtype.itemsize) if v.dtype.itemsize < 8 else "i4"
-            if code == "i4":
-                v = _int32(key, v)
         taken.add(key)
-        columns.append((key, v.astype(code), code))
+        columns.append((key, v, code))  # cast by write_scene, after its range check
     return columns
 
 

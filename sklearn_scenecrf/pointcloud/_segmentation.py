@@ -22,6 +22,7 @@ from sklearn.base import BaseEstimator, TransformerMixin
 from sklearn.utils._param_validation import Interval
 from sklearn.utils.parallel import Parallel, delayed
 
+from ..utils._checks import N_JOBS
 from ..utils._voxels import voxel_keys
 from ._scene import Scene, check_scenes
 
@@ -610,7 +611,7 @@ class SceneSegmenter(TransformerMixin, BaseEstimator):
         "normal_neighbors": [Interval(Integral, MIN_POINTS, None, closed="left")],
         "color_threshold": [Interval(Real, 0, None, closed="neither"), None],
         "chunk_size": [Interval(Integral, 1, None, closed="left"), None],
-        "n_jobs": [Integral, None],
+        "n_jobs": N_JOBS,
     }
 
     def __init__(self, *, radius=0.03, angle_threshold=15, distance_threshold=0.01,

@@ -1,8 +1,10 @@
 """Input checks shared by the data classes and functions."""
 
 import numbers
+from numbers import Integral
 
 import numpy as np
+from sklearn.utils._param_validation import Interval
 
 
 def check_int(name, value, low):
@@ -27,3 +29,9 @@ def numeric_float_array(name, value):
     if arr.dtype.kind not in "iuf":
         raise TypeError(f"{name} must be a numeric array, got dtype {arr.dtype}")
     return arr.astype(float, copy=False)
+
+
+#: ``_parameter_constraints`` of ``n_jobs``: joblib gives 0 no meaning (scikit-learn
+#: refuses it too); -1 is all cores, -2 all but one, ...
+N_JOBS = [Interval(Integral, None, -1, closed="right"), Interval(Integral, 1, None, closed="left"),
+          None]

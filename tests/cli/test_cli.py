@@ -1,10 +1,12 @@
 """The ``scenecrf`` command line, end to end in subprocesses, on small simulated scans."""
 
 import csv
+import errno
 import json
 import os
 import subprocess
 import sys
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -29,8 +31,20 @@ def assert_clean_error(res, code, *words):
     assert "Traceback" not in res.stderr
     lines = [ln for ln in res.stderr.splitlines() if "error:" in ln]
     assert len(lines) == 1, res.stderr
+    assert lines[0].startswith("scenecrf"), lines[0]
     for w in words:
         assert w in lines[0], lines[0]
+
+
+def assert_one_line(res, code, *words):
+    """The whole of stderr is one line, ``scenecrf ...: error: ...``, holding ``words``."""
+    assert res.returncode == code, res.stderr
+    lines = res.stderr.splitlines()
+    assert len(lines) == 1, res.stderr
+    assert lines[0].startswith("scenecrf") and ": error: " in lines[0], lines[0]
+    for w in words:
+        assert w in lines[0], lines[0]
+    return lines[0]
 
 
 def call(capsys, *args):
@@ -52,9 +66,9 @@ def work(tmp_path_factory):
     assert res.returncode == 0, res.stderr
     assert res.stdout.count(".ply: ") == 4
     (d / "train" / "office_003.ply").rename(d / "test_office_000.ply")  # held out
-    res = run("train", "train", "--kind", "office", "--out", "office.joblib", *FAST, cwd=d)
+    res = run("train", "train", "--kind", "office", "--out", "office.skops", *FAST, cwd=d)
     assert res.returncode == 0, res.stderr
-    assert "wrote office.joblib" in res.stdout
+    assert "wrote office.skops" in res.stdout
     return d
 
 
@@ -67,7 +81,7 @@ def test_simulate_writes_labelled_scans(work):
 
 
 def test_train_records_what_label_reports(work):
-    rec = load_model(work / "office.joblib")
+    rec = load_model(work / "office.skops")
     assert rec["format"] == MODEL_FORMAT
     assert rec["kind"] == "office" and rec["context_range"] == 0.3
     assert rec["n_scenes"] == 3 and rec["potentials"] == "parsimonious"
@@ -88,7 +102,7 @@ def test_train_simulated_home(work):
 
 
 def test_label_writes_a_coloured_cloud_and_a_consistent_segment_table(work):
-    res = run("label", "office.joblib", "test_office_000.ply", "--out-dir", ".", cwd=work)
+    res = run("label", "office.skops", "test_office_000.ply", "--out-dir", ".", cwd=work)
     assert res.returncode == 0, res.stderr
     assert "[4/4] writing" in res.stderr  # progress on stderr
     assert "segments" in res.stdout and "wrote" in res.stdout
@@ -103,7 +117,7 @@ def test_label_writes_a_coloured_cloud_and_a_consistent_segment_table(work):
     out = read_scene(work / "test_office_000_labelled.ply")
     scan = read_scene(work / "test_office_000.ply")
     np.testing.assert_array_equal(out.points, scan.points)
-    classes = load_model(work / "office.joblib")["classes"]
+    classes = load_model(work / "office.skops")["classes"]
     for r in rows:
         mine = out.segments == int(r["segment_id"])
         assert mine.sum() == int(r["n_points"])
@@ -118,7 +132,7 @@ def test_label_writes_a_coloured_cloud_and_a_consistent_segment_table(work):
 
 
 def test_find_reports_the_objects_and_agrees_with_label(work):
-    res = run("find", "office.joblib", "test_office_000.ply", "wall", "--json", "walls.json",
+    res = run("find", "office.skops", "test_office_000.ply", "wall", "--json", "walls.json",
               "--png", "walls.png", "-q", cwd=work)
     assert res.returncode == 0, res.stderr
     report = json.loads((work / "walls.json").read_text())
@@ -137,14 +151,14 @@ def test_find_reports_the_objects_and_agrees_with_label(work):
     # every segment that `label` called wall is in exactly one wall object
     csv_path = work / "test_office_000_segments.csv"
     if not csv_path.exists():
-        run("label", "office.joblib", "test_office_000.ply", "-q", cwd=work)
+        run("label", "office.skops", "test_office_000.ply", "-q", cwd=work)
     with open(csv_path) as fh:
         walls = sorted(int(r["segment_id"]) for r in csv.DictReader(fh) if r["label"] == "wall")
     assert sorted(s for o in report["objects"] for s in o["segment_ids"]) == walls
 
 
 def test_find_json_to_stdout(work):
-    res = run("find", "office.joblib", "test_office_000.ply", "floor", "--json", "-", "-q",
+    res = run("find", "office.skops", "test_office_000.ply", "floor", "--json", "-", "-q",
               cwd=work)
     assert res.returncode == 0, res.stderr
     report = json.loads(res.stdout)  # stdout holds only the JSON
@@ -154,24 +168,24 @@ def test_find_json_to_stdout(work):
 def test_find_nothing_is_no_error(work, capsys, monkeypatch):
     from sklearn_scenecrf.search import predict_segments
 
-    rec = load_model(work / "office.joblib")
+    rec = load_model(work / "office.skops")
     pred = predict_segments(rec["pipeline"], read_scene(work / "test_office_000.ply"))
     absent = [c for c in rec["classes"] if c not in set(pred.labels)]
     if not absent:
         pytest.skip("the model predicts every class it knows in the scan")
     monkeypatch.chdir(work)
-    res = call(capsys, "find", "office.joblib", "test_office_000.ply", absent[0], "--json", "-",
+    res = call(capsys, "find", "office.skops", "test_office_000.ply", absent[0], "--json", "-",
                "-q")
     assert res.returncode == 0
     assert json.loads(res.stdout)["objects"] == []
     assert f"no {absent[0]!r} found" in res.stderr
-    res = call(capsys, "find", "office.joblib", "test_office_000.ply", absent[0],
+    res = call(capsys, "find", "office.skops", "test_office_000.ply", absent[0],
                "--object-parts", "parts.txt", "-q")
-    assert_clean_error(res, 1, "no such object-parts file", "parts.txt")
+    assert_clean_error(res, 2, "no such object-parts file", "parts.txt")
 
 
 def test_find_unknown_class(work):
-    res = run("find", "office.joblib", "test_office_000.ply", "sofa", cwd=work)
+    res = run("find", "office.skops", "test_office_000.ply", "sofa", cwd=work)
     assert_clean_error(res, 2, "unknown class 'sofa'", "wall")
 
 
@@ -180,28 +194,31 @@ def test_bad_files_give_one_line_errors(work, capsys, monkeypatch):
     good = (work / "test_office_000.ply").read_bytes()
     (work / "truncated.ply").write_bytes(good[: len(good) // 3])
     (work / "garbage.ply").write_bytes(b"not a point cloud\n" * 10)
-    res = run("label", "office.joblib", "truncated.ply", cwd=work)
-    assert_clean_error(res, 1, "truncated.ply", "truncated")
-    res = run("find", "office.joblib", "garbage.ply", "wall", cwd=work)
-    assert_clean_error(res, 1, "garbage.ply", "header")
-    # a model file that is not ours: a scan, and a joblib file of something else
+    res = run("label", "office.skops", "truncated.ply", cwd=work)
+    assert_clean_error(res, 2, "truncated.ply", "truncated")
+    res = run("find", "office.skops", "garbage.ply", "wall", cwd=work)
+    assert_clean_error(res, 2, "garbage.ply", "header")
+    # a model file that is not ours: a scan, and a joblib file of something else (read
+    # only with --trusted: it is a pickle)
     res = run("label", "test_office_000.ply", "test_office_000.ply", cwd=work)
-    assert_clean_error(res, 1, "not a sklearn-scenecrf model file")
+    assert_clean_error(res, 2, "not a sklearn-scenecrf model file")
     import joblib
 
     joblib.dump({"weights": [1, 2]}, work / "other.joblib")
+    res = run("find", "other.joblib", "test_office_000.ply", "wall", "--trusted", cwd=work)
+    assert_clean_error(res, 2, "other.joblib", "not a sklearn-scenecrf model file")
     res = run("find", "other.joblib", "test_office_000.ply", "wall", cwd=work)
-    assert_clean_error(res, 1, "other.joblib", "not a sklearn-scenecrf model file")
-    res = run("train", "truncated.ply", "--out", "x.joblib", "-q", cwd=work)
-    assert_clean_error(res, 1, "truncated.ply")
-    assert not (work / "x.joblib").exists()
+    assert_clean_error(res, 2, "other.joblib", "pickle", "--trusted")
+    res = run("train", "truncated.ply", "--out", "x.skops", "-q", cwd=work)
+    assert_clean_error(res, 2, "truncated.ply")
+    assert not (work / "x.skops").exists()
     # missing files (in this process)
     monkeypatch.chdir(work)
-    assert_clean_error(call(capsys, "label", "office.joblib", "missing.ply", "-q"), 1,
+    assert_clean_error(call(capsys, "label", "office.skops", "missing.ply", "-q"), 2,
                        "missing.ply")
-    assert_clean_error(call(capsys, "find", "absent.joblib", "test_office_000.ply", "wall"), 1,
+    assert_clean_error(call(capsys, "find", "absent.skops", "test_office_000.ply", "wall"), 2,
                        "no such model file")
-    assert_clean_error(call(capsys, "train", "nowhere/", "-q"), 1, "no such file or directory")
+    assert_clean_error(call(capsys, "train", "nowhere/", "-q"), 2, "no such file or directory")
 
 
 def test_bad_arguments(work, capsys, monkeypatch):
@@ -214,14 +231,14 @@ def test_bad_arguments(work, capsys, monkeypatch):
                        "unknown inference method")
     assert_clean_error(call(capsys, "train", "--simulate", 1, "--image-size", "80"), 2,
                        "WIDTHxHEIGHT")
-    assert_clean_error(call(capsys, "train", "--simulate", 1, "--out", "nodir/m.joblib"), 1,
+    assert_clean_error(call(capsys, "train", "--simulate", 1, "--out", "nodir/m.skops"), 2,
                        "directory nodir does not exist")
-    assert_clean_error(call(capsys, "label", "office.joblib", "test_office_000.ply",
-                            "--out-dir", "office.joblib"), 1, "is a file")
-    assert_clean_error(call(capsys, "find", "office.joblib", "test_office_000.ply", "wall",
+    assert_clean_error(call(capsys, "label", "office.skops", "test_office_000.ply",
+                            "--out-dir", "office.skops"), 2, "is a file")
+    assert_clean_error(call(capsys, "find", "office.skops", "test_office_000.ply", "wall",
                             "--max-gap", "0"), 2, "--max-gap")
-    assert_clean_error(call(capsys, "find", "office.joblib", "test_office_000.ply", "wall",
-                            "--json", "nodir/x.json"), 1, "nodir")
+    assert_clean_error(call(capsys, "find", "office.skops", "test_office_000.ply", "wall",
+                            "--json", "nodir/x.json"), 2, "nodir")
 
 
 def test_help_of_every_subcommand(capsys):
@@ -255,11 +272,11 @@ def test_demo_keeps_its_options(capsys):
 
 def test_reproduce_without_the_data_fails_clearly(tmp_path, capsys):
     res = run("reproduce", "--data", tmp_path / "no_such_dir", cwd=tmp_path)
-    assert_clean_error(res, 1, "Cornell data directory", "does not exist")
+    assert_clean_error(res, 2, "Cornell data directory", "does not exist")
     res = call(capsys, "reproduce", "--data", tmp_path, "--rows", "chance,everything")
     assert_clean_error(res, 2, "unknown rows", "everything")
     res = call(capsys, "reproduce", "--data", tmp_path, "--rows", "chance")
-    assert_clean_error(res, 1, "holds neither home/datas_*.txt nor home_data_nodefeats.txt")
+    assert_clean_error(res, 2, "holds neither home/datas_*.txt nor home_data_nodefeats.txt")
     res = call(capsys, "reproduce", "--data", tmp_path, "--loss", "hamming")
     assert_clean_error(res, 2, "--loss", "hamming")
 
@@ -345,20 +362,408 @@ def test_reproduce_searches_the_tolerances_it_is_given(cornell_dir, monkeypatch)
     assert {s["C"] for s in grids[0]} == {1.0}
 
 
-def test_a_model_file_of_another_release_or_damaged_is_one_line(work, capsys, monkeypatch,
-                                                               tmp_path):
+def write_legacy_model(path, record, **changes):
+    """A model file of the legacy pickle format (sklearn-scenecrf 0.1: format 2, a joblib
+    record with the estimator pickled inside) holding ``record``'s estimator."""
+    import hashlib
+    import pickle
+
     import joblib
 
+    blob = pickle.dumps(record["estimator"], protocol=pickle.HIGHEST_PROTOCOL)
+    legacy = {k: v for k, v in record.items()
+              if k not in ("estimator", "pipeline", "skops_version")}
+    legacy.update(format_version=2, estimator_sha256=hashlib.sha256(blob).hexdigest(),
+                  estimator_pickle=blob, **changes)
+    joblib.dump(legacy, path, compress=3)
+    return Path(path)
+
+
+def test_a_model_file_of_another_release_or_damaged_is_one_line(work, capsys, monkeypatch,
+                                                               tmp_path):
     from sklearn_scenecrf import __version__
 
-    record = joblib.load(work / "office.joblib")  # the record; the model stays pickled
+    # the current format (a zip of record.json and the estimator) of another release
+    with zipfile.ZipFile(work / "office.skops") as z:
+        entries = {n: z.read(n) for n in z.namelist()}
+    record = json.loads(entries["record.json"])
     record["version"] = "9.0.0"
-    joblib.dump(record, tmp_path / "future.joblib")
-    good = (work / "office.joblib").read_bytes()
-    (tmp_path / "cut.joblib").write_bytes(good[: len(good) // 2])
+    entries["record.json"] = json.dumps(record).encode()
+    with zipfile.ZipFile(tmp_path / "future.skops", "w") as z:
+        for name, data in entries.items():
+            z.writestr(name, data)
+    good = (work / "office.skops").read_bytes()
+    (tmp_path / "cut.skops").write_bytes(good[: len(good) // 2])
+    # a legacy file of another release: refused on its version, before it is unpickled
+    write_legacy_model(tmp_path / "future.joblib", load_model(work / "office.skops"),
+                       version="9.0.0")
     monkeypatch.chdir(work)
-    res = call(capsys, "label", tmp_path / "future.joblib", "test_office_000.ply", "-q")
-    assert_clean_error(res, 1, "future.joblib", "sklearn-scenecrf 9.0.0",
-                       f"this is sklearn-scenecrf {__version__}")
-    res = call(capsys, "find", tmp_path / "cut.joblib", "test_office_000.ply", "wall")
-    assert_clean_error(res, 1, "cut.joblib", "not a sklearn-scenecrf model file", "truncated")
+    res = call(capsys, "label", tmp_path / "future.skops", "test_office_000.ply", "-q")
+    assert_one_line(res, 2, "future.skops", "sklearn-scenecrf 9.0.0",
+                    f"this is sklearn-scenecrf {__version__}")
+    res = call(capsys, "label", tmp_path / "future.joblib", "test_office_000.ply", "-q",
+               "--trusted")
+    assert_one_line(res, 2, "future.joblib", "sklearn-scenecrf 9.0.0",
+                    f"this is sklearn-scenecrf {__version__}")
+    res = call(capsys, "find", tmp_path / "cut.skops", "test_office_000.ply", "wall")
+    assert_clean_error(res, 2, "cut.skops", "not a sklearn-scenecrf model file", "corrupted")
+
+
+# -- nothing lost: no output is written onto an input --------------------------------
+def snapshot(folder):
+    """Every entry under ``folder``: a file's bytes, a link's target, a directory."""
+    seen = {}
+    for dirpath, dirnames, filenames in os.walk(folder):
+        for name in dirnames + filenames:
+            p = Path(dirpath) / name
+            rel = str(p.relative_to(folder))
+            if p.is_symlink():
+                seen[rel] = ("link", os.readlink(p))
+            elif p.is_dir():
+                seen[rel] = ("dir",)
+            else:
+                seen[rel] = ("file", p.read_bytes(), p.stat().st_ino)
+    return seen
+
+
+@pytest.fixture
+def inputs(work, tmp_path):
+    """A model, a scan and an object-parts file in a fresh folder, with symbolic and
+    hard links to them and output folders whose default names lead onto them."""
+    d = tmp_path
+    (d / "m.skops").write_bytes((work / "office.skops").read_bytes())
+    (d / "scan.ply").write_bytes((work / "test_office_000.ply").read_bytes())
+    (d / "parts.txt").write_text("chairBase chairBackRest\ntableTop tableLeg\n")
+    (d / "scans").mkdir()
+    for name in ("a.ply", "b.ply"):
+        (d / "scans" / name).write_bytes((work / "train" / "office_000.ply").read_bytes())
+    (d / "sub").mkdir()
+    (d / "link.ply").symlink_to("scan.ply")
+    os.link(d / "scan.ply", d / "hard.ply")
+    (d / "mlink").symlink_to("m.skops")
+    os.link(d / "m.skops", d / "mhard")
+    (d / "partslink").symlink_to("parts.txt")
+    # output folders: a default name in them is (a link to) an input
+    (d / "out1").mkdir()
+    (d / "out1" / "scan_segments.csv").symlink_to("../scan.ply")
+    (d / "out2").mkdir()
+    os.link(d / "m.skops", d / "out2" / "scan_labelled.ply")
+    (d / "out3").mkdir()
+    (d / "out3" / "scan_labelled.png").symlink_to(d / "m.skops")  # absolute link
+    # a Cornell-like data folder (demo --data, reproduce --data)
+    (d / "cornell" / "home").mkdir(parents=True)
+    (d / "cornell" / "home" / "datas_1.txt").write_text("1 qid:1 1:0.5\n")
+    (d / "cornell" / "office_prediction.png").write_bytes(b"\x89PNG not really")
+    (d / "datalink").symlink_to("cornell/home/datas_1.txt")
+    (d / "out4").mkdir()
+    (d / "out4" / "home_prediction.ply").symlink_to("../cornell/home/datas_1.txt")
+    return d
+
+
+M, S = "m.skops", "scan.ply"
+REFUSALS = [
+    # label: the labelled cloud, the CSV, the PNG onto the scan or the model
+    (["label", M, S, "--ply", S], "labelled cloud", "scan"),
+    (["label", M, S, "--ply", "sub/../scan.ply"], "labelled cloud", "scan"),
+    (["label", M, S, "--ply", "{tmp}/scan.ply"], "labelled cloud", "scan"),
+    (["label", M, S, "--ply", "link.ply"], "labelled cloud", "scan"),  # symbolic link
+    (["label", M, S, "--ply", "hard.ply"], "labelled cloud", "scan"),  # hard link
+    (["label", M, "link.ply", "--ply", S], "labelled cloud", "scan"),  # the scan via a link
+    (["label", M, S, "--csv", S], "segment table", "scan"),
+    (["label", M, S, "--csv", M], "segment table", "model file"),
+    (["label", M, S, "--csv", "mhard"], "segment table", "model file"),
+    (["label", M, S, "--png", M], "picture", "model file"),
+    (["label", M, S, "--png", "./mlink"], "picture", "model file"),
+    (["label", M, S, "--png", "hard.ply"], "picture", "scan"),
+    (["label", M, S, "--ply", "{tmp}/mlink"], "labelled cloud", "model file"),
+    # an output folder, by the names written in it
+    (["label", M, S, "--out-dir", "out1"], "segment table", "scan"),
+    (["label", M, S, "--out-dir", "out2"], "labelled cloud", "model file"),
+    (["label", M, S, "--out-dir", "{tmp}/out3"], "picture", "model file"),
+    # refused before anything else is looked at (here: a missing model)
+    (["label", "absent.skops", S, "--csv", S], "segment table", "scan"),
+    # two outputs onto one file
+    (["label", M, S, "--csv", "x.out", "--png", "x.out"], "both be written", "x.out"),
+    # find: --json and --png onto the model, the scan, --object-parts
+    (["find", M, S, "wall", "--json", S], "JSON file", "scan"),
+    (["find", M, S, "wall", "--json", M], "JSON file", "model file"),
+    (["find", M, S, "wall", "--json", "mlink"], "JSON file", "model file"),
+    (["find", M, S, "wall", "--png", "hard.ply"], "picture", "scan"),
+    (["find", M, S, "wall", "--png", "link.ply"], "picture", "scan"),
+    (["find", M, S, "wall", "--object-parts", "parts.txt", "--json", "partslink"],
+     "JSON file", "object-parts file"),
+    (["find", M, S, "wall", "--object-parts", "partslink", "--png", "parts.txt"],
+     "picture", "object-parts file"),
+    (["find", M, S, "wall", "--json", "o.x", "--png", "./o.x"], "both be written", "o.x"),
+    # train: the model file onto a scan (also one found in a folder) or --object-parts
+    (["train", "scans", "--out", "scans/a.ply"], "model file", "scan"),
+    (["train", S, "--out", "link.ply"], "model file", "scan"),
+    (["train", S, "--out", "hard.ply"], "model file", "scan"),
+    (["train", "link.ply", "--out", S], "model file", "scan"),
+    (["train", "--simulate", "1", "--object-parts", "parts.txt", "--out", "partslink"],
+     "model file", "object-parts file"),
+    # convert-model: NEW onto OLD
+    (["convert-model", M, M], "new model file", "old model file"),
+    (["convert-model", M, "./sub/../m.skops"], "new model file", "old model file"),
+    (["convert-model", M, "mhard"], "new model file", "old model file"),
+    (["convert-model", M, "mlink", "--trusted"], "new model file", "old model file"),
+    (["convert-model", "mlink", M], "new model file", "old model file"),
+    # demo and reproduce: their outputs onto a file of the --data folder
+    (["demo", "--data", "cornell", "--out", "cornell"], "office picture", "Cornell data file"),
+    (["demo", "--data", "cornell", "--out", "out4", "--kinds", "home"], "home cloud",
+     "Cornell data file"),
+    (["reproduce", "--data", "cornell", "--json", "cornell/home/datas_1.txt"], "JSON file",
+     "Cornell data file"),
+    (["reproduce", "--data", "cornell", "--json", "datalink"], "JSON file",
+     "Cornell data file"),
+]
+
+
+@pytest.mark.parametrize("argv, output, the_input", REFUSALS,
+                         ids=[" ".join(r[0]) for r in REFUSALS])
+def test_no_output_is_written_onto_an_input(inputs, capsys, monkeypatch, argv, output,
+                                            the_input):
+    monkeypatch.chdir(inputs)
+    before = snapshot(inputs)
+    res = call(capsys, *[a.replace("{tmp}", str(inputs)) for a in argv])
+    line = assert_one_line(res, 2, output, the_input)
+    assert "refusing to write" in line or "both be written" in line
+    assert res.stdout == ""
+    assert snapshot(inputs) == before  # nothing written, created or replaced
+
+
+def test_an_output_elsewhere_is_not_refused(inputs, capsys, monkeypatch):
+    # a link to an input is refused, a copy of it is not: label writes beside it
+    monkeypatch.chdir(inputs)
+    (inputs / "copy.ply").write_bytes((inputs / S).read_bytes())
+    scan = (inputs / S).read_bytes()
+    res = call(capsys, "label", M, S, "--ply", "copy.ply", "--out-dir", "new", "-q")
+    assert res.returncode == 0, res.stderr
+    assert read_scene(inputs / "copy.ply").labels is not None
+    assert (inputs / S).read_bytes() == scan
+    assert sorted(p.name for p in (inputs / "new").iterdir()) == [
+        "scan_labelled.png", "scan_segments.csv"]
+
+
+# -- every error is one line --------------------------------------------------------
+# (argv, exit code, words of the line); "{M}" the model, "{S}" the scan, "{T}" a folder
+ARGUMENT_ERRORS = [
+    ([], 2, ["scenecrf: error:", "COMMAND"]),
+    (["nosuch"], 2, ["invalid choice", "nosuch"]),
+    (["label"], 2, ["scenecrf label: error:", "model, scan"]),
+    (["label", "{M}", "{S}", "--frobnicate"], 2, ["unrecognized arguments", "--frobnicate"]),
+    (["label", "{M}", "{S}", "--inference", "magic"], 2, ["unknown inference method"]),
+    (["train", "--simulate", "0"], 2, ["--simulate"]),
+    (["train", "--simulate", "1", "--C", "-1"], 2, ["--C"]),
+    (["train", "--simulate", "1", "--image-size", "80"], 2, ["WIDTHxHEIGHT"]),
+    (["find", "{M}", "{S}", "wall", "--max-gap", "0"], 2, ["--max-gap"]),
+    (["demo", "--n-scenes", "3"], 2, ["scenecrf demo: error:", "at least 4"]),
+    (["reproduce", "--data", "{T}", "--loss", "hamming"], 2, ["--loss", "hamming"]),
+    (["convert-model", "only-one.joblib"], 2, ["NEW"]),
+]
+RUN_ERRORS = [
+    # refused by the command line (CLIError)
+    (["train", "-q"], 2, ["nothing to train on"]),
+    (["label", "absent.skops", "{S}", "-q"], 2, ["no such model file", "absent.skops"]),
+    (["label", "{M}", "missing.ply", "-q"], 2, ["missing.ply"]),
+    (["label", "{M}", "{S}", "--out-dir", "{M}", "-q"], 2, ["is a file"]),
+    (["label", "{M}", "{S}", "--ply", "x.txt", "-q"], 2, ["must end in .ply or .pcd"]),
+    (["label", "{M}", "{T}", "-q"], 2, ["cannot read the scan"]),
+    (["label", "{S}", "{S}", "-q"], 2, ["not a sklearn-scenecrf model file"]),
+    (["find", "{M}", "{S}", "sofa", "-q"], 2, ["unknown class 'sofa'"]),
+    (["find", "{M}", "{S}", "wall", "--json", "nodir/x.json", "-q"], 2, ["nodir"]),
+    (["find", "{M}", "{S}", "wall", "--object-parts", "no.txt", "-q"], 2, ["no.txt"]),
+    (["train", "--simulate", "1", "--out", "nodir/m.skops", "-q"], 2, ["does not exist"]),
+    (["train", "--simulate", "1", "--out", "{M}/m.skops", "-q"], 2, ["is not a directory"]),
+    (["train", "nowhere/", "-q"], 2, ["no such file or directory"]),
+    (["convert-model", "absent.joblib", "new.skops"], 2, ["no such model file"]),
+    (["convert-model", "{M}", "new.skops"], 2, ["nothing to convert"]),
+    (["reproduce", "--data", "no_such_dir"], 2, ["does not exist"]),
+    (["reproduce", "--data", "{T}", "--rows", "chance", "-q"], 2, ["holds neither"]),
+    # a parameter the estimators refuse (a ValueError of the package)
+    (["train", "--simulate", "1", *SMALL, "--n-jobs", "0", "-q"], 2,
+     ["n_jobs", "Got 0", "InvalidParameterError"]),
+]
+
+
+def _argv(argv, work, tmp_path):
+    return [a.replace("{M}", str(work / "office.skops"))
+             .replace("{S}", str(work / "test_office_000.ply"))
+             .replace("{T}", str(tmp_path)) for a in argv]
+
+
+@pytest.mark.parametrize("argv, code, words", ARGUMENT_ERRORS,
+                         ids=[" ".join(r[0]) or "(nothing)" for r in ARGUMENT_ERRORS])
+def test_an_argument_error_is_one_line(work, capsys, monkeypatch, tmp_path, argv, code, words):
+    monkeypatch.chdir(tmp_path)
+    argv = _argv(argv, work, tmp_path)
+    assert_one_line(call(capsys, *argv), code, *words)
+    # no usage text; a traceback would show argparse only: none with --debug either
+    assert_one_line(call(capsys, "--debug", *argv), code, *words)
+
+
+@pytest.mark.parametrize("argv, code, words", RUN_ERRORS,
+                         ids=[" ".join(r[0]) for r in RUN_ERRORS])
+def test_an_error_is_one_line_and_the_traceback_only_with_debug(work, capsys, monkeypatch,
+                                                                 tmp_path, argv, code, words):
+    monkeypatch.chdir(tmp_path)
+    argv = _argv(argv, work, tmp_path)
+    line = assert_one_line(call(capsys, *argv), code, *words)
+    for debug in (["--debug"], ["--traceback"]):
+        res = call(capsys, *debug, *argv)
+        assert res.returncode == code
+        assert "Traceback (most recent call last)" in res.stderr
+        assert res.stderr.splitlines()[-1] == line  # and the same line last
+    # --debug after the subcommand works too
+    res = call(capsys, argv[0], "--debug", *argv[1:])
+    assert res.returncode == code and "Traceback" in res.stderr
+
+
+def _scan(work):
+    return read_scene(work / "test_office_000.ply")
+
+
+FAILURES = [
+    # what the package raises -> exit code, words of the one line
+    ("simulate", TypeError("n_views must be an integer,\nnot 'four'"), 2,
+     ["n_views must be an integer, not 'four'", "TypeError"]),
+    ("simulate", ValueError("bad kind of room\n  (office or home)"), 2,
+     ["bad kind of room (office or home)"]),
+    ("simulate", OSError(errno.ENOENT, "No such file or directory", "rooms.cfg"), 2,
+     ["rooms.cfg: No such file or directory"]),
+    ("simulate", OSError(errno.EIO, "Input/output error"), 1, ["Input/output error"]),
+    ("simulate", RuntimeError("the ray caster gave up"), 1,
+     ["the ray caster gave up", "RuntimeError", "--debug"]),
+    ("write", OSError(errno.ENOSPC, "No space left on device"), 1,
+     ["cannot write the scan", "office_000.ply", "No space left on device"]),
+    ("write", PermissionError(errno.EACCES, "Permission denied"), 2,
+     ["cannot write the scan", "Permission denied"]),
+]
+
+
+@pytest.mark.parametrize("where, exc, code, words", FAILURES,
+                         ids=[f"{w}-{type(e).__name__}-{c}" for w, e, c, _ in FAILURES])
+def test_a_failure_inside_the_package_is_one_line(work, capsys, monkeypatch, tmp_path, where,
+                                                  exc, code, words):
+    import sklearn_scenecrf.pointcloud as pointcloud
+
+    def fail(*args, **kwargs):
+        raise exc
+
+    if where == "simulate":
+        monkeypatch.setattr(pointcloud, "make_indoor_scenes", fail)
+    else:
+        monkeypatch.setattr(pointcloud, "make_indoor_scenes", lambda *a, **k: [_scan(work)])
+        monkeypatch.setattr(pointcloud, "write_scene", fail)
+    monkeypatch.chdir(tmp_path)
+    line = assert_one_line(call(capsys, "simulate", 1, "-q"), code, *words)
+    res = call(capsys, "--debug", "simulate", 1, "-q")
+    assert res.returncode == code and "Traceback" in res.stderr
+    assert res.stderr.splitlines()[-1] == line
+    assert list(tmp_path.iterdir()) == []  # no scan, no stray temporary file
+
+
+def test_errors_in_a_new_interpreter_are_one_line(work, tmp_path):
+    res = run("label", "absent.skops", "scan.ply", "-q", cwd=tmp_path)
+    assert_one_line(res, 2, "scenecrf label: error: no such model file")
+    res = run("label", "absent.skops", "scan.ply", cwd=tmp_path)  # after the progress
+    assert_clean_error(res, 2, "no such model file")
+    assert [ln for ln in res.stderr.splitlines() if ln.startswith("scenecrf")] == [
+        "scenecrf label: error: no such model file: absent.skops"]
+    res = run("label", "--out-dir", "x", cwd=tmp_path)
+    assert_one_line(res, 2, "scenecrf label: error:", "model, scan")
+    res = run("--debug", "label", "absent.skops", "scan.ply", cwd=tmp_path)
+    assert res.returncode == 2 and "Traceback" in res.stderr
+    assert res.stderr.splitlines()[-1].startswith("scenecrf label: error: no such model file")
+
+
+# -- atomic writes -------------------------------------------------------------------
+def test_a_failed_write_leaves_the_old_outputs_whole(work, capsys, monkeypatch, tmp_path):
+    monkeypatch.chdir(tmp_path)
+    scan = str(work / "test_office_000.ply")
+    model = str(work / "office.skops")
+    old = {name: f"old {name}\n".encode() for name in ("c.ply", "t.csv", "p.png", "o.json")}
+    for name, data in old.items():
+        (tmp_path / name).write_bytes(data)
+
+    def disk_error(fd):
+        raise OSError(errno.EIO, "Input/output error")
+
+    # the labelled cloud: its fsync fails, the old file stays
+    with monkeypatch.context() as m:
+        m.setattr(os, "fsync", disk_error)
+        res = call(capsys, "label", model, scan, "--ply", "c.ply", "--csv", "t.csv",
+                   "--png", "p.png", "-q")
+        assert_one_line(res, 1, "cannot write the labelled cloud c.ply", "Input/output error")
+        # the JSON of find likewise
+        res = call(capsys, "find", model, scan, "wall", "--json", "o.json", "-q")
+        assert_one_line(res, 1, "cannot write the JSON file o.json", "Input/output error")
+
+    # the segment table: the disk fills up after its first row
+    real_writer = csv.writer
+
+    def filling_writer(fh, *args, **kwargs):
+        w = real_writer(fh, *args, **kwargs)
+
+        class Writer:
+            rows = 0
+
+            def writerow(self, row):
+                if self.rows:
+                    raise OSError(errno.ENOSPC, "No space left on device")
+                self.rows += 1
+                return w.writerow(row)
+
+        return Writer()
+
+    with monkeypatch.context() as m:
+        m.setattr(csv, "writer", filling_writer)
+        res = call(capsys, "label", model, scan, "--ply", "c2.ply", "--csv", "t.csv",
+                   "--png", "p.png", "-q")
+        assert_one_line(res, 1, "cannot write the segment table t.csv", "No space left")
+    assert {n: (tmp_path / n).read_bytes() for n in old} == old
+    assert read_scene(tmp_path / "c2.ply").labels is not None  # written before the table
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted([*old, "c2.ply"])  # no .tmp
+
+
+# -- model files: --trusted and convert-model -----------------------------------------
+def test_a_legacy_model_file_needs_trusted(work, capsys, monkeypatch, tmp_path):
+    monkeypatch.chdir(work)
+    legacy = write_legacy_model(tmp_path / "old.joblib", load_model(work / "office.skops"))
+    legacy_bytes = legacy.read_bytes()
+    for argv in (["label", legacy, "test_office_000.ply", "--out-dir", tmp_path, "-q"],
+                 ["find", legacy, "test_office_000.ply", "wall", "-q"]):
+        line = assert_one_line(call(capsys, *argv), 2, "old.joblib", "pickle", "--trusted")
+        assert f"scenecrf convert-model {legacy} NEW --trusted" in line
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["old.joblib"]  # nothing written
+    res = call(capsys, "find", legacy, "test_office_000.ply", "wall", "--json", "-", "-q",
+               "--trusted")
+    assert res.returncode == 0, res.stderr
+    trusted_report = json.loads(res.stdout)
+
+    # convert-model: refused without --trusted, saying why; then done once and for all
+    new = tmp_path / "new.skops"
+    line = assert_one_line(call(capsys, "convert-model", legacy, new), 2,
+                           "old.joblib", "pickle", "runs whatever code", "--trusted")
+    assert not new.exists()
+    res = call(capsys, "convert-model", legacy, new, "--trusted")
+    assert res.returncode == 0, res.stderr
+    assert f"wrote {new}" in res.stdout
+    assert legacy.read_bytes() == legacy_bytes  # the old file is left as it was
+    assert zipfile.is_zipfile(new)
+    res = call(capsys, "find", new, "test_office_000.ply", "wall", "--json", "-", "-q")
+    assert res.returncode == 0, res.stderr  # no --trusted needed any more
+    report = json.loads(res.stdout)
+    assert report["objects"] == trusted_report["objects"]
+    assert load_model(new)["kind"] == "office"  # the record's entries kept
+    # converting the new file again: nothing to convert
+    assert_one_line(call(capsys, "convert-model", new, tmp_path / "again.skops", "--trusted"),
+                    2, "nothing to convert")
+
+
+def test_every_command_that_reads_a_model_takes_trusted(capsys):
+    for cmd in ("label", "find", "convert-model"):
+        with pytest.raises(SystemExit):
+            main([cmd, "--help"])
+        text = capsys.readouterr().out
+        assert "--trusted" in text and "--debug" in text, cmd

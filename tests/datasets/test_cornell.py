@@ -1,7 +1,10 @@
+import re
+import tracemalloc
+
 import numpy as np
 import pytest
 
-from sklearn_scenecrf.datasets import load_cornell, read_svmstruct_scene
+from sklearn_scenecrf.datasets import load_cornell, read_raw_node_features, read_svmstruct_scene
 from sklearn_scenecrf.features import QuantileStumpBinner
 
 SCENE = """3 2 17 1
@@ -132,3 +135,72 @@ def test_paper_edge_features_needs_the_authors_layout(tmp_path):
         "associative": (0, 50), "non_associative": (0, 60)}
     g = paper_edge_features(read_svmstruct_scene(f), occupancy=True)
     assert g.edge_features["non_associative"].shape == (0, 70)
+
+
+# -- no garbage from a bad file -----------------------------------------------------------
+def _peak_error(call):
+    """The ValueError of ``call`` and the peak memory (bytes) traced while it ran."""
+    tracemalloc.start()
+    tracemalloc.reset_peak()
+    try:
+        with pytest.raises(ValueError) as info:
+            call()
+        return info.value, tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+
+
+@pytest.mark.parametrize("text, match", [
+    # an index typo allocated 3 x 99999999 floats (2.4 GB) and returned them
+    (SCENE.replace("3 8 1:0", "3 8 99999999:0"), r":3: feature index 99999999 is beyond 100000"),
+    (SCENE.replace("3 8 1:0", "3 8 200000:0"), r":3: feature index 200000 is beyond 100000"),
+    (SCENE.replace("3 16 8 9 1:1", "3 16 8 9 " + "9" * 30 + ":1"), r":5: feature index 9{30} is"),
+    # within the bound, but 50 dense rows of 100000 floats for a 700-byte file
+    ("50 0 1 0\n" + "".join(f"1 {i} 100000:1\n" for i in range(50)),
+     r":2: feature index 100000 makes the 50 node rows dense.*out of proportion"),
+    ("1 0 17 1000000000000\n1 7 1:1\n", r":1: A=1000000000000 associative features, beyond"),
+])
+def test_feature_indices_are_bounded(tmp_path, text, match):
+    f = tmp_path / "datas_1.txt"
+    f.write_text(text)
+    exc, peak = _peak_error(lambda: read_svmstruct_scene(f))
+    assert re.search(match, str(exc)), str(exc)
+    assert str(f) in str(exc)
+    assert peak <= 64 * 2**20 + 20 * f.stat().st_size, f"peak {peak / 2**20:.0f} MiB"
+
+
+@pytest.mark.parametrize("text, match", [
+    # integers beyond int64 raised OverflowError, not ValueError
+    (SCENE.replace("3 8 1:0", "3 " + "1" * 31 + " 1:0"), r":3: class and segment id .* int64"),
+    (SCENE.replace("3 8 1:0", "1" * 31 + " 8 1:0"), r":3: class and segment id .* int64"),
+    # the header's line, not "line 1", when blank lines come first
+    ("\n\n3 2 17\n", r"datas_1.txt:3: the header must be 'N E K A'"),
+    ("\n0 0 17 1\n", r"datas_1.txt:2: N=0"),
+    # truncated: where the lines stop
+    (SCENE.rsplit("\n", 2)[0], r"found 4 data lines, the last at line 5"),
+])
+def test_bad_lines_are_named(tmp_path, text, match):
+    f = tmp_path / "datas_1.txt"
+    f.write_text(text)
+    with pytest.raises(ValueError, match=match) as info:
+        read_svmstruct_scene(f)
+    assert str(f) in str(info.value)
+
+
+def test_huge_header_counts_against_the_lines_there(tmp_path):
+    # (already refused before anything was allocated; kept as a guard)
+    f = tmp_path / "datas_1.txt"
+    for head in ("1000000000000 0 17 1", "3 1000000000000 17 1"):
+        f.write_text(SCENE.replace("3 2 17 1", head, 1))
+        exc, peak = _peak_error(lambda: read_svmstruct_scene(f))
+        assert "truncated file: header announces" in str(exc) and str(f) in str(exc)
+        assert peak <= 64 * 2**20
+
+
+def test_raw_node_feature_ids_must_fit_int64(tmp_path):
+    # 1e30 as a segment id became -2**63 in the cast to int
+    f = tmp_path / "home_data_nodefeats.txt"
+    f.write_text("#scene\n#segment\n#label\n#height\n@DATA\n1 7 3 0.5\n1 1e30 3 0.5\n")
+    with pytest.raises(ValueError, match=r"must hold integers \(int64\); data row 2") as info:
+        read_raw_node_features(f)
+    assert str(f) in str(info.value)
