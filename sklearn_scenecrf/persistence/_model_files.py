@@ -744,18 +744,7 @@ def _read_zip(path, data):
             from None
     if not isinstance(record, dict) or record.get("format") != MODEL_FORMAT:
         raise _damaged(path, f"its {_RECORD} is no model record")
-    fv = record.get("format_version")
-    version = record.get("version")
-    if isinstance(fv, bool) or not isinstance(fv, int) or fv < 1:
-        raise _damaged(path, f"bad format_version {fv!r}")
-    if fv > FORMAT_VERSION:
-        raise ModelVersionError(
-            f"{path} was written in model format {fv} by sklearn-scenecrf {version}; "
-            f"this is sklearn-scenecrf {_current_version()}, which reads formats up "
-            f"to {FORMAT_VERSION}: upgrade sklearn-scenecrf to read it")
-    if fv in _LEGACY_FORMATS:
-        raise _damaged(path, f"format {fv} is a pickle, not a zip archive")
-    check_model_version(version, what=str(path))
+    fv, version = _check_format(path, record, legacy=False)
     if _ESTIMATOR not in names:
         raise _damaged(path, f"it has no {_ESTIMATOR}")
     try:
@@ -828,18 +817,7 @@ def _read_legacy(path):
             raise _damaged(path, f"it holds a bare {type(record).__name__}, no model "
                                  "record: was it written by joblib.dump? joblib.load reads it")
         raise _damaged(path, "no model record in it")
-    fv = record.get("format_version", 1)
-    version = record.get("version")
-    if isinstance(fv, bool) or not isinstance(fv, int) or fv < 1:
-        raise _damaged(path, f"bad format_version {fv!r}")
-    if fv > FORMAT_VERSION:
-        raise ModelVersionError(
-            f"{path} was written in model format {fv} by sklearn-scenecrf {version}; this "
-            f"is sklearn-scenecrf {_current_version()}, which reads formats up to "
-            f"{FORMAT_VERSION}: upgrade sklearn-scenecrf to read it")
-    if fv not in _LEGACY_FORMATS:
-        raise _damaged(path, f"format {fv} is a zip archive, not a pickle")
-    check_model_version(version, what=str(path))
+    fv, version = _check_format(path, record, legacy=True)
     if fv == 1:
         record["estimator"] = record.pop("pipeline", None)
     else:
@@ -867,6 +845,29 @@ def _read_legacy(path):
     if not hasattr(record.get("estimator"), "predict"):
         raise _damaged(path, "the record's estimator cannot predict")
     return record
+
+
+def _check_format(path, record, legacy):
+    """The record's format and release, checked: ``(format_version, version)``.
+
+    A format newer than this release reads, or a release of another major.minor
+    version, raises :class:`ModelVersionError`; a format of the other kind (a
+    pickle's number in a zip, a zip's in a pickle) or no number is a damaged file.
+    """
+    fv = record.get("format_version", 1 if legacy else None)
+    version = record.get("version")
+    if isinstance(fv, bool) or not isinstance(fv, int) or fv < 1:
+        raise _damaged(path, f"bad format_version {fv!r}")
+    if fv > FORMAT_VERSION:
+        raise ModelVersionError(
+            f"{path} was written in model format {fv} by sklearn-scenecrf {version}; "
+            f"this is sklearn-scenecrf {_current_version()}, which reads formats up "
+            f"to {FORMAT_VERSION}: upgrade sklearn-scenecrf to read it")
+    if (fv in _LEGACY_FORMATS) != legacy:
+        kind = "a pickle, not a zip archive" if legacy is False else "a zip archive, not a pickle"
+        raise _damaged(path, f"format {fv} is {kind}")
+    check_model_version(version, what=str(path))
+    return fv, version
 
 
 def _inconsistent_version_warning():
