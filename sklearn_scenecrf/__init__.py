@@ -4,48 +4,113 @@ A scikit-learn implementation of Koppula, Anand, Joachims and Saxena,
 "Labeling 3D scenes for Personal Assistant Robots" (2011).
 """
 
+import importlib
+import typing
+
 from ._version import __version__
-from .crf import Energy, InferenceResult
-from .datasets import load_cornell, make_scene_graphs
-from .features import (
-                       EdgeGraphBuilder,
-                       NodeFeaturizer,
-                       QuantileStumpBinner,
-                       SceneGraphBinner,
-                       SceneGraphStacker,
-)
-from .graphs import SceneGraph
-from .inference import (
-                       INFERENCE_METHODS,
-                       InferenceFallbackWarning,
-                       InferenceTimeLimitWarning,
-                       fallback_chain,
-                       get_inference,
-)
-from .metrics import SCORERS, attribute_scores, bootstrap_intervals, fold_average, labelling_scores
-from .model import ParsimoniousMRFClassifier, make_scene_pipeline
-from .persistence import (
-    ModelVersionError,
-    UntrustedModelError,
-    check_model_version,
-    convert_model,
-    load_model,
-    read_model,
-    save_model,
-)
-from .plotting import plot_confusion_matrix, plot_labelled_scene, plot_objects, point_labels
-from .pointcloud import (
-                       Scene,
-                       SceneSegmenter,
-                       make_indoor_scenes,
-                       read_scene,
-                       segment_labels,
-                       segment_purity,
-                       write_labelled_scene,
-                       write_scene,
-)
-from .search import LocatedObject, SegmentPrediction, find_objects, predict_segments
 from .utils import _moved
+
+if typing.TYPE_CHECKING:  # the lazy names below, for type checkers and IDEs
+    from .crf import Energy, InferenceResult
+    from .datasets import load_cornell, make_scene_graphs
+    from .features import (
+        EdgeGraphBuilder,
+        NodeFeaturizer,
+        QuantileStumpBinner,
+        SceneGraphBinner,
+        SceneGraphStacker,
+    )
+    from .graphs import SceneGraph
+    from .inference import (
+        INFERENCE_METHODS,
+        InferenceFallbackWarning,
+        InferenceTimeLimitWarning,
+        fallback_chain,
+        get_inference,
+    )
+    from .metrics import (
+        SCORERS,
+        attribute_scores,
+        bootstrap_intervals,
+        fold_average,
+        labelling_scores,
+    )
+    from .model import ParsimoniousMRFClassifier, make_scene_pipeline
+    from .persistence import (
+        ModelVersionError,
+        UntrustedModelError,
+        check_model_version,
+        convert_model,
+        load_model,
+        read_model,
+        save_model,
+    )
+    from .plotting import plot_confusion_matrix, plot_labelled_scene, plot_objects, point_labels
+    from .pointcloud import (
+        Scene,
+        SceneSegmenter,
+        make_indoor_scenes,
+        read_scene,
+        segment_labels,
+        segment_purity,
+        write_labelled_scene,
+        write_scene,
+    )
+    from .search import LocatedObject, SegmentPrediction, find_objects, predict_segments
+
+# The public names are imported on first use (module ``__getattr__``, PEP 562, as
+# scipy does): ``import sklearn_scenecrf`` stays cheap, so ``scenecrf --version``
+# needs no numpy, scikit-learn, open3d or numba.
+_LAZY = {
+    "Energy": "crf",
+    "InferenceResult": "crf",
+    "load_cornell": "datasets",
+    "make_scene_graphs": "datasets",
+    "EdgeGraphBuilder": "features",
+    "NodeFeaturizer": "features",
+    "QuantileStumpBinner": "features",
+    "SceneGraphBinner": "features",
+    "SceneGraphStacker": "features",
+    "SceneGraph": "graphs",
+    "INFERENCE_METHODS": "inference",
+    "InferenceFallbackWarning": "inference",
+    "InferenceTimeLimitWarning": "inference",
+    "fallback_chain": "inference",
+    "get_inference": "inference",
+    "SCORERS": "metrics",
+    "attribute_scores": "metrics",
+    "bootstrap_intervals": "metrics",
+    "fold_average": "metrics",
+    "labelling_scores": "metrics",
+    "ParsimoniousMRFClassifier": "model",
+    "make_scene_pipeline": "model",
+    "ModelVersionError": "persistence",
+    "UntrustedModelError": "persistence",
+    "check_model_version": "persistence",
+    "convert_model": "persistence",
+    "load_model": "persistence",
+    "read_model": "persistence",
+    "save_model": "persistence",
+    "plot_confusion_matrix": "plotting",
+    "plot_labelled_scene": "plotting",
+    "plot_objects": "plotting",
+    "point_labels": "plotting",
+    "Scene": "pointcloud",
+    "SceneSegmenter": "pointcloud",
+    "make_indoor_scenes": "pointcloud",
+    "read_scene": "pointcloud",
+    "segment_labels": "pointcloud",
+    "segment_purity": "pointcloud",
+    "write_labelled_scene": "pointcloud",
+    "write_scene": "pointcloud",
+    "LocatedObject": "search",
+    "SegmentPrediction": "search",
+    "find_objects": "search",
+    "predict_segments": "search",
+}
+_SUBPACKAGES = ("cli", "crf", "datasets", "experiments", "features", "graphs", "inference",
+                "learning", "metrics", "model", "persistence", "plotting", "pointcloud",
+                "search", "utils")
 
 _moved.install()
 
@@ -97,3 +162,17 @@ __all__ = [
     "make_scene_graphs",
     "load_cornell",
 ]
+
+
+def __getattr__(name):
+    if name in _LAZY:
+        value = getattr(importlib.import_module(f".{_LAZY[name]}", __name__), name)
+        globals()[name] = value  # once: later look-ups skip this function
+        return value
+    if name in _SUBPACKAGES:
+        return importlib.import_module(f".{name}", __name__)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted(set(globals()) | set(__all__) | set(_SUBPACKAGES))

@@ -167,10 +167,11 @@ def test_a_bad_argument_is_no_fault():
     # a ValueError of the backend asked for is the caller's error: no fallback
     with pytest.raises(ValueError, match="single-label"):
         get_inference("qpbo_complete")(small_energy(), multilabel=True)
-    with pytest.raises(ValueError, match="unknown PuLP solver 'NOSUCH'"):
-        get_inference("pulp:NOSUCH")
     with pytest.raises(ValueError, match="unknown inference method"):
         get_inference("pulp:")
+    pytest.importorskip("pulp")  # without it: tests/inference/test_pulp_optional.py
+    with pytest.raises(ValueError, match="unknown PuLP solver 'NOSUCH'"):
+        get_inference("pulp:NOSUCH")
 
 
 @pytest.mark.parametrize("solver", ["GUROBI_CMD", "CPLEX_CMD"])

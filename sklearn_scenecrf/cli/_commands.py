@@ -39,6 +39,7 @@ the new one is whole.
 import argparse
 import contextlib
 import csv
+import hashlib
 import json
 import os
 import sys
@@ -60,7 +61,7 @@ from ..persistence import (
     read_model,
 )
 from ..persistence import save_model as _save_model
-from ..utils._arguments import nonnegative_float, positive_float, positive_int
+from ..utils._arguments import nonnegative_float, nonnegative_int, positive_float, positive_int
 from ..utils._atomic import atomic_open, atomic_path, atomic_write_text
 
 __all__ = ["main", "build_parser", "save_model", "load_model", "Progress", "CLIError",
@@ -77,6 +78,35 @@ def _kind_parts(kind):
 
     return {"office": OFFICE_OBJECT_PARTS, "home": HOME_OBJECT_PARTS}[kind]
 _SCAN_EXTENSIONS = (".pcd", ".ply")
+
+#: ``train --simulate`` and ``simulate`` draw their scans from different streams of
+#: one ``--random-state`` (spawn keys of a numpy SeedSequence), so that, whatever the
+#: seeds, the scans ``simulate`` writes were never trained on by ``train --simulate``
+_SIMULATION_STREAMS = {"train": 1, "simulate": 2}
+
+
+def _simulation_rng(random_state, purpose):
+    """The random generator of the scans simulated by ``purpose`` (train, simulate)."""
+    seq = np.random.SeedSequence(random_state, spawn_key=(_SIMULATION_STREAMS[purpose],))
+    return np.random.default_rng(seq)
+
+
+def _scan_hash(scene):
+    """A fingerprint of a scan's points (float64, as read from a .ply/.pcd file): the
+    model file keeps those of its training scans so that `label` can tell one."""
+    points = np.ascontiguousarray(scene.points, dtype=np.float64)
+    digest = hashlib.sha256(str(points.shape).encode())
+    digest.update(points.tobytes())
+    return digest.hexdigest()
+
+
+def _warn_if_trained_on(record, scan, scan_path, progress):
+    """A note (stderr, even when quiet) if the scan is one the model was trained on."""
+    if _scan_hash(scan) in set(record.get("training_scan_hashes") or ()):
+        progress.note(f"{scan_path} is one of the scans this model was trained on: how well "
+                      "it is labelled says nothing of how well new scans will be")
+        return True
+    return False
 
 
 class CLIError(Exception):
@@ -294,7 +324,9 @@ def save_model(path, pipeline, **info):
     :func:`sklearn_scenecrf.persistence.save_model`, whose record also holds
     the keyword arguments (``scenecrf train`` gives ``kind``,
     ``context_range``, ``object_parts``, ``potentials``, ``source``,
-    ``n_scenes``, ``n_segments``, ``settings`` and ``fit``).
+    ``n_scenes``, ``n_segments``, ``training_scan_hashes`` (a SHA-256 of each
+    training scan's points, by which ``label`` and ``find`` tell a training
+    scan), ``settings`` and ``fit``).
 
     Parameters
     ----------
@@ -603,7 +635,7 @@ def cmd_train(args, parser):
         with progress.stage(f"simulating {args.simulate} {kind} scans") as st:
             scenes = [_as_file_scene(s) for s in make_indoor_scenes(
                 args.simulate, kind=kind, n_views=args.n_views, image_size=args.image_size,
-                random_state=args.random_state)]
+                random_state=_simulation_rng(args.random_state, "train"))]
             st.note = f"{sum(s.n_points for s in scenes)} points"
         source = f"simulated {kind} scans (random_state={args.random_state})"
     else:
@@ -661,6 +693,7 @@ def cmd_train(args, parser):
         save_model(out, pipe, kind=kind, context_range=float(context_range),
                    object_parts=[[_py(c) for c in obj] for obj in parts] if parts else None,
                    potentials=args.potentials, source=source, n_scenes=len(scenes),
+                   training_scan_hashes=[_scan_hash(s) for s in scenes],
                    n_segments=int(sum(g.n_nodes for g in graphs)),
                    settings={"C": args.C, "inference": args.inference,
                              "train_inference": args.train_inference, "tol": args.tol,
@@ -721,6 +754,7 @@ def cmd_label(args, parser):
     with progress.stage("reading the scan") as st:
         scan = _read(scan_path)
         st.note = f"{scan.n_points} points"
+    trained_on = _warn_if_trained_on(record, scan, scan_path, progress)
     pred, seconds = _predict(record, scan, progress, args.inference)
     classes = [_py(c) for c in pred.classes]
     with progress.stage("writing") as st:
@@ -753,7 +787,8 @@ def cmd_label(args, parser):
         truth = np.asarray(pred.graph.labels)
         known = truth != ("" if truth.dtype.kind in "US" else -1)
         acc = np.mean(truth[known].astype(str) == pred.labels[known].astype(str))
-        print(f"against the scan's own labels: {100 * acc:.1f} % of segments right")
+        print(f"against the scan's own labels: {100 * acc:.1f} % of segments right"
+              + (" (a training scan of the model)" if trained_on else ""))
     seg_vals, seg_counts = np.unique(pred.labels.astype(str), return_counts=True)
     pt_vals, pt_counts = np.unique(per_point.astype(str), return_counts=True)
     points = dict(zip(pt_vals.tolist(), pt_counts.tolist()))
@@ -786,9 +821,15 @@ def cmd_find(args, parser):
     with progress.stage("reading the scan") as st:
         scan = _read(args.scan)
         st.note = f"{scan.n_points} points"
+    _warn_if_trained_on(record, scan, args.scan, progress)
     pred, seconds = _predict(record, scan, progress)
     if parts is not None:
         parts = _parts_for(parts, pred.classes.dtype.kind in "iu", args.object_parts)
+        unknown = sorted({str(c) for obj in parts for c in obj} - set(names))
+        if unknown:
+            progress.note(f"{args.object_parts} names classes the model never saw, which no "
+                          f"segment can have: {', '.join(unknown)}; the model knows: "
+                          f"{', '.join(names)}")
     objects = find_objects(None, pred, args.label, object_parts=parts, max_gap=args.max_gap,
                            whole_object=not args.parts_only)
     report = {"scan": str(args.scan), "model": str(args.model),
@@ -838,7 +879,8 @@ def cmd_simulate(args, parser):
     progress = Progress(n_stages=2, quiet=args.quiet)
     with progress.stage(f"simulating {args.n_scans} {args.kind} scans"):
         scenes = make_indoor_scenes(args.n_scans, kind=args.kind, n_views=args.n_views,
-                                    image_size=args.image_size, random_state=args.random_state)
+                                    image_size=args.image_size,
+                                    random_state=_simulation_rng(args.random_state, "simulate"))
     with progress.stage("writing", total=len(scenes)) as st:
         paths = []
         for s in scenes:
@@ -1019,7 +1061,9 @@ def build_parser():
                    help="camera views per simulated scan")
     t.add_argument("--image-size", type=_image_size, default=(160, 120), metavar="WxH",
                    help="pixels per simulated view (default: 160x120)")
-    t.add_argument("--random-state", type=int, default=0, help="seed of the simulation")
+    t.add_argument("--random-state", type=nonnegative_int, default=0,
+                   help="seed of the simulation (a stream of it that `scenecrf simulate` "
+                        "never uses, so its scans are never training scans)")
     t.add_argument("--out", default="model.skops", help="model file to write")
     _add_model_options(t)
     t.add_argument("--n-jobs", type=int, default=1, help="worker processes")
@@ -1097,7 +1141,10 @@ def build_parser():
     s.add_argument("--n-views", type=positive_int, default=8, help="camera views per scan")
     s.add_argument("--image-size", type=_image_size, default=(160, 120), metavar="WxH",
                    help="pixels per view (default: 160x120)")
-    s.add_argument("--random-state", type=int, default=0)
+    s.add_argument("--random-state", type=nonnegative_int, default=0,
+                   help="seed of the simulation (a stream of it that `scenecrf train "
+                        "--simulate` never uses: the scans written are never its training "
+                        "scans)")
     s.add_argument("-q", "--quiet", action="store_true", help="no progress on stderr")
     s.set_defaults(func=cmd_simulate)
 

@@ -84,7 +84,9 @@ class QuantileStumpBinner(TransformerMixin, BaseEstimator):
         return (X[:, :, None] <= self.stumps_[None]).reshape(len(X), -1).astype(np.int8)
 
 
-class SceneGraphBinner(TransformerMixin, BaseEstimator):
+# auto_wrap_output_keys=None: the output is a list of scenes or graphs, not a table, so
+# scikit-learn's set_output and transform_output="pandas" leave it alone
+class SceneGraphBinner(TransformerMixin, BaseEstimator, auto_wrap_output_keys=None):
     """The authors' binning applied to scene graphs: node and edge features.
 
     One :class:`QuantileStumpBinner` for the node features and one per

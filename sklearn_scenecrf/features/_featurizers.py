@@ -57,11 +57,35 @@ def _map(fn, args, n_jobs):
     return Parallel(n_jobs=n_jobs)(delayed(fn)(*a) for a in args)
 
 
-def _hsv(colors):
-    import cv2
+def _rgb_to_hsv(colors):
+    """OpenCV's ``cvtColor(float32 RGB, COLOR_RGB2HSV)`` in numpy: H in [0, 360], S, V.
 
-    hsv = cv2.cvtColor(colors.astype(np.float32).reshape(-1, 1, 3), cv2.COLOR_RGB2HSV)
-    hsv = hsv.reshape(-1, 3).astype(float)
+    The same float32 arithmetic as OpenCV's vectorised kernel (``V = max``,
+    ``S = (V - min) / (|V| + eps)``, ``H = (n * 60 / (V - min + eps)) + 0, 120
+    or 240`` as one fused multiply-add, then ``+ 360`` where negative; eps is
+    float32's), so the result is OpenCV's to the bit where its build fuses the
+    multiply-add (x86-64 AVX2 wheels) and within one float32 ulp of H (3.1e-5
+    degrees) where it does not.  The fused multiply-add is taken in float64:
+    the product of two float32 numbers is exact there, and the sum rounds once
+    before it is rounded to float32.
+    """
+    rgb = np.asarray(colors, dtype=np.float32).reshape(-1, 3)
+    r, g, b = rgb.T
+    v = rgb.max(axis=1)
+    diff = v - rgb.min(axis=1)
+    eps = np.finfo(np.float32).eps
+    s = diff / (np.abs(v) + eps)
+    k = np.float32(60.0) / (diff + eps)
+    r_max, g_max = v == r, (v == g) & (v != r)
+    n = np.where(r_max, g - b, np.where(g_max, b - r, r - g))
+    offset = np.where(r_max, 0.0, np.where(g_max, 120.0, 240.0))
+    h = (n.astype(np.float64) * k + offset).astype(np.float32)
+    h = np.where(h < 0, h + np.float32(360.0), h)
+    return np.stack([h, s, v], axis=1)
+
+
+def _hsv(colors):
+    hsv = _rgb_to_hsv(colors).astype(float)
     hsv[:, 0] /= 360.0
     return np.clip(hsv, 0.0, 1.0)
 
@@ -190,7 +214,9 @@ def scene_node_features(scene, hog_cell_size="auto"):
     return X, labels, ids, geometry
 
 
-class NodeFeaturizer(TransformerMixin, BaseEstimator):
+# auto_wrap_output_keys=None: the output is a list of scenes or graphs, not a table, so
+# scikit-learn's set_output and transform_output="pandas" leave it alone
+class NodeFeaturizer(TransformerMixin, BaseEstimator, auto_wrap_output_keys=None):
     """Per-segment features N1-N9 of Koppula et al. (2011): Scene -> SceneGraph.
 
     For every segment (points with ``segments >= 0``) of a segmented scene:
@@ -470,7 +496,9 @@ def scene_edges(graph, context_range, resolution=None):
     return edges, {"associative": assoc, "non_associative": nonassoc}
 
 
-class EdgeGraphBuilder(TransformerMixin, BaseEstimator):
+# auto_wrap_output_keys=None: the output is a list of scenes or graphs, not a table, so
+# scikit-learn's set_output and transform_output="pandas" leave it alone
+class EdgeGraphBuilder(TransformerMixin, BaseEstimator, auto_wrap_output_keys=None):
     """Context edges and their features E1-E8: SceneGraph -> SceneGraph.
 
     Two segments are joined (in both directions) when their closest points

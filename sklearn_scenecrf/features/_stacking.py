@@ -32,7 +32,9 @@ def _fit(estimator, graphs_X, graphs_y):
     return clone(estimator).fit(np.vstack(graphs_X), np.concatenate(graphs_y))
 
 
-class SceneGraphStacker(TransformerMixin, BaseEstimator):
+# auto_wrap_output_keys=None: the output is a list of scenes or graphs, not a table, so
+# scikit-learn's set_output and transform_output="pandas" leave it alone
+class SceneGraphStacker(TransformerMixin, BaseEstimator, auto_wrap_output_keys=None):
     """Append cross-fitted class probabilities of a segment classifier to the node features.
 
     A classifier (by default a random forest) is fitted on the segments of

@@ -505,6 +505,32 @@ def solve_lp(energy, *, multilabel=False, time_limit=None):
     return solve_mip(energy, multilabel=multilabel, time_limit=time_limit, relax=True)
 
 
+#: How to install the optional PuLP backends, named in the error without PuLP.
+PULP_INSTALL = 'pip install "sklearn-scenecrf[pulp]"'
+
+
+class PulpMissingError(ImportError, ValueError):
+    """PuLP is not installed, so the ``"pulp[:SOLVER]"`` backends cannot run.
+
+    An ImportError that is also a ValueError: asking for an optional backend
+    that is not installed is the caller's error, so
+    :func:`~sklearn_scenecrf.inference.get_inference` raises it at once and no
+    fallback hides it (a ValueError of the backend asked for is not retried).
+    """
+
+
+def import_pulp():
+    """The ``pulp`` module, or a :class:`PulpMissingError` saying how to install it."""
+    try:
+        import pulp
+    except ImportError as exc:
+        raise PulpMissingError(
+            "the 'pulp' inference backends need PuLP, an optional dependency: "
+            f"{PULP_INSTALL} (or use inference='mip', the same program in HiGHS)",
+            name="pulp") from exc
+    return pulp
+
+
 def _pulp_solver(pulp, solver, time_limit):
     """A PuLP solver object, checked to be usable here."""
     if solver is None:
@@ -576,8 +602,9 @@ def solve_pulp(energy, *, multilabel=False, time_limit=None, solver=None, relax=
         ends with no solution for another reason than its time limit.
         :func:`~sklearn_scenecrf.inference.get_inference` falls back to
         ``"mip"`` then.
-    ImportError
-        Without PuLP.
+    PulpMissingError
+        Without PuLP (an ImportError and a ValueError whose message names
+        ``pip install "sklearn-scenecrf[pulp]"``).
 
     Notes
     -----
@@ -590,11 +617,11 @@ def solve_pulp(energy, *, multilabel=False, time_limit=None, solver=None, relax=
     >>> from sklearn_scenecrf import Energy
     >>> from sklearn_scenecrf.inference import solve_pulp
     >>> energy = Energy([[1.0, 0.0], [0.0, 0.5]], [[0, 1]], [[[0.0, 2.0], [0.0, 0.0]]])
-    >>> res = solve_pulp(energy)
-    >>> res.labels.tolist(), round(res.objective, 6), res.optimal
+    >>> res = solve_pulp(energy)  # doctest: +SKIP
+    >>> res.labels.tolist(), round(res.objective, 6), res.optimal  # doctest: +SKIP
     ([0, 1], 3.5, True)
     """
-    import pulp
+    pulp = import_pulp()
 
     t0 = time.perf_counter()
     energy = _canonical(energy, multilabel)

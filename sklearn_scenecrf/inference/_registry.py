@@ -395,8 +395,10 @@ def get_inference(method):
     Raises
     ------
     ValueError
-        For an unknown name, or an unknown PuLP solver in ``"pulp:<SOLVER>"``
-        (when PuLP is installed).
+        For an unknown name, or an unknown PuLP solver in ``"pulp:<SOLVER>"``.
+    PulpMissingError
+        For ``"pulp[:SOLVER]"`` without PuLP (an ImportError and a
+        ValueError naming ``pip install "sklearn-scenecrf[pulp]"``).
 
     Examples
     --------
@@ -420,12 +422,9 @@ def get_inference(method):
         raise ValueError(
             f"unknown inference method {method!r}; expected one of "
             f"{INFERENCE_METHODS} (or 'pulp:<SOLVER>') or a callable")
-    if solver:
-        try:
-            import pulp
-        except ImportError:  # then the backend fails and falls back when it runs
-            pulp = None
-        if pulp is not None and solver not in pulp.listSolvers():
+    if base == "pulp":
+        pulp = _mip.import_pulp()  # an optional extra: say how to install it, now
+        if solver and solver not in pulp.listSolvers():
             raise ValueError(f"unknown PuLP solver {solver!r} in {method!r}; PuLP knows "
                              f"{', '.join(dict.fromkeys(pulp.listSolvers()))}")
     return _NamedBackend(method)

@@ -458,7 +458,9 @@ def _check_scenes(X):
     return X
 
 
-class SceneSegmenter(TransformerMixin, BaseEstimator):
+# auto_wrap_output_keys=None: the output is a list of scenes or graphs, not a table, so
+# scikit-learn's set_output and transform_output="pandas" leave it alone
+class SceneSegmenter(TransformerMixin, BaseEstimator, auto_wrap_output_keys=None):
     """Over-segment scenes into smooth, continuous surface patches.
 
     The paper's criterion (Koppula et al. 2011, Sec. III): segments are

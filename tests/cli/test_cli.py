@@ -189,6 +189,84 @@ def test_find_unknown_class(work):
     assert_clean_error(res, 2, "unknown class 'sofa'", "wall")
 
 
+
+# -- honest defaults ------------------------------------------------------------------
+def test_version_imports_nothing_heavy(tmp_path):
+    res = run("--version", cwd=tmp_path)
+    assert res.returncode == 0 and res.stdout.startswith("sklearn-scenecrf "), res.stderr
+    from sklearn_scenecrf import __version__
+
+    assert res.stdout.split() == ["sklearn-scenecrf", __version__]
+    code = ("import sys\n"
+            "from sklearn_scenecrf.__main__ import main\n"
+            "assert main(['--debug', '--version']) == 0\n"
+            "print(sorted(m for m in ('numpy', 'sklearn', 'scipy', 'open3d', 'numba') "
+            "if m in sys.modules))\n")
+    env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    res = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=env,
+                         capture_output=True, text=True, timeout=60)
+    assert res.returncode == 0, res.stderr
+    assert res.stdout.splitlines() == [f"sklearn-scenecrf {__version__}", "[]"]
+
+
+def test_the_lazy_package_still_gives_every_public_name():
+    import sklearn_scenecrf
+
+    assert set(sklearn_scenecrf.__all__) <= set(dir(sklearn_scenecrf))
+    assert set(sklearn_scenecrf.__all__) - {"__version__"} == set(sklearn_scenecrf._LAZY)
+    from sklearn_scenecrf import Scene, make_indoor_scenes  # noqa: F401
+
+    assert sklearn_scenecrf.pointcloud.Scene is Scene
+    with pytest.raises(AttributeError, match="no_such_name"):
+        sklearn_scenecrf.no_such_name  # noqa: B018
+
+
+def test_simulate_and_train_simulate_share_no_scene(tmp_path):
+    from sklearn_scenecrf.cli._commands import _scan_hash
+
+    res = run("simulate", 2, "--out-dir", "a", *SMALL, "-q", cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    (tmp_path / "parts.txt").write_text("wall nosuchclass\n")
+    res = run("train", "--simulate", 3, *SMALL, "--out", "m.skops", "--object-parts",
+              "parts.txt", *FAST, cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    # a class of the object parts that training never saw is named (point 3)
+    assert "not in the training labels" in res.stderr and "nosuchclass" in res.stderr
+    trained = set(load_model(tmp_path / "m.skops")["training_scan_hashes"])
+    assert len(trained) == 3
+    scans = sorted((tmp_path / "a").glob("*.ply"))
+    assert len(scans) == 2 and not trained & {_scan_hash(read_scene(f)) for f in scans}
+    res = run("label", "m.skops", scans[0], "--out-dir", "o", "-q", cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    assert "trained on" not in res.stderr and "training scan" not in res.stdout
+
+
+def test_labelling_a_training_scan_warns(work):
+    rec = load_model(work / "office.skops")
+    from sklearn_scenecrf.cli._commands import _scan_hash
+
+    assert sorted(rec["training_scan_hashes"]) == sorted(
+        _scan_hash(read_scene(f)) for f in (work / "train").glob("*.ply"))
+    res = run("label", "office.skops", "train/office_001.ply", "--out-dir", "trained", "-q",
+              cwd=work)
+    assert res.returncode == 0, res.stderr
+    notes = [ln for ln in res.stderr.splitlines() if "trained on" in ln]
+    assert len(notes) == 1 and notes[0].startswith("note: train/office_001.ply"), res.stderr
+    assert "(a training scan of the model)" in res.stdout
+    res = run("find", "office.skops", "train/office_001.ply", "wall", "-q", cwd=work)
+    assert res.returncode == 0 and "trained on" in res.stderr, res.stderr
+
+
+def test_find_names_the_object_parts_the_model_never_saw(work):
+    (work / "odd_parts.txt").write_text("wall sofa\n")
+    res = run("find", "office.skops", "test_office_000.ply", "wall", "--object-parts",
+              "odd_parts.txt", "-q", cwd=work)
+    assert res.returncode == 0, res.stderr
+    notes = [ln for ln in res.stderr.splitlines() if "never saw" in ln]
+    assert len(notes) == 1 and "sofa" in notes[0] and "the model knows" in notes[0]
+    assert "wall" in notes[0].split("the model knows")[1]
+
+
 @pytest.mark.slow
 def test_bad_files_give_one_line_errors(work, capsys, monkeypatch):
     good = (work / "test_office_000.ply").read_bytes()

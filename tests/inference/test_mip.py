@@ -160,6 +160,7 @@ def test_qpbo_objective_bounds_the_single_label_optimum(seed):
 
 
 def test_pulp_is_exact_on_tiny_scores():
+    pytest.importorskip("pulp")
     # CBC's tolerances are absolute: unscaled, scores of size 1e-6 gave a poor
     # labelling flagged optimal (fuzzing found it on this 4-cycle)
     rng = np.random.default_rng(38)

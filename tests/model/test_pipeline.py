@@ -76,3 +76,17 @@ def test_picture_is_written(scenes, tmp_path):
     fig = plot_labelled_scene(segmented, pred, path=tmp_path / "x.png")
     assert (tmp_path / "x.png").stat().st_size > 10_000
     assert len(fig.axes) == 2
+
+
+def test_pandas_output_config_leaves_the_pipeline_working(scenes):
+    pytest.importorskip("pandas")
+    from sklearn import config_context
+
+    plain = pipeline().fit(scenes[:6]).predict(scenes[6:])
+    with config_context(transform_output="pandas"):
+        pipe = pipeline().fit(scenes[:6])
+        pred = pipe.predict(scenes[6:])
+    assert all(np.array_equal(a, b) for a, b in zip(pred, plain))
+    # asking the scene steps for tables is refused with scikit-learn's clear message
+    with pytest.raises(ValueError, match="set_output"):
+        pipeline().set_output(transform="pandas")
