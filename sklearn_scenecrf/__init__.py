@@ -9,6 +9,7 @@ import typing
 
 from ._version import __version__
 from .utils import _moved
+from .utils._lazy import lazy_getattr
 
 if typing.TYPE_CHECKING:  # the lazy names below, for type checkers and IDEs
     from .crf import Energy, InferenceResult
@@ -164,14 +165,13 @@ __all__ = [
 ]
 
 
+_public_name = lazy_getattr(__name__, _LAZY)  # kept in globals() once looked up
+
+
 def __getattr__(name):
-    if name in _LAZY:
-        value = getattr(importlib.import_module(f".{_LAZY[name]}", __name__), name)
-        globals()[name] = value  # once: later look-ups skip this function
-        return value
     if name in _SUBPACKAGES:
         return importlib.import_module(f".{name}", __name__)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    return _public_name(name)
 
 
 def __dir__():

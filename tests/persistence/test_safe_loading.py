@@ -387,10 +387,9 @@ def test_mutated_model_files_raise_only_value_errors(small_file, tmp_path, monke
     assert time.perf_counter() - t0 < 20
 
 
-def _schema_mutations(schema, rng, n):
-    """Schemas with one node's type, loader or content changed, or a node dropped."""
-    nodes = []
-    stack = [schema]
+def _loader_nodes(schema):
+    """Every node of a skops schema (a dict with a ``__loader__``), depth first."""
+    nodes, stack = [], [schema]
     while stack:
         node = stack.pop()
         if isinstance(node, dict):
@@ -399,6 +398,12 @@ def _schema_mutations(schema, rng, n):
             stack.extend(node.values())
         elif isinstance(node, list):
             stack.extend(node)
+    return nodes
+
+
+def _schema_mutations(schema, rng, n):
+    """Schemas with one node's type, loader or content changed, or a node dropped."""
+    assert _loader_nodes(schema)
     loaders = ["ObjectNode", "DictNode", "ListNode", "TupleNode", "JsonNode", "NdArrayNode",
                "TypeNode", "RandomStateNode", "CachedNode", "FunctionNode", "ReduceNode",
                "Nonsense"]
@@ -410,16 +415,7 @@ def _schema_mutations(schema, rng, n):
     values = [None, 0, -1, 2**70, "", "x", [], {}, [1, "a"], {"a": 1}, 1.5, True]
     for i in range(n):
         mutated = copy.deepcopy(schema)
-        flat = []
-        stack = [mutated]
-        while stack:
-            node = stack.pop()
-            if isinstance(node, dict):
-                if "__loader__" in node:
-                    flat.append(node)
-                stack.extend(node.values())
-            elif isinstance(node, list):
-                stack.extend(node)
+        flat = _loader_nodes(mutated)
         node = flat[int(rng.integers(0, len(flat)))]
         op = i % 5
         if op == 0:
@@ -436,7 +432,6 @@ def _schema_mutations(schema, rng, n):
                 if k not in ("__loader__", "__class__", "__module__"):
                     node[k] = values[int(rng.integers(0, len(values)))]
         yield f"{i}_op{op}", mutated
-    assert nodes
 
 
 def test_mutated_estimators_with_right_checksums_raise_only_value_errors(small_file, tmp_path,
