@@ -62,7 +62,7 @@ from ..persistence import (
 )
 from ..persistence import save_model as _save_model
 from ..utils._arguments import nonnegative_float, nonnegative_int, positive_float, positive_int
-from ..utils._atomic import atomic_open, atomic_path, atomic_write_text
+from ..utils._atomic import atomic_open, atomic_path, atomic_write_text, same_file
 
 __all__ = ["main", "build_parser", "save_model", "load_model", "Progress", "CLIError",
            "MODEL_FORMAT"]
@@ -509,21 +509,6 @@ def _check_writable(path, what):
     return path
 
 
-def _same_file(a, b):
-    """Whether writing ``a`` would write ``b``: the same path once resolved (symbolic
-    links followed), or, both existing, the same file (hard links too)."""
-    a, b = Path(a), Path(b)
-    try:
-        if a.resolve() == b.resolve():
-            return True
-    except (OSError, RuntimeError):  # a symbolic-link loop: compare the files
-        pass
-    try:
-        return a.exists() and b.exists() and os.path.samefile(a, b)
-    except OSError:
-        return False
-
-
 def _refuse_overwriting(outputs, inputs):
     """Refuse (CLIError, exit 2) an output that is one of the inputs, or two outputs
     that are one file, before any work.
@@ -535,14 +520,14 @@ def _refuse_overwriting(outputs, inputs):
     inputs = [(what, Path(p)) for what, p in inputs if p is not None]
     for what, out in outputs:
         for in_what, src in inputs:
-            if _same_file(out, src):
+            if same_file(out, src):
                 same = "" if os.path.abspath(out) == os.path.abspath(src) else \
                     f" (the same file as {out})"
                 raise CLIError(f"refusing to write the {what} {out} over the {in_what} "
                                f"{src}{same}, an input of this command; write it elsewhere")
     for i, (what, out) in enumerate(outputs):
         for other, earlier in outputs[:i]:
-            if _same_file(out, earlier):
+            if same_file(out, earlier):
                 raise CLIError(f"the {other} and the {what} would both be written to {out}; "
                                "give them different paths")
 

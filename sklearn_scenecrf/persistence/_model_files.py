@@ -51,7 +51,6 @@ import datetime
 import hashlib
 import io
 import json
-import os
 import pickle
 import platform
 import re
@@ -63,7 +62,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import _version
-from ..utils._atomic import atomic_write_bytes
+from ..utils._atomic import atomic_write_bytes, same_file
 from ..utils._moved import MovedModuleWarning
 
 __all__ = ["save_model", "load_model", "read_model", "convert_model", "check_model_version",
@@ -670,7 +669,7 @@ def convert_model(src, dst, *, trusted=False):
     'ParsimoniousMRFClassifier'
     """
     src, dst = Path(src), Path(dst)
-    if _same_file(src, dst):
+    if same_file(src, dst):
         raise ValueError(f"convert_model: {dst} is {src} itself; write the converted model "
                          "to another file (the legacy one is left as it is)")
     _, data = _read_file(src)
@@ -718,15 +717,6 @@ def _open_zip(path, data):
 
 class _Damaged(Exception):
     """What is wrong with a file, before the path is added."""
-
-
-def _same_file(a, b):
-    if a.exists() and b.exists():
-        try:
-            return os.path.samefile(a, b)
-        except OSError:
-            pass
-    return a.resolve() == b.resolve()
 
 
 def _read_zip(path, data):
