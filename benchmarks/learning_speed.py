@@ -64,12 +64,13 @@ file is an error (exit status 1, one line on stderr).
 import argparse
 import io
 import json
+import logging
 import os
 import signal
 import sys
 import time
 import warnings
-from contextlib import contextmanager, redirect_stdout
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -323,16 +324,34 @@ def expansion_oracle_ms(clf, train, repeat=5, kind="expansion"):
 # ----------------------------------------------------------------------------------------
 # section 1: the shared problem
 # ----------------------------------------------------------------------------------------
+@contextmanager
+def captured_log(stream):
+    """Copy the package's INFO log records to ``stream`` (nothing when None)."""
+    if stream is None:
+        yield
+        return
+    logger = logging.getLogger("sklearn_scenecrf")
+    handler, level = logging.StreamHandler(stream), logger.level
+    logger.addHandler(handler)
+    logger.setLevel(logging.INFO)
+    try:
+        yield
+    finally:
+        logger.removeHandler(handler)
+        logger.setLevel(level)
+
+
 def fit_structured(train, test, C, tol, learner, max_iter=None, fit_timeout=None,
                    score=True):
     """One ``non_associative`` fit: its figures and the fitted classifier (None on error).
 
-    With ``fit_timeout`` the learner's progress lines (``verbose=1``, which changes nothing
-    else) are captured, so that a stopped fit still shows how far it got (``progress``).
+    With ``fit_timeout`` the learner's per-round log records (``verbose=2``, which changes
+    nothing else) are captured, so that a stopped fit still shows how far it got
+    (``progress``).
     """
     kw = {} if max_iter is None else {"max_iter": int(max_iter)}
     if fit_timeout:
-        kw["verbose"] = 1
+        kw["verbose"] = 2
     clf = ParsimoniousMRFClassifier(potentials="non_associative", edge_scale=1.0, C=C,
                                     tol=tol, learner=learner, **kw)
     row = {"learner": learner}
@@ -340,7 +359,7 @@ def fit_structured(train, test, C, tol, learner, max_iter=None, fit_timeout=None
     t, c = time.perf_counter(), time.process_time()
     try:
         with warnings.catch_warnings(), time_limit(fit_timeout), \
-                redirect_stdout(progress if fit_timeout else sys.stdout):
+                captured_log(progress if fit_timeout else None):
             warnings.simplefilter("ignore")
             clf.fit(train)
     except FitTimeout as exc:

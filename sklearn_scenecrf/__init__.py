@@ -35,8 +35,14 @@ if typing.TYPE_CHECKING:  # the lazy names below, for type checkers and IDEs
         bootstrap_intervals,
         fold_average,
         labelling_scores,
+        point_scores,
     )
-    from .model import ParsimoniousMRFClassifier, make_scene_pipeline
+    from .model import (
+        ParsimoniousMRFClassifier,
+        cross_val_predict_scenes,
+        make_scene_pipeline,
+        scene_scorer,
+    )
     from .persistence import (
         ModelVersionError,
         UntrustedModelError,
@@ -46,7 +52,14 @@ if typing.TYPE_CHECKING:  # the lazy names below, for type checkers and IDEs
         read_model,
         save_model,
     )
-    from .plotting import plot_confusion_matrix, plot_labelled_scene, plot_objects, point_labels
+    from .plotting import (
+        class_palette,
+        plot_confusion_matrix,
+        plot_labelled_scene,
+        plot_objects,
+        point_labels,
+        view_scene,
+    )
     from .pointcloud import (
         Scene,
         SceneSegmenter,
@@ -83,8 +96,11 @@ _LAZY = {
     "bootstrap_intervals": "metrics",
     "fold_average": "metrics",
     "labelling_scores": "metrics",
+    "point_scores": "metrics",
     "ParsimoniousMRFClassifier": "model",
     "make_scene_pipeline": "model",
+    "scene_scorer": "model",
+    "cross_val_predict_scenes": "model",
     "ModelVersionError": "persistence",
     "UntrustedModelError": "persistence",
     "check_model_version": "persistence",
@@ -96,6 +112,8 @@ _LAZY = {
     "plot_labelled_scene": "plotting",
     "plot_objects": "plotting",
     "point_labels": "plotting",
+    "view_scene": "plotting",
+    "class_palette": "plotting",
     "Scene": "pointcloud",
     "SceneSegmenter": "pointcloud",
     "make_indoor_scenes": "pointcloud",
@@ -115,54 +133,8 @@ _SUBPACKAGES = ("cli", "crf", "datasets", "experiments", "features", "graphs", "
 
 _moved.install()
 
-__all__ = [
-    "__version__",
-    "Scene",
-    "SceneGraph",
-    "SceneSegmenter",
-    "NodeFeaturizer",
-    "SceneGraphBinner",
-    "QuantileStumpBinner",
-    "SceneGraphStacker",
-    "segment_labels",
-    "segment_purity",
-    "EdgeGraphBuilder",
-    "ParsimoniousMRFClassifier",
-    "make_scene_pipeline",
-    "Energy",
-    "InferenceResult",
-    "get_inference",
-    "INFERENCE_METHODS",
-    "InferenceTimeLimitWarning",
-    "InferenceFallbackWarning",
-    "fallback_chain",
-    "save_model",
-    "load_model",
-    "read_model",
-    "convert_model",
-    "UntrustedModelError",
-    "check_model_version",
-    "ModelVersionError",
-    "labelling_scores",
-    "attribute_scores",
-    "fold_average",
-    "bootstrap_intervals",
-    "SCORERS",
-    "read_scene",
-    "write_scene",
-    "write_labelled_scene",
-    "make_indoor_scenes",
-    "plot_labelled_scene",
-    "plot_objects",
-    "plot_confusion_matrix",
-    "point_labels",
-    "find_objects",
-    "predict_segments",
-    "LocatedObject",
-    "SegmentPrediction",
-    "make_scene_graphs",
-    "load_cornell",
-]
+# every lazy name is public (tests/test_layout.py checks the TYPE_CHECKING imports agree)
+__all__ = ["__version__", *_LAZY]
 
 
 _public_name = lazy_getattr(__name__, _LAZY)  # kept in globals() once looked up

@@ -35,6 +35,9 @@ MODULES = [
     "sklearn_scenecrf.model._pipeline", "sklearn_scenecrf.inference._registry",
     "sklearn_scenecrf.inference._mip", "sklearn_scenecrf.inference._message_passing",
     "sklearn_scenecrf.inference._qpbo", "sklearn_scenecrf.plotting._plots",
+    "sklearn_scenecrf.plotting._viewer", "sklearn_scenecrf.metrics._points",
+    "sklearn_scenecrf.model._selection", "sklearn_scenecrf.pointcloud._organised",
+    "sklearn_scenecrf.pointcloud._gravity",
     "sklearn_scenecrf.search._objects", "sklearn_scenecrf.persistence._model_files",
 ]
 

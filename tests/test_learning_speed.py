@@ -160,10 +160,11 @@ def test_gap_curve_and_plot(ls, tmp_path):
 
 def test_fit_timeout_stops_a_fit_and_keeps_its_progress(ls, graphs):
     train, test = graphs
+    # long enough for a few passes over the 30 scenes, each of which logs a line
     row, clf = ls.fit_structured(train, test, 0.1, 0.0, "bcfw", max_iter=10 ** 6,
-                                 fit_timeout=0.3)
-    assert clf is None and row["timed_out"] and row["fit_seconds"] >= 0.3
-    assert row["progress"] and "[bcfw]" in row["progress"][-1]
+                                 fit_timeout=1.5)
+    assert clf is None and row["timed_out"] and row["fit_seconds"] >= 1.5
+    assert row["progress"] and "BCFW pass" in row["progress"][-1]
     text = ls.format_shared({"problem": {"C": 0.1, "tol": 0.0, "C_pystruct": 0.1,
                                          "tol_pystruct": 0.0, "n_scenes": 4,
                                          "mean_segments": 6.0},

@@ -1,5 +1,5 @@
-"""The ``scenecrf`` command line: ``demo``, ``train``, ``label``, ``find``, ``simulate``,
-``reproduce`` and ``convert-model``.
+"""The ``scenecrf`` command line: ``demo``, ``train``, ``label``, ``view``, ``find``,
+``simulate``, ``reproduce`` and ``convert-model``.
 """
 from ._commands import MODEL_FORMAT, CLIError, Progress, build_parser, load_model, main, save_model
 

@@ -13,6 +13,7 @@ Subcommands:
   a model file.
 - ``label``: a model and a scan -> a ``.ply`` coloured by class, a CSV of the
   segments, and a summary.
+- ``view``: a labelled ``.ply``/``.pcd`` -> one self-contained HTML page.
 - ``find``: a model, a scan and a class -> the objects of that class found
   (centroid, extent, score).
 - ``simulate``: write simulated labelled scans as ``.ply`` files.
@@ -289,12 +290,15 @@ def demo(args):
         i = int(folds[0][1][0])
         model = first_fold["parsimonious"]
         pred = point_labels(scenes[i], graphs[i], model.predict([graphs[i]])[0])
+        # one palette (plotting.class_palette): class k of the model's classes gets
+        # colour k in the .ply and in the .png alike
+        classes = [_py(c) for c in model.classes_]
         ply = out_dir / f"{kind}_prediction.ply"
         png = out_dir / f"{kind}_prediction.png"
         with _writing("labelled cloud", ply), atomic_path(ply) as tmp:
-            write_labelled_scene(scenes[i], tmp, pred)
+            write_labelled_scene(scenes[i], tmp, pred, classes=classes)
         with _writing("picture", png):
-            plot_labelled_scene(scenes[i], pred, path=png)
+            plot_labelled_scene(scenes[i], pred, path=png, classes=classes)
         log(f"{kind}: wrote {ply} and {png}")
     log(f"done in {time.perf_counter() - t_start:.0f}s")
     if args.data:
@@ -741,7 +745,10 @@ def cmd_label(args, parser):
         st.note = f"{scan.n_points} points"
     trained_on = _warn_if_trained_on(record, scan, scan_path, progress)
     pred, seconds = _predict(record, scan, progress, args.inference)
-    classes = [_py(c) for c in pred.classes]
+    # one palette for the .ply, the .png and `scenecrf view`'s page (plotting.class_palette):
+    # class k of the model's classes gets colour k; the .ply records string classes, so
+    # integer ones keep their own colour (label k: colour k), which a file read back gives
+    classes = [_py(c) for c in pred.classes] if pred.classes.dtype.kind in "US" else None
     with progress.stage("writing") as st:
         per_point = pred.point_labels()
         with _writing("labelled cloud", ply), atomic_path(ply) as tmp:
@@ -761,7 +768,7 @@ def cmd_label(args, parser):
 
         # ground truth beside the prediction when the scan has labels
         with _writing("picture", png):
-            plt.close(plot_labelled_scene(pred.scene, per_point, path=png))
+            plt.close(plot_labelled_scene(pred.scene, per_point, path=png, classes=classes))
         st.note = f"{ply}, {table}, {png}"
 
     n_free = int(np.sum(pred.scene.segments < 0))
@@ -1161,6 +1168,10 @@ def build_parser():
     c.add_argument("new", metavar="NEW", help="the model file to write")
     _trusted_option(c)
     c.set_defaults(func=cmd_convert_model)
+
+    from ._view import add_view_command  # its own module: plotly is imported only by `view`
+
+    add_view_command(add)
     return p
 
 

@@ -3,7 +3,7 @@ feature map of the node, associative, non-associative and object-associative
 potentials, and the attribute (multi-label) mode.
 """
 from ._attributes import ATTRIBUTES, HOME_ATTRIBUTES, OFFICE_ATTRIBUTES, attribute_matrix
-from ._energy import Energy, InferenceResult, canonical_edges
+from ._energy import Energy, InferenceResult, canonical_edges, single_change_scores
 from ._potentials import PAIR_SETS, POTENTIALS, JointFeatureMap, PotentialBlock, class_pair_mask
 
 __all__ = [
@@ -14,6 +14,7 @@ __all__ = [
     "Energy",
     "InferenceResult",
     "canonical_edges",
+    "single_change_scores",
     "PotentialBlock",
     "JointFeatureMap",
     "class_pair_mask",

@@ -12,7 +12,7 @@ import numpy as np
 
 from ..utils._checks import numeric_float_array
 
-__all__ = ["Energy", "InferenceResult", "canonical_edges"]
+__all__ = ["Energy", "InferenceResult", "canonical_edges", "single_change_scores"]
 
 
 def _float_array(name, value):
@@ -272,3 +272,93 @@ class InferenceResult:
     Z: np.ndarray = None
     optimal: bool = True
     info: dict = field(default_factory=dict)
+
+
+def single_change_scores(energy, labels):
+    """How the score of a labelling changes when one segment alone changes its label.
+
+    For a labelling ``y`` of a scene and every segment ``i`` and class
+    ``k``, the score of ``y`` with segment ``i`` alone relabelled ``k`` (its
+    neighbours keep their labels) minus the score of ``y``::
+
+        s_i(k) = U[i, k] + sum_{(i, j)} P[., k, y_j] + sum_{(j, i)} P[., y_j, k]
+        D[i, k] = s_i(k) - s_i(y_i)
+
+    so ``D[i, y_i] = 0``; for a segment left unlabelled (``-1``, which
+    scores nothing) ``D[i, k] = s_i(k)``, the score gained by labelling it
+    ``k``.  An unlabelled neighbour adds nothing.  No single change improves
+    ``y`` exactly when every ``D <= 0``: so at an optimum of the energy
+    (exact inference) every row's maximum, 0, is at the segment's own class.
+
+    Given a 0/1 matrix instead (multi-label mode: no sum-to-one), ``D[i, a]``
+    is the score with indicator ``(i, a)`` on minus the score with it off,
+    every other indicator as given: ``D[i, a] = s_i(a)``, positive where
+    switching attribute ``a`` on at segment ``i`` alone raises the score.
+
+    Parameters
+    ----------
+    energy : Energy
+        The scene's scores (e.g. from
+        :meth:`ParsimoniousMRFClassifier.energies`); repeated, reversed and
+        self-loop edges count as in :meth:`~sklearn_scenecrf.Energy.score`.
+    labels : array-like of shape (n_nodes,) or (n_nodes, n_classes)
+        Class index of every segment (int, -1 for unlabelled), or a 0/1
+        indicator matrix.
+
+    Returns
+    -------
+    D : ndarray of shape (n_nodes, n_classes)
+
+    Notes
+    -----
+    ``O(n_edges * n_classes)`` for class indices and
+    ``O(n_edges * n_classes ** 2)`` for an indicator matrix, after merging
+    the energy's edges (:meth:`~sklearn_scenecrf.Energy.canonical`).
+
+    With ``unary = [[1, 0], [0, 0.5]]`` and one edge ``(0, 1)`` scoring 2
+    for classes ``(0, 1)``, the labelling ``[0, 1]`` scores 3.5; relabelling
+    segment 0 loses its unary 1 and the edge's 2, segment 1 its 0.5 and the
+    edge's 2: ``D = [[0, -3], [-2.5, 0]]``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from sklearn_scenecrf.crf import Energy, single_change_scores
+    >>> e = Energy(np.array([[1.0, 0.0], [0.0, 0.5]]), [[0, 1]],
+    ...            np.array([[[0.0, 2.0], [0.0, 0.0]]]))
+    >>> single_change_scores(e, [0, 1]).tolist()
+    [[0.0, -3.0], [-2.5, 0.0]]
+    """
+    energy = energy.canonical()  # self loops folded into the unary, one edge per pair
+    y = np.asarray(labels)
+    n, K = energy.n_nodes, energy.n_classes
+    if y.ndim == 2:
+        if y.shape != (n, K):
+            raise ValueError(f"labels has shape {y.shape}, expected ({n}, {K}) for an "
+                             f"indicator matrix or ({n},) for class indices")
+        if y.size and not np.isin(y, (0, 1)).all():
+            raise ValueError("an indicator matrix of labels must hold 0 and 1 only")
+        Y = y.astype(float)
+        S = energy.unary.copy()
+        a, b = energy.edges[:, 0], energy.edges[:, 1]
+        np.add.at(S, a, np.einsum("elk,ek->el", energy.pairwise, Y[b]))
+        np.add.at(S, b, np.einsum("elk,el->ek", energy.pairwise, Y[a]))
+        return S
+    if y.shape != (n,):
+        raise ValueError(f"labels has shape {y.shape}, expected ({n},)")
+    if y.size and y.dtype.kind not in "iu":
+        raise TypeError(f"labels must be class indices (ints), got dtype {y.dtype}")
+    if len(y) and (y.max() >= K or y.min() < -1):
+        raise ValueError(f"labels must lie in -1..{K - 1}")
+    y = y.astype(np.intp, copy=False)
+    S = energy.unary.copy()
+    a, b = energy.edges[:, 0], energy.edges[:, 1]
+    e = np.arange(len(a))
+    # an unlabelled neighbour has an all-zero indicator row: it adds nothing
+    ok = y[b] >= 0
+    np.add.at(S, a[ok], energy.pairwise[e[ok], :, y[b[ok]]])
+    ok = y[a] >= 0
+    np.add.at(S, b[ok], energy.pairwise[e[ok], y[a[ok]], :])
+    lab = np.flatnonzero(y >= 0)
+    S[lab] -= S[lab, y[lab]][:, None]
+    return S

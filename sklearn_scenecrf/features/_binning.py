@@ -5,7 +5,7 @@ from numbers import Integral
 import numpy as np
 from sklearn.base import BaseEstimator, TransformerMixin
 from sklearn.utils._param_validation import Interval
-from sklearn.utils.validation import check_array, check_is_fitted
+from sklearn.utils.validation import check_is_fitted, validate_data
 
 from ..graphs import SceneGraph, check_graphs
 
@@ -31,6 +31,9 @@ class QuantileStumpBinner(TransformerMixin, BaseEstimator):
         The stumps of every feature, increasing.
     n_features_in_ : int
         Number of raw features.
+    feature_names_in_ : ndarray of str
+        The columns' names, when ``X`` in :meth:`fit` was a DataFrame with
+        string column names.
 
     Examples
     --------
@@ -59,10 +62,11 @@ class QuantileStumpBinner(TransformerMixin, BaseEstimator):
         self : QuantileStumpBinner
         """
         self._validate_params()
-        X = check_array(X, ensure_min_features=0)  # a type may have no columns
+        # sets n_features_in_ (and feature_names_in_ for a DataFrame); a type may
+        # have no columns
+        X = validate_data(self, X, ensure_min_features=0)
         q = np.arange(1, self.n_bins + 1) / (self.n_bins + 1)
         self.stumps_ = np.quantile(X, q, axis=0).T
-        self.n_features_in_ = X.shape[1]
         return self
 
     def transform(self, X):
@@ -77,11 +81,14 @@ class QuantileStumpBinner(TransformerMixin, BaseEstimator):
         bits : ndarray of shape (n_samples, n_features * n_bins), int8
         """
         check_is_fitted(self)
-        X = check_array(X, ensure_min_features=0)  # a type may have no columns
-        if X.shape[1] != self.n_features_in_:
-            raise ValueError(f"X has {X.shape[1]} features, the binner was fitted with "
-                             f"{self.n_features_in_}")
+        # refuses another number of columns than in fit, naming both
+        X = validate_data(self, X, ensure_min_features=0, reset=False)
         return (X[:, :, None] <= self.stumps_[None]).reshape(len(X), -1).astype(np.int8)
+
+    def __sklearn_tags__(self):
+        tags = super().__sklearn_tags__()
+        tags.transformer_tags.preserves_dtype = []  # the output is int8 bits
+        return tags
 
 
 # auto_wrap_output_keys=None: the output is a list of scenes or graphs, not a table, so
@@ -108,6 +115,9 @@ class SceneGraphBinner(TransformerMixin, BaseEstimator, auto_wrap_output_keys=No
         edgeless training graphs had get none).
     edge_widths_ : dict of str to int
         Raw width of every edge-feature type seen in fit.
+    n_features_in_ : int
+        Node features of the training graphs (the output has
+        ``n_features_in_ * n_bins``).
 
     Examples
     --------
@@ -140,8 +150,9 @@ class SceneGraphBinner(TransformerMixin, BaseEstimator, auto_wrap_output_keys=No
         """
         self._validate_params()
         graphs = check_graphs(X)
-        self.node_binner_ = QuantileStumpBinner(self.n_bins).fit(
+        self.node_binner_ = QuantileStumpBinner(n_bins=self.n_bins).fit(
             np.vstack([g.node_features for g in graphs]))
+        self.n_features_in_ = self.node_binner_.n_features_in_
         types = sorted({t for g in graphs for t in g.edge_features})
         self.edge_binners_ = {}
         self.edge_widths_ = {}
@@ -152,7 +163,8 @@ class SceneGraphBinner(TransformerMixin, BaseEstimator, auto_wrap_output_keys=No
                 raise ValueError(f"X: edge_features[{t!r}] has different widths "
                                  f"{sorted(widths)} across graphs")
             if rows:
-                self.edge_binners_[t] = QuantileStumpBinner(self.n_bins).fit(np.vstack(rows))
+                self.edge_binners_[t] = QuantileStumpBinner(n_bins=self.n_bins).fit(
+                    np.vstack(rows))
                 self.edge_widths_[t] = widths.pop()
             else:  # only edgeless graphs (one segment): the type is known, its stumps are not
                 self.edge_widths_[t] = max(g.edge_features[t].shape[1] for g in graphs
@@ -200,3 +212,11 @@ class SceneGraphBinner(TransformerMixin, BaseEstimator, auto_wrap_output_keys=No
                                   scene_id=g.scene_id, segment_ids=g.segment_ids,
                                   metadata=g.metadata))
         return out
+
+    def __sklearn_tags__(self):
+        tags = super().__sklearn_tags__()
+        tags.input_tags.two_d_array = False  # X is a list of SceneGraph
+        tags.input_tags.sparse = False
+        tags.target_tags.required = False
+        tags.transformer_tags.preserves_dtype = []  # graphs out, not arrays
+        return tags

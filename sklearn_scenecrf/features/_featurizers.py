@@ -7,18 +7,20 @@ segments' geometry in the graph's ``metadata`` so that
 within ``context_range`` and compute the edge features.
 """
 
+import logging
+import time
 from numbers import Integral, Real
 
 import numpy as np
 from scipy.spatial import ConvexHull, QhullError, cKDTree
 from sklearn.base import BaseEstimator, TransformerMixin
 from sklearn.utils._param_validation import Interval, StrOptions
-from sklearn.utils.parallel import Parallel, delayed
 from sklearn.utils.validation import check_is_fitted
 
 from ..graphs import SceneGraph, check_graphs
 from ..pointcloud import check_scenes, segment_labels
 from ..utils._checks import N_JOBS
+from ..utils._progress import VerboseDefaultMixin, log, map_items, progress
 from ..utils._voxels import voxel_keys
 from ._hog import N_HOG, felzenszwalb_hog
 
@@ -45,16 +47,16 @@ _PARALLEL_COS = np.cos(np.deg2rad(10.0))
 _COPLANAR_SCALE = 0.05  # m: plane offset at which coplanarity falls to 1/e
 _MAX_BOX_PAIRS = 1 << 22  # candidate segment pairs tested at once
 
+_logger = logging.getLogger(__name__)
 
-def _map(fn, args, n_jobs):
-    """``fn(*a)`` for every tuple in ``args``, in parallel with joblib.
 
-    One item runs in this process: a worker pool would cost its start-up
-    and a pickled copy of a scene that may hold millions of points.
-    """
-    if len(args) < 2:
-        return [fn(*a) for a in args]
-    return Parallel(n_jobs=n_jobs)(delayed(fn)(*a) for a in args)
+def _scene_tags(tags):
+    """Tags of a step whose X is a list of scenes or scene graphs, and so is its output."""
+    tags.input_tags.two_d_array = False
+    tags.input_tags.sparse = False
+    tags.target_tags.required = False
+    tags.transformer_tags.preserves_dtype = []  # the output holds no array of X's dtype
+    return tags
 
 
 def _rgb_to_hsv(colors):
@@ -216,7 +218,8 @@ def scene_node_features(scene, hog_cell_size="auto"):
 
 # auto_wrap_output_keys=None: the output is a list of scenes or graphs, not a table, so
 # scikit-learn's set_output and transform_output="pandas" leave it alone
-class NodeFeaturizer(TransformerMixin, BaseEstimator, auto_wrap_output_keys=None):
+class NodeFeaturizer(VerboseDefaultMixin, TransformerMixin, BaseEstimator,
+                     auto_wrap_output_keys=None):
     """Per-segment features N1-N9 of Koppula et al. (2011): Scene -> SceneGraph.
 
     For every segment (points with ``segments >= 0``) of a segmented scene:
@@ -253,6 +256,16 @@ class NodeFeaturizer(TransformerMixin, BaseEstimator, auto_wrap_output_keys=None
     n_jobs : int, default=None
         Scenes featurised in parallel (joblib); a single scene is featurised
         in this process (a worker would get a pickled copy of it).
+    verbose : int, default=0
+        0: silent.  1 and more: a progress bar on stderr over the scenes
+        (advancing as each finishes, also in parallel) and a log line on
+        the ``sklearn_scenecrf`` logger when :meth:`transform` ends (see
+        :ref:`progress`).  The graphs do not depend on it.
+
+    Attributes
+    ----------
+    n_features_out_ : int
+        Number of node features of the graphs, ``len(NODE_FEATURE_NAMES)``.
 
     Notes
     -----
@@ -283,11 +296,16 @@ class NodeFeaturizer(TransformerMixin, BaseEstimator, auto_wrap_output_keys=None
     _parameter_constraints = {
         "hog_cell_size": [Interval(Integral, 2, None, closed="left"), StrOptions({"auto"})],
         "n_jobs": N_JOBS,
+        "verbose": ["verbose"],
     }
 
-    def __init__(self, *, hog_cell_size="auto", n_jobs=None):
+    def __init__(self, *, hog_cell_size="auto", n_jobs=None, verbose=0):
         self.hog_cell_size = hog_cell_size
         self.n_jobs = n_jobs
+        self.verbose = verbose
+
+    def __sklearn_tags__(self):
+        return _scene_tags(super().__sklearn_tags__())
 
     def fit(self, X, y=None):
         """Check the parameters (the featurizer learns nothing).
@@ -325,12 +343,16 @@ class NodeFeaturizer(TransformerMixin, BaseEstimator, auto_wrap_output_keys=None
         """
         check_is_fitted(self, "n_features_out_")
         scenes = check_scenes(X)
-        parts = _map(scene_node_features, [(s, self.hog_cell_size) for s in scenes],
-                     self.n_jobs)
+        t0 = time.perf_counter()
+        with progress(self.verbose, desc="featurising scenes", total=len(scenes)) as bar:
+            parts = map_items(scene_node_features, [(s, self.hog_cell_size) for s in scenes],
+                              n_jobs=self.n_jobs, bar=bar)
         out = []
         for s, (F, labels, ids, geo) in zip(scenes, parts):
             out.append(SceneGraph(F, labels=labels, scene_id=s.name, segment_ids=ids,
                                   metadata=geo))
+        log(_logger, self.verbose, 1, "NodeFeaturizer: %d scenes, %d segments featurised in "
+            "%.2f s", len(out), sum(g.n_nodes for g in out), time.perf_counter() - t0)
         return out
 
     def get_feature_names_out(self, input_features=None):
@@ -498,7 +520,8 @@ def scene_edges(graph, context_range, resolution=None):
 
 # auto_wrap_output_keys=None: the output is a list of scenes or graphs, not a table, so
 # scikit-learn's set_output and transform_output="pandas" leave it alone
-class EdgeGraphBuilder(TransformerMixin, BaseEstimator, auto_wrap_output_keys=None):
+class EdgeGraphBuilder(VerboseDefaultMixin, TransformerMixin, BaseEstimator,
+                       auto_wrap_output_keys=None):
     """Context edges and their features E1-E8: SceneGraph -> SceneGraph.
 
     Two segments are joined (in both directions) when their closest points
@@ -530,6 +553,17 @@ class EdgeGraphBuilder(TransformerMixin, BaseEstimator, auto_wrap_output_keys=No
     n_jobs : int, default=None
         Graphs processed in parallel (joblib); a single graph is processed
         in this process.
+    verbose : int, default=0
+        0: silent.  1 and more: a progress bar on stderr over the graphs
+        (advancing as each finishes, also in parallel) and a log line on
+        the ``sklearn_scenecrf`` logger when :meth:`transform` ends (see
+        :ref:`progress`).  The graphs do not depend on it.
+
+    Attributes
+    ----------
+    edge_feature_names_ : dict of str to list of str
+        The names of the edge features of each type, in column order
+        (:data:`EDGE_FEATURE_NAMES`).
 
     Notes
     -----
@@ -560,12 +594,17 @@ class EdgeGraphBuilder(TransformerMixin, BaseEstimator, auto_wrap_output_keys=No
         "context_range": [Interval(Real, 0, None, closed="neither")],
         "resolution": [Interval(Real, 0, None, closed="neither"), None],
         "n_jobs": N_JOBS,
+        "verbose": ["verbose"],
     }
 
-    def __init__(self, *, context_range=0.6, resolution=0.02, n_jobs=None):
+    def __init__(self, *, context_range=0.6, resolution=0.02, n_jobs=None, verbose=0):
         self.context_range = context_range
         self.resolution = resolution
         self.n_jobs = n_jobs
+        self.verbose = verbose
+
+    def __sklearn_tags__(self):
+        return _scene_tags(super().__sklearn_tags__())
 
     def fit(self, X, y=None):
         """Check the parameters (nothing is learned).
@@ -604,9 +643,14 @@ class EdgeGraphBuilder(TransformerMixin, BaseEstimator, auto_wrap_output_keys=No
         """
         check_is_fitted(self, "edge_feature_names_")
         graphs = check_graphs(X)
-        res = _map(scene_edges, [(g, float(self.context_range), self.resolution)
-                                 for g in graphs], self.n_jobs)
-        return [SceneGraph(g.node_features, edges=e, edge_features=f, labels=g.labels,
-                           attributes=g.attributes, scene_id=g.scene_id,
-                           segment_ids=g.segment_ids, metadata=g.metadata)
-                for g, (e, f) in zip(graphs, res)]
+        t0 = time.perf_counter()
+        with progress(self.verbose, desc="building context edges", total=len(graphs)) as bar:
+            res = map_items(scene_edges, [(g, float(self.context_range), self.resolution)
+                                          for g in graphs], n_jobs=self.n_jobs, bar=bar)
+        out = [SceneGraph(g.node_features, edges=e, edge_features=f, labels=g.labels,
+                          attributes=g.attributes, scene_id=g.scene_id,
+                          segment_ids=g.segment_ids, metadata=g.metadata)
+               for g, (e, f) in zip(graphs, res)]
+        log(_logger, self.verbose, 1, "EdgeGraphBuilder: %d graphs, %d directed edges in "
+            "%.2f s", len(out), sum(g.n_edges for g in out), time.perf_counter() - t0)
+        return out

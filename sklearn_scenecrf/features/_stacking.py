@@ -210,6 +210,9 @@ class SceneGraphStacker(TransformerMixin, BaseEstimator, auto_wrap_output_keys=N
 
     def __sklearn_tags__(self):
         tags = super().__sklearn_tags__()
-        tags.input_tags.two_d_array = False
-        tags.requires_fit = True
+        tags.input_tags.two_d_array = False  # X is a list of SceneGraph
+        tags.input_tags.sparse = False
+        # supervised, but y may stay None: the graphs' own labels are used
+        tags.target_tags.required = False
+        tags.transformer_tags.preserves_dtype = []  # graphs out, not arrays
         return tags

@@ -3,6 +3,7 @@
 from dataclasses import dataclass, field
 
 import numpy as np
+import scipy.sparse as sp
 
 from ..utils._checks import numeric_float_array
 
@@ -227,8 +228,15 @@ def check_graphs(X, name="X"):
     """
     if isinstance(X, SceneGraph):
         raise TypeError(f"{name} must be a list of SceneGraph, got a single SceneGraph")
+    if sp.issparse(X):  # before dict: a dok matrix is one
+        raise TypeError(f"{name} must be a list of SceneGraph, got a sparse "
+                        f"{type(X).__name__}: sparse input is not supported")
     if isinstance(X, (str, bytes, dict)):  # iterable, but of keys or characters
         raise TypeError(f"{name} must be a list of SceneGraph, got {type(X).__name__}")
+    if isinstance(X, np.ndarray) and X.dtype != object:  # rows of numbers, not graphs
+        raise TypeError(f"{name} must be a list of SceneGraph, got a {X.ndim}-D numeric "
+                        f"array of shape {X.shape}; one SceneGraph per scene holds its "
+                        "node features")
     try:
         graphs = list(X)
     except TypeError:

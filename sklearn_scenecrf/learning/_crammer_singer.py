@@ -47,12 +47,15 @@ divided by ``m_j``).  :func:`liblinear_problem` builds that problem and
 is then only a bound from a dual point built from the weights, see there).
 """
 
+import logging
 import time
 import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.sparse as sp
+
+from ..utils._progress import advance, log, progress
 
 try:  # numba is optional: without it a (slower) numpy version runs
     from numba import njit
@@ -68,6 +71,8 @@ except ImportError:  # pragma: no cover - exercised only without numba
 
 __all__ = ["CrammerSingerResult", "crammer_singer", "liblinear_problem", "objectives",
            "HAVE_NUMBA"]
+
+_logger = logging.getLogger(__name__)
 
 
 @dataclass
@@ -521,7 +526,7 @@ def _seed(random_state):
 
 def crammer_singer(X, y, margin, weight, C=None, *, n_classes=None, tol=1e-3, max_iter=10000,
                    W0=None, alpha0=None, random_state=None, rtol=None, check_every=10,
-                   inner_tol=0.1, solver="auto"):
+                   inner_tol=0.1, solver="auto", verbose=0):
     """Exact Crammer-Singer SVM with margins and weights, certified by its duality gap.
 
     Minimises ``1/2 ||W||^2 + sum_j weight_j max_k(margin_j [k != y_j] + (w_k - w_{y_j}) . x_j)``
@@ -577,6 +582,11 @@ def crammer_singer(X, y, margin, weight, C=None, *, n_classes=None, tol=1e-3, ma
         ``alpha`` is then None and the dual is that of the point ``W0``
         heuristic applied to liblinear's ``W`` (a valid but loose bound), so
         ``converged`` may be False even when liblinear converged.
+    verbose : int, default=0
+        0: silent.  1: a progress bar on stderr over the epochs, showing the
+        gap and its target ``tol_abs`` at every evaluation.  2: also a log
+        line per evaluation (logger ``sklearn_scenecrf``).  The result does
+        not depend on it.
 
     Returns
     -------
@@ -586,7 +596,6 @@ def crammer_singer(X, y, margin, weight, C=None, *, n_classes=None, tol=1e-3, ma
     """
     t0 = time.perf_counter()
     Xc, y, e, c, K = _check(X, y, margin, weight, n_classes)
-    N, d = Xc.shape
     scale = float(np.sum(c * e)) if C is None else float(C)
     tol_abs = scale * float(tol)
     if solver == "auto":
@@ -601,6 +610,15 @@ def crammer_singer(X, y, margin, weight, C=None, *, n_classes=None, tol=1e-3, ma
         raise ImportError("solver='numba' needs numba")
     if solver == "liblinear":
         return _via_liblinear(Xc, y, e, c, K, tol, tol_abs, max_iter, random_state, t0)
+    with progress(verbose, desc="learning (Crammer-Singer)", unit="epochs") as bar:
+        return _dual_cd(Xc, y, e, c, K, tol_abs, max_iter, W0, alpha0, random_state, rtol,
+                        check_every, inner_tol, solver, t0, verbose, bar)
+
+
+def _dual_cd(Xc, y, e, c, K, tol_abs, max_iter, W0, alpha0, random_state, rtol, check_every,
+             inner_tol, solver, t0, verbose, bar):
+    """The epochs of :func:`crammer_singer` (numba or numpy), advancing ``bar``."""
+    N, d = Xc.shape
 
     QD = np.asarray(Xc.multiply(Xc).sum(axis=1)).ravel()
     mpos = e[e > 0]
@@ -672,6 +690,9 @@ def crammer_singer(X, y, margin, weight, C=None, *, n_classes=None, tol=1e-3, ma
         epoch += ran
         Wt, dual = check(epoch)
         converged = done(dual)
+        advance(bar, ran, gap=history[-1]["gap"], target=tol_abs)
+        log(_logger, verbose, 2, "Crammer-Singer epoch %d: gap %.3g (target %.3g), dual %.6g, "
+            "%.1f s", epoch, history[-1]["gap"], tol_abs, dual, time.perf_counter() - t0)
         if met and not converged:
             eps /= 10.0
             if solver == "numba":

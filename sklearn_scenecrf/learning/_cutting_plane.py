@@ -13,12 +13,17 @@ loss-augmented inference returned; while a constraint built from the caches
 alone is violated by more than ``tol``, no inference is run.
 """
 
+import logging
 import time
 
 import numpy as np
 import scipy.sparse as sp
 
+from ..utils._progress import advance, log, progress
+
 __all__ = ["OneSlackResult", "solve_dual_qp", "one_slack_cutting_plane", "primal_bound"]
+
+_logger = logging.getLogger(__name__)
 
 
 def _project_capped_simplex(v, cap=1.0):
@@ -170,11 +175,24 @@ def one_slack_cutting_plane(psi_true, oracle, C, *, tol=1e-3, max_iter=500,
         objective of ``w_best`` is within ``C * tol`` of the working set's
         dual, and ``w_best`` is returned.  ``1`` asks at the optimum and
         stops on the violation alone, as Joachims et al. do.
+    verbose : int
+        0: silent.  1: a progress bar on stderr over the rounds of inference,
+        showing the violation, the certified gap and its target ``C * tol``.
+        2: also a log line per round (logger ``sklearn_scenecrf``).  The
+        result does not depend on it.
 
     Returns
     -------
     OneSlackResult
     """
+    with progress(verbose, desc="learning (1-slack cutting plane)", unit="rounds") as bar:
+        return _one_slack(psi_true, oracle, C, tol, max_iter, cache_size, inactive_window,
+                          max_cache_rounds, cycle, stabilization, verbose, bar)
+
+
+def _one_slack(psi_true, oracle, C, tol, max_iter, cache_size, inactive_window,
+               max_cache_rounds, cycle, stabilization, verbose, bar):
+    """The loop of :func:`one_slack_cutting_plane`, advancing ``bar`` every round."""
     oracles = list(oracle) if isinstance(oracle, (list, tuple)) else [oracle]
     stage = 0
     n, D = psi_true.shape
@@ -263,11 +281,11 @@ def one_slack_cutting_plane(psi_true, oracle, C, *, tol=1e-3, max_iter=500,
                             "certified_gap": certified,
                             "seconds": time.perf_counter() - t0,
                             "n_constraints": len(bs), "n_cached": n_cached})
-            if verbose:
-                print(f"[cutting-plane] iter {n_iter:4d}  violation {violation:.5f}  "
-                      f"xi {xi:.5f}  loss {b:.4f}  primal {primal:.5f}  "
-                      f"certified gap {certified:.3g}  constraints {len(bs)}  "
-                      f"{time.perf_counter() - t0:.1f}s")
+            advance(bar, violation=violation, gap=certified, target=C * tol)
+            log(_logger, verbose, 2, "1-slack round %d: violation %.5f, xi %.5f, loss %.4f, "
+                "primal %.5f, certified gap %.3g (target %.3g), %d constraints, %.1f s",
+                n_iter, violation, xi, b, primal, certified, C * tol, len(bs),
+                time.perf_counter() - t0)
             if certified <= C * tol:
                 converged = True
                 if not gap_stop:
@@ -276,9 +294,8 @@ def one_slack_cutting_plane(psi_true, oracle, C, *, tol=1e-3, max_iter=500,
             if last and not np.isfinite(bound) and primal - dual <= C * tol:
                 break  # an oracle without bounds finds nothing more: uncertified
             if not last and violation <= tol:
-                if verbose:
-                    print(f"[cutting-plane] oracle {stage + 1} found nothing to add: "
-                          f"oracle {stage + 2} takes over")
+                log(_logger, verbose, 2, "1-slack: oracle %d found nothing to add, oracle %d "
+                    "takes over", stage + 1, stage + 2)
                 stage += 1
                 continue
             if cycle and stage:

@@ -19,6 +19,7 @@ their most violated constraint within ``tol``, found by an exact oracle, is
 the same certificate.
 """
 
+import logging
 import time
 from dataclasses import dataclass, field
 from numbers import Integral, Real
@@ -26,10 +27,13 @@ from numbers import Integral, Real
 import numpy as np
 from sklearn.utils import check_random_state
 
+from ..utils._progress import advance, log, progress
 from ._cutting_plane import one_slack_cutting_plane, primal_bound
 from ._oracles import OracleAnswer
 
 __all__ = ["LearnerResult", "MultiPlaneLearner", "OneSlackLearner", "BCFWLearner", "LEARNERS"]
+
+_logger = logging.getLogger(__name__)
 
 
 @dataclass
@@ -120,6 +124,10 @@ class OneSlackLearner:
     cache_size : int, default=5
         Labellings kept per scene for rounds without inference.
     verbose : int, default=0
+        0: silent.  1: a progress bar on stderr over the rounds, showing the
+        violation, the certified gap and its target ``C * tol``.  2: also a
+        log line per round (logger ``sklearn_scenecrf``).  The result does
+        not depend on it.
     """
 
     def __init__(self, *, tol=1e-3, max_iter=300, stabilization=1.0, cache_size=5, verbose=0):
@@ -178,6 +186,9 @@ class BCFWLearner:
     random_state : int, RandomState instance or None, default=None
         Order of the scenes in each pass.
     verbose : int, default=0
+        0: silent.  1: a progress bar on stderr over the passes, showing the
+        gap estimate and its target ``C * tol``.  2: also a log line per pass
+        (logger ``sklearn_scenecrf``).  The result does not depend on it.
     """
 
     def __init__(self, *, tol=1e-3, max_iter=300, n_planes=5, cache_factor=0.25,
@@ -195,6 +206,10 @@ class BCFWLearner:
         _check("max_iter", self.max_iter, Integral, 1)
         _check("n_planes", self.n_planes, Integral, 0)
         oracles = list(oracles) if isinstance(oracles, (list, tuple)) else [oracles]
+        with progress(self.verbose, desc="learning (BCFW)", unit="passes") as bar:
+            return self._fit(psi_true, oracles, C, bar)
+
+    def _fit(self, psi_true, oracles, C, bar):
         rng = check_random_state(self.random_state)
         n, D = psi_true.shape
         lam = 1.0 / C
@@ -253,9 +268,10 @@ class BCFWLearner:
                             "gap": C * gap_est, "dual": dual,
                             "objective": dual + C * gap_est,
                             "seconds": time.perf_counter() - t0, "n_calls": n_calls})
-            if self.verbose:
-                print(f"[bcfw] pass {it:4d}  gap~ {C * gap_est:.3g}  dual {dual:.6g}  "
-                      f"{time.perf_counter() - t0:.1f}s")
+            advance(bar, gap=C * gap_est, target=C * self.tol)
+            log(_logger, self.verbose, 2, "BCFW pass %d: gap estimate %.3g (target %.3g), "
+                "dual %.6g, %.1f s", it, C * gap_est, C * self.tol, dual,
+                time.perf_counter() - t0)
             if gap_est > self.tol:
                 continue
             if stage < len(cheap):
@@ -322,6 +338,9 @@ class MultiPlaneLearner:
     random_state : int, RandomState instance or None, default=None
         Order of the scenes in the passes.
     verbose : int, default=0
+        0: silent.  1: a progress bar on stderr over the rounds, showing the
+        certified gap and its target ``C * tol``.  2: also a log line per
+        round (logger ``sklearn_scenecrf``).  The result does not depend on it.
     """
 
     def __init__(self, *, tol=1e-3, max_iter=300, n_planes=100, max_inner=2000,
@@ -344,6 +363,10 @@ class MultiPlaneLearner:
         _check("n_planes", self.n_planes, Integral, 3)
         _check("max_inner", self.max_inner, Integral, 0)
         oracles = list(oracles) if isinstance(oracles, (list, tuple)) else [oracles]
+        with progress(self.verbose, desc="learning (multi-plane BCFW)", unit="rounds") as bar:
+            return self._fit(psi_true, oracles, C, bar, pairwise_fw)
+
+    def _fit(self, psi_true, oracles, C, bar, pairwise_fw):
         rng = check_random_state(self.random_state)
         n, D = psi_true.shape
         lam = 1.0 / C
@@ -383,10 +406,10 @@ class MultiPlaneLearner:
                             "dual": dual, "objective": dual + min(found, cert),
                             "seconds": time.perf_counter() - t0,
                             "n_planes": int(used.sum())})
-            if self.verbose:
-                print(f"[multi-plane] round {it:4d}  oracle {stage}  gap found {found:.3g}  "
-                      f"certified {cert:.3g}  dual {dual:.6g}  planes {int(used.sum())}  "
-                      f"{time.perf_counter() - t0:.1f}s")
+            advance(bar, gap=cert, found=found, target=C * self.tol)
+            log(_logger, self.verbose, 2, "multi-plane round %d: oracle %d, gap found %.3g, "
+                "certified gap %.3g (target %.3g), dual %.6g, %d planes, %.1f s", it, stage,
+                found, cert, C * self.tol, dual, int(used.sum()), time.perf_counter() - t0)
             cert_gap = min(cert_gap, cert)
             if cert <= C * self.tol:
                 certified = True
@@ -438,9 +461,9 @@ class MultiPlaneLearner:
                                             self.inner_ratio * found / C, idle)
             w = beta.ravel() @ P
             history[-1].update(inner_passes=int(passes), inner_gap=float(C * inner_gap))
-            if self.verbose > 1:
-                print(f"[multi-plane]   {passes} passes over the planes, their gap "
-                      f"{C * inner_gap:.3g}")
+            if self.verbose >= 2:
+                _logger.debug("multi-plane round %d: %d passes over the planes, their gap %.3g",
+                              it, passes, C * inner_gap)
         return LearnerResult(w.copy(), len(history), certified,
                              cert_gap if np.isfinite(cert_gap) else float("nan"), history)
 

@@ -1,6 +1,8 @@
 """Micro and macro precision and recall as the paper defines them, attribute scores,
-fold averages, bootstrap intervals and the scikit-learn scorers.
+fold averages, bootstrap intervals and the scikit-learn scorers; point accuracy,
+per-class IoU and mIoU over labelled points.
 """
+from ._points import mean_iou, per_class_iou, point_accuracy, point_scores
 from ._scores import (
                       SCORERS,
                       UNLABELLED,
@@ -29,4 +31,8 @@ __all__ = [
     "bootstrap_intervals",
     "SCORERS",
     "get_scorer",
+    "point_scores",
+    "point_accuracy",
+    "per_class_iou",
+    "mean_iou",
 ]

@@ -1,5 +1,6 @@
 """`ParsimoniousMRFClassifier`: the paper's MRF learned by a structural SVM."""
 
+import logging
 import time
 import warnings
 from numbers import Integral, Real
@@ -17,7 +18,7 @@ from sklearn.utils.validation import check_is_fitted
 from threadpoolctl import threadpool_limits
 
 from .. import _version
-from ..crf import PAIR_SETS, POTENTIALS, InferenceResult, JointFeatureMap
+from ..crf import PAIR_SETS, POTENTIALS, InferenceResult, JointFeatureMap, single_change_scores
 from ..graphs import check_graphs, check_targets
 from ..inference import (
     INFERENCE_METHODS,
@@ -28,6 +29,7 @@ from ..inference import (
 from ..metrics import UNLABELLED
 from ..persistence import check_model_version
 from ..utils._checks import N_JOBS
+from ..utils._progress import log, map_items, progress
 from ._inference_chain import (
     UNARY_ARGMAX,
     _captured,
@@ -45,6 +47,8 @@ from ._training import (
 )
 
 __all__ = ["ParsimoniousMRFClassifier"]
+
+_logger = logging.getLogger(__name__)
 
 
 def _unary_labelling(energy, multilabel):
@@ -222,7 +226,12 @@ default="auto"
         rounds of ``train_inference="qpbo"`` run in one process: a max-flow
         takes milliseconds, less than shipping a scene to a worker.
     verbose : int, default=0
-        Progress of learning.
+        0: silent.  1: a progress bar on stderr over the learner's rounds,
+        showing the duality gap (or violation) and its target ``C * tol``,
+        one over the scenes of :meth:`predict`, and a log line on the
+        ``sklearn_scenecrf`` logger when :meth:`fit` ends.  2: also a log
+        line per round.  See :ref:`progress`; nothing learned or predicted
+        depends on it.
     random_state : int, RandomState instance or None, default=None
         The order in which the BCFW and node-only learners visit scenes and
         segments; None stands for 0, so that learning is deterministic
@@ -511,7 +520,18 @@ default="auto"
                 oracles = _make_oracles(self, data, log)
                 result = learner.fit(data.psi_true, oracles, self.C)
         self._store_fit(learner, oracles, result, log, time.perf_counter() - t0, len(graphs))
+        self._log_fit(len(graphs))
         return self
+
+    def _log_fit(self, n_scenes):
+        """The log line of ``verbose >= 1`` at the end of :meth:`fit`."""
+        name = self.learner_ if isinstance(self.learner_, str) else type(self.learner_).__name__
+        log(_logger, self.verbose, 1,
+            "ParsimoniousMRFClassifier: %d scenes, %d classes, %d weights; %s, %d rounds, "
+            "duality gap %.3g (target C * tol = %.3g), converged=%s; %.2f s (inference "
+            "%.2f s)", n_scenes, len(self.classes_), len(self.coef_), name, self.n_iter_,
+            self.duality_gap_, self.C * self.tol, self.converged_, self.fit_seconds_,
+            self.inference_seconds_)
 
     def _validate_training_data(self, X, y):
         """Check the scenes and their targets, and set ``classes_``.
@@ -709,23 +729,36 @@ default="auto"
         return graphs
 
     def _infer(self, X, method=None):
+        return self._infer_with_preps(X, method)[0]
+
+    def _infer_with_preps(self, X, method=None):
+        """Backend results per scene (labels, Y, objective, seconds), and the prepared scenes."""
         graphs = self._check_X(X)
         method = self.inference if method is None else method
         get_inference(method)  # a bad name fails here, not scene by scene
         self._check_mode("inference", method)
         preps = [self._prepare(g) for g in graphs]
-        chunks = _chunks(len(graphs), self._n_workers())
+        # one chunk per worker; with a progress bar, one scene per chunk when serial
+        n_chunks = self._n_workers()
+        if self.verbose and n_chunks == 1:
+            n_chunks = len(graphs)
+        chunks = _chunks(len(graphs), n_chunks)
         w = self._prediction_coef()
         with threadpool_limits(limits=1, user_api="blas"):
-            return self._infer_prepared(preps, chunks, w, method)
+            return self._infer_prepared(preps, chunks, w, method), preps
 
     def _infer_prepared(self, preps, chunks, w, method):
         args = [(self.feature_map_, [preps[i] for i in c], w, method,
                  self.multilabel, self.time_limit, c.tolist()) for c in chunks]
-        if len(chunks) == 1:
-            res = [_predict_chunk(*args[0])]
-        else:
-            res = Parallel(n_jobs=self.n_jobs)(delayed(_predict_chunk)(*a) for a in args)
+        with progress(self.verbose, desc="inference on scenes", total=len(preps)) as bar:
+            if len(chunks) == 1:
+                res = [_predict_chunk(*args[0])]
+                bar.update(len(preps))
+            elif self.verbose:
+                res = map_items(_predict_chunk, args, n_jobs=self.n_jobs, bar=bar,
+                                sizes=[len(c) for c in chunks])
+            else:
+                res = Parallel(n_jobs=self.n_jobs)(delayed(_predict_chunk)(*a) for a in args)
         _reissue([m for r in res for m in r[2]])
         _report([f for r in res for f in r[1]], "predicting")
         return [r for part in res for r in part[0]]
@@ -748,6 +781,75 @@ default="auto"
             matrices ``(n_nodes, n_attributes)``.
         """
         return self._decode(self._infer(X, inference))
+
+    def decision_function(self, X):
+        """Per segment and class: how the score changes if that segment alone took that class.
+
+        The scenes are labelled as by :meth:`predict` (backend ``inference``,
+        ``pairwise_scale`` applied), and for every segment ``i`` and class
+        ``k`` the score of that labelling ``y`` with segment ``i`` alone
+        relabelled ``k``, its neighbours as predicted, is compared with the
+        score of ``y`` (:func:`~sklearn_scenecrf.crf.single_change_scores`)::
+
+            D[i, k] = score(y with y_i := k) - score(y)
+
+        ``D[i, y_i] = 0``.  At a labelling no single change improves (an
+        optimal one, as ``"mip"`` finds within its time limit, or one that
+        the local moves ending ``"mplp"``, ``"expansion"`` and
+        ``"qpbo_complete"`` stop at) every other entry of the row is
+        ``<= 0``, so ``argmax`` over the classes
+        gives back :meth:`predict`'s class, and minus the row's second
+        largest entry is the segment's margin: how much the score drops if
+        it alone took its next-best class.  A segment the backend left
+        unlabelled (``"qpbo"``) has no 0 entry: ``D[i, k]`` is then the score
+        gained by labelling it ``k``.  The scores are in units of the
+        model's energy: they compare the segments of one model, not models.
+
+        In multi-label mode ``D[i, a]`` is the score with attribute ``a`` of
+        segment ``i`` switched on minus the score with it off, every other
+        indicator as predicted: positive where :meth:`predict` gives the
+        attribute at a labelling no single switch improves, as scikit-learn's
+        multi-label ``decision_function`` is thresholded at 0.
+
+        Parameters
+        ----------
+        X : list of SceneGraph
+
+        Returns
+        -------
+        scores : list of ndarray of shape (n_nodes, n_classes)
+            One per scene; the columns follow ``classes_`` (the attributes in
+            multi-label mode).
+
+        Notes
+        -----
+        The cost is :meth:`predict`'s (one inference per scene) plus, per
+        scene, building its energy again and ``O(n_edges * n_classes)``
+        (``O(n_edges * n_classes ** 2)`` in multi-label mode) for the changes.
+        Through a pipeline (:func:`~sklearn_scenecrf.make_scene_pipeline`)
+        ``pipeline.decision_function(scenes)`` gives one array per scene.
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> from sklearn_scenecrf import ParsimoniousMRFClassifier, make_scene_graphs
+        >>> graphs = make_scene_graphs(n_scenes=6, random_state=0)
+        >>> clf = ParsimoniousMRFClassifier(C=10.0).fit(graphs)
+        >>> [scores] = clf.decision_function(graphs[:1])
+        >>> scores.shape == (graphs[0].n_nodes, len(clf.classes_))
+        True
+        >>> bool(np.all(clf.classes_[scores.argmax(axis=1)] == clf.predict(graphs[:1])[0]))
+        True
+        """
+        runs, preps = self._infer_with_preps(X)
+        w = self._prediction_coef()
+        out = []
+        for prep, (labels, Y, _, _) in zip(preps, runs):
+            energy = self.feature_map_.energy(prep, w, canonical=True)
+            # the labelling predict returns: rounded indicators, or class indices
+            given = (Y > 0.5).astype(np.int8) if self.multilabel else labels
+            out.append(single_change_scores(energy, given))
+        return out
 
     def _decode(self, runs):
         """Class labels (or indicator matrices) from backend results."""

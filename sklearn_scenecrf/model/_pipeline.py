@@ -1,5 +1,7 @@
 """The one recipe from scans to labelled segments."""
 
+from numbers import Integral
+
 from sklearn.pipeline import Pipeline
 
 from ..features import EdgeGraphBuilder, NodeFeaturizer, SceneGraphBinner
@@ -18,7 +20,7 @@ SEGMENTER_PARAMS = {"radius": 0.06, "distance_threshold": 0.02, "angle_threshold
 _STEPS = ("segment", "nodes", "edges", "bins", "mrf")
 
 
-def make_scene_pipeline(*, n_jobs=None, memory=None, verbose=False, **overrides):
+def make_scene_pipeline(*, n_jobs=None, memory=None, verbose=0, **overrides):
     """Build the pipeline from scans to labelled segments, with any step overridden.
 
     The steps, by name: ``"segment"`` (:class:`~sklearn_scenecrf.SceneSegmenter`
@@ -34,8 +36,19 @@ def make_scene_pipeline(*, n_jobs=None, memory=None, verbose=False, **overrides)
     ----------
     n_jobs : int, default=None
         Given to every step that has ``n_jobs``.
-    memory, verbose
-        As for :class:`sklearn.pipeline.Pipeline`.
+    memory : str, joblib.Memory or None, default=None
+        As for :class:`sklearn.pipeline.Pipeline`: where the fitted
+        transformers are cached.
+    verbose : int, default=0
+        Given to the steps the recipe builds (a step given in ``overrides``
+        is used as it is; ``step__verbose=`` sets one step's): 0 is silent;
+        1 shows progress bars on stderr over the scenes of the segmenter,
+        the featurizer, the edge builder and inference, and over the rounds
+        of learning, and a log line at the end of each; 2 also logs every
+        learning round (see :ref:`progress`).  From 1 on the pipeline
+        itself also prints each step's time to stdout, as
+        :class:`~sklearn.pipeline.Pipeline` does with ``verbose=True``.
+        ``True`` and ``False`` stand for 1 and 0.
     **overrides
         ``step__param=value`` sets a parameter of a step, as
         :meth:`~sklearn.pipeline.Pipeline.set_params` does (e.g.
@@ -51,7 +64,8 @@ def make_scene_pipeline(*, n_jobs=None, memory=None, verbose=False, **overrides)
     TypeError
         For an override that names no step.
     ValueError
-        For a parameter a step does not have.
+        For a parameter a step does not have, or a ``verbose`` that is not
+        an integer >= 0.
 
     Examples
     --------
@@ -62,11 +76,14 @@ def make_scene_pipeline(*, n_jobs=None, memory=None, verbose=False, **overrides)
     >>> pipe.named_steps["mrf"].C
     0.1
     """
-    steps = {"segment": SceneSegmenter(**SEGMENTER_PARAMS, n_jobs=n_jobs),
-             "nodes": NodeFeaturizer(n_jobs=n_jobs),
-             "edges": EdgeGraphBuilder(n_jobs=n_jobs),
-             "bins": SceneGraphBinner(),
-             "mrf": ParsimoniousMRFClassifier(n_jobs=n_jobs)}
+    if not isinstance(verbose, Integral) or verbose < 0:
+        raise ValueError(f"verbose must be an integer >= 0, got {verbose!r}")
+    verbose = int(verbose)
+    steps = {"segment": SceneSegmenter(**SEGMENTER_PARAMS, n_jobs=n_jobs, verbose=verbose),
+             "nodes": NodeFeaturizer(n_jobs=n_jobs, verbose=verbose),
+             "edges": EdgeGraphBuilder(n_jobs=n_jobs, verbose=verbose),
+             "bins": SceneGraphBinner(),  # milliseconds a scene: no progress to show
+             "mrf": ParsimoniousMRFClassifier(n_jobs=n_jobs, verbose=verbose)}
     params = {}
     for key, value in overrides.items():
         step = key.partition("__")[0]
@@ -78,5 +95,5 @@ def make_scene_pipeline(*, n_jobs=None, memory=None, verbose=False, **overrides)
         else:
             steps[key] = value
     pipeline = Pipeline([(name, steps[name]) for name in _STEPS], memory=memory,
-                        verbose=verbose)
+                        verbose=verbose >= 1)
     return pipeline.set_params(**params)

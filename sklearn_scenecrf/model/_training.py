@@ -188,7 +188,7 @@ def _fit_crammer_singer(clf, data):
     weight = np.full(len(y), clf.C / len(data.preps))
     res = crammer_singer(X, y, margin, weight, C=clf.C, n_classes=len(clf.classes_),
                          tol=clf.tol, max_iter=max(10000, 30 * clf.max_iter),
-                         random_state=_seed(clf))
+                         random_state=_seed(clf), verbose=clf.verbose)
     return LearnerResult(np.asarray(res.W, dtype=float).ravel(), int(res.n_iter),
                          bool(res.converged), float(res.gap), list(res.history))
 

@@ -1,10 +1,20 @@
-"""Pictures: ground truth beside prediction, found objects, confusion matrices.
+"""Pictures and pages: ground truth beside prediction, found objects, confusion matrices,
+and the interactive HTML viewer, all in the colours of one class palette.
 """
-from ._plots import plot_confusion_matrix, plot_labelled_scene, plot_objects, point_labels
+from ._plots import (
+    class_palette,
+    plot_confusion_matrix,
+    plot_labelled_scene,
+    plot_objects,
+    point_labels,
+)
+from ._viewer import view_scene
 
 __all__ = [
+    "class_palette",
     "point_labels",
     "plot_labelled_scene",
     "plot_objects",
     "plot_confusion_matrix",
+    "view_scene",
 ]

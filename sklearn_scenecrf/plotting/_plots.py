@@ -1,5 +1,8 @@
 """Pictures, headless (matplotlib Agg): labelled clouds, objects found, confusion matrices.
 
+- :func:`class_palette`: the colour of every class, one rule for the labelled
+  ``.ply`` (:func:`~sklearn_scenecrf.pointcloud.write_labelled_scene`), the
+  PNG pictures and the HTML viewer (:func:`~sklearn_scenecrf.plotting.view_scene`);
 - :func:`plot_labelled_scene`: ground truth beside prediction, coloured by class;
 - :func:`plot_objects`: the objects :func:`~sklearn_scenecrf.search.find_objects`
   located, boxed in the cloud;
@@ -15,7 +18,8 @@ import numpy as np
 
 from ..utils._atomic import atomic_path
 
-__all__ = ["point_labels", "plot_labelled_scene", "plot_objects", "plot_confusion_matrix"]
+__all__ = ["class_palette", "point_labels", "plot_labelled_scene", "plot_objects",
+           "plot_confusion_matrix"]
 
 
 def _save(fig, path):
@@ -23,7 +27,6 @@ def _save(fig, path):
     with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=110, format=Path(path).suffix.lstrip(".") or "png")
 
-_GREY = (0.75, 0.75, 0.75)
 
 
 def _pyplot():
@@ -86,17 +89,151 @@ def point_labels(scene, graph, segment_labels, missing=""):
     return out.astype(str) if seg_labels.dtype.kind in "OUS" else out
 
 
-def _palette(classes):
+def _point_labels(name, labels, n_points):
+    """``labels`` as a 1-D array of ints or strings, one per point, or an error naming it."""
+    try:
+        arr = np.asarray(labels)
+    except (TypeError, ValueError) as exc:
+        raise TypeError(f"{name} must be a 1-D array of ints or strings: {exc}") from None
+    if arr.ndim != 1:
+        raise ValueError(f"{name} must be a 1-D array of one label per point, got shape "
+                         f"{arr.shape}")
+    if n_points is not None and len(arr) != n_points:
+        raise ValueError(f"{name} has {len(arr)} labels for {n_points} points")
+    return _label_array(name, arr)
+
+
+def _label_array(name, arr):
+    if arr.dtype.kind == "O":
+        arr = arr.astype(str)
+    if arr.dtype.kind == "f":
+        if not np.all(arr == np.round(arr)):  # NaN fails too
+            raise ValueError(f"{name} must be ints or strings, got non-integral floats")
+        arr = arr.astype(np.int64)
+    if arr.dtype.kind not in "iuUS":
+        raise TypeError(f"{name} must be ints or strings, got dtype {arr.dtype}")
+    return arr
+
+
+def class_palette(*labels, classes=None):
+    """The colour of every class: one rule for the labelled PLY, the PNG and the HTML page.
+
+    Class ``k`` of the class list gets colour ``k`` of
+    :func:`~sklearn_scenecrf.pointcloud.class_colors`.  The class list is
+    ``classes`` (e.g. a model's ``classes_``, or the ``classes`` given to
+    :func:`~sklearn_scenecrf.pointcloud.write_labelled_scene`), followed by
+    the labels not in it, sorted.  Without ``classes``, string labels are
+    sorted, and integer label ``k >= 0`` gets colour ``k``.  This is the rule
+    of :func:`~sklearn_scenecrf.pointcloud.write_labelled_scene`, so the
+    pictures of :func:`plot_labelled_scene` and the pages of
+    :func:`~sklearn_scenecrf.plotting.view_scene` colour a class as the
+    labelled file does (they pass ``scene.metadata["classes"]``, the class
+    list of a file read back, when no ``classes`` is given).  Unlabelled
+    points (``""`` or -1) are not classes: they take
+    :data:`~sklearn_scenecrf.pointcloud.UNLABELLED_COLOR`.
+
+    Parameters
+    ----------
+    *labels : array-like of shape (n,)
+        Label arrays (ints or strings) whose classes need a colour; None is
+        skipped.
+    classes : sequence, default=None
+        The class list, in colour order.
+
+    Returns
+    -------
+    palette : dict
+        ``{class: (r, g, b)}`` (floats in [0, 1]) for every class of
+        ``classes`` and every label seen, in colour order; string keys when
+        the labels or classes are strings (integer labels are then written
+        as strings), else int keys.
+
+    Raises
+    ------
+    TypeError
+        If a label array is not ints or strings, or ``classes`` is a string.
+    ValueError
+        If a label array is not 1-D, or ``classes`` names a class twice.
+
+    Examples
+    --------
+    >>> from sklearn_scenecrf.plotting import class_palette
+    >>> palette = class_palette(["floor", "wall", "", "chair"], classes=["wall", "floor"])
+    >>> list(palette)
+    ['wall', 'floor', 'chair']
+    >>> [round(v, 3) for v in palette["floor"]]
+    [1.0, 0.498, 0.055]
+    >>> sorted(class_palette([3, -1, 1]))  # integer label k: colour k
+    [1, 3]
+    """
     from ..pointcloud import class_colors
 
-    return dict(zip(classes, class_colors(len(classes))))
+    arrays = []
+    for k, lab in enumerate(labels):
+        if lab is None:
+            continue
+        arr = np.asarray(lab)
+        if arr.ndim != 1:
+            raise ValueError(f"labels[{k}] must be a 1-D label array, got shape {arr.shape}")
+        arrays.append(_label_array(f"labels[{k}]", arr))
+    if classes is not None:
+        if isinstance(classes, (str, bytes)) or not hasattr(classes, "__iter__"):
+            raise TypeError(f"classes must be a sequence of classes, got "
+                            f"{type(classes).__name__}")
+        classes = list(np.asarray(list(classes)).tolist())
+        twice = sorted({str(c) for c in classes if classes.count(c) > 1})
+        if twice:
+            raise ValueError(f"classes names {twice[:5]} more than once")
+    is_str = any(a.dtype.kind in "US" for a in arrays) or any(
+        isinstance(c, str) for c in classes or ())
+    if is_str:
+        seen = set()
+        for a in arrays:
+            if a.dtype.kind in "iu":
+                a = a[a >= 0]
+            seen.update(np.unique(a.astype(str)).tolist())
+        known = [str(c) for c in classes or ()]
+    else:
+        seen = set()
+        for a in arrays:
+            seen.update(int(v) for v in np.unique(a[a >= 0]))
+        if classes is None:  # integer label k: colour k
+            colours = class_colors(max(seen) + 1 if seen else 0)
+            return {v: tuple(colours[v].tolist()) for v in sorted(seen)}
+        known = [int(c) for c in classes]
+    seen.discard("")
+    order = [c for c in known if c != ""] + sorted(seen - set(known))
+    return dict(zip(order, map(tuple, class_colors(len(order)).tolist())))
 
 
-def _colours(labels, palette, default=_GREY):
-    """RGB of every label: one lookup per distinct label, not per point."""
+def _scene_palette(scene, arrays, classes):
+    """class_palette of the label arrays drawn from ``scene``: ``classes`` or, for
+    string labels, the class list of the file the scene was read from."""
+    if classes is None and all(a.dtype.kind in "US" for a in arrays if a is not None):
+        classes = scene.metadata.get("classes")
+    return class_palette(*arrays, classes=classes)
+
+
+def _keyed(palette):
+    """The palette keyed by ``str(label)`` (label arrays drawn are compared as strings)."""
+    return {str(k): v for k, v in palette.items()}
+
+
+def _colours(labels, palette, default=None):
+    """RGB of every label: one lookup per distinct label, not per point (labels not in
+    the palette, the unlabelled ones, get ``default``: UNLABELLED_COLOR)."""
+    if default is None:
+        from ..pointcloud import UNLABELLED_COLOR
+
+        default = UNLABELLED_COLOR
     values, inverse = np.unique(labels, return_inverse=True)
     table = np.array([palette.get(v, default) for v in values], dtype=float).reshape(-1, 3)
     return table[inverse.ravel()]
+
+
+def _unlabelled(labels):
+    """Mask of the unlabelled entries ("" or -1) of a label array."""
+    return labels == "" if labels.dtype.kind in "US" else labels < 0
 
 
 def _subsample(n, max_points, random_state):
@@ -119,6 +256,13 @@ def plot_labelled_scene(scene, predicted=None, *, path=None, classes=None, max_p
                         elev=35, azim=-60, random_state=0):
     """Render a labelled cloud: ground truth beside prediction, with a class legend.
 
+    Classes are coloured by :func:`class_palette`, the rule of
+    :func:`~sklearn_scenecrf.pointcloud.write_labelled_scene`: give both the
+    same ``classes`` (``scenecrf label`` gives the model's) and a class has
+    one colour in the picture and in the labelled file.  The legend names the
+    classes drawn, in colour order, and the unlabelled points (in
+    :data:`~sklearn_scenecrf.pointcloud.UNLABELLED_COLOR`) if there are any.
+
     Parameters
     ----------
     scene : Scene
@@ -127,10 +271,13 @@ def plot_labelled_scene(scene, predicted=None, *, path=None, classes=None, max_p
     predicted : array-like of shape (n_points,), default=None
         Per-point predicted labels (see :func:`point_labels`); one panel if None.
     path : str or Path, default=None
-        Write a PNG there.
+        Write a PNG there (atomically: an interrupted write leaves the old file).
     classes : sequence, default=None
-        Class order of the legend and colours (default: sorted labels seen).
-        Labels not in it are drawn grey.
+        Class list in colour order (class ``k`` gets colour ``k``); labels not
+        in it follow, sorted.  Default: ``scene.metadata["classes"]`` (the
+        class list of a labelled file read back) for string labels, else
+        integer label ``k`` gets colour ``k``, as in
+        :func:`~sklearn_scenecrf.pointcloud.write_labelled_scene`.
     max_points : int, default=60000
         Points drawn per panel (a random subset, through ``random_state``).
     elev, azim : float, default=35, -60
@@ -141,12 +288,17 @@ def plot_labelled_scene(scene, predicted=None, *, path=None, classes=None, max_p
     Returns
     -------
     matplotlib.figure.Figure
+        Its legend (``fig.legends[0]``) has one handle a class drawn.
 
     Raises
     ------
     ValueError
         If ``predicted`` does not have one label per point, or there is
         nothing to draw.
+
+    See Also
+    --------
+    sklearn_scenecrf.plotting.view_scene : the same, as an interactive HTML page.
 
     Examples
     --------
@@ -155,42 +307,43 @@ def plot_labelled_scene(scene, predicted=None, *, path=None, classes=None, max_p
     >>> from sklearn_scenecrf.plotting import plot_labelled_scene
     >>> rng = np.random.default_rng(0)
     >>> scene = Scene(rng.random((500, 3)), labels=np.where(rng.random(500) < 0.5, "wall", "floor"))
-    >>> fig = plot_labelled_scene(scene, predicted=np.full(500, "wall"))
-    >>> len(fig.axes)
-    2
+    >>> fig = plot_labelled_scene(scene, predicted=np.full(500, "wall"), classes=["wall", "floor"])
+    >>> len(fig.axes), [t.get_text() for t in fig.legends[0].get_texts()]
+    (2, ['wall', 'floor'])
     """
     plt = _pyplot()
     from matplotlib.patches import Patch
 
+    from ..pointcloud import UNLABELLED_COLOR
+
     panels = [("ground truth", scene.labels)]
     if predicted is not None:
-        predicted = np.asarray(predicted)
-        if len(predicted) != scene.n_points:
-            raise ValueError(f"predicted has {len(predicted)} labels for {scene.n_points} points")
-        panels.append(("prediction", predicted))
+        panels.append(("prediction", _point_labels("predicted", predicted, scene.n_points)))
     if scene.labels is None:
         panels = panels[1:]
     if not panels:
         raise ValueError("nothing to draw: the scene has no labels and no prediction was given")
-    seen = sorted({str(v) for _, lab in panels for v in np.unique(lab.astype(str))
-                   if v not in ("", "-1")})
-    classes = [str(c) for c in classes] if classes is not None else seen
-    colors = _palette(classes)
+    palette = _scene_palette(scene, [lab for _, lab in panels], classes)
+    colors = _keyed(palette)
+    seen = set()
+    for _, lab in panels:
+        seen.update(np.unique(lab[~_unlabelled(lab)].astype(str)).tolist())
     idx = _subsample(scene.n_points, max_points, random_state)
     P = scene.points[idx]
     fig = plt.figure(figsize=(6 * len(panels) + 2, 6))
     for k, (title, lab) in enumerate(panels):
         ax = fig.add_subplot(1, len(panels), k + 1, projection="3d")
         c = _colours(lab[idx].astype(str), colors) if len(idx) else None
-        ax.scatter(P[:, 0], P[:, 1], P[:, 2], c=c, s=0.5, linewidths=0)
+        # no depth shading: it would fade the class colours, which must match the files'
+        ax.scatter(P[:, 0], P[:, 1], P[:, 2], c=c, s=0.5, linewidths=0, depthshade=False)
         ax.set_title(title)
         ax.view_init(elev=elev, azim=azim)
         ax.set_axis_off()
         _equal_axes(ax, P)
-    handles = [Patch(color=colors[c], label=c) for c in classes if c in seen]
-    if any(np.isin(lab.astype(str), ["", "-1"]).any() for _, lab in panels):
-        # points in no segment (or unlabelled) are grey: say so
-        handles.append(Patch(color=_GREY, label="no segment / unlabelled"))
+    handles = [Patch(color=rgb, label=c) for c, rgb in colors.items() if c in seen]
+    if any(_unlabelled(lab).any() for _, lab in panels):
+        # points in no segment (or unlabelled) have a colour of their own: say so
+        handles.append(Patch(color=UNLABELLED_COLOR, label="no segment / unlabelled"))
     fig.legend(handles=handles, loc="center right", fontsize=8, frameon=False)
     fig.subplots_adjust(left=0, right=0.85, wspace=0)
     if path is not None:
@@ -203,7 +356,7 @@ _BOX_EDGES = [(a, a | bit) for a in range(8) for bit in (1, 2, 4) if not a & bit
 
 
 def plot_objects(scene, objects, *, path=None, labels=None, max_points=60000, elev=35,
-                 azim=-60, title=None, random_state=0):
+                 azim=-60, title=None, random_state=0, classes=None):
     """Draw a scan with the objects found in it boxed and numbered.
 
     The points of every object get a colour of their own (in rank order)
@@ -219,14 +372,16 @@ def plot_objects(scene, objects, *, path=None, labels=None, max_points=60000, el
     path : str or Path, default=None
         Write a PNG there.
     labels : array-like of shape (n_points,), default=None
-        Per-point labels to colour the background by (e.g. the prediction);
-        grey if None.
+        Per-point labels to colour the background by (e.g. the prediction),
+        in the colours of :func:`class_palette`; grey if None.
     max_points : int, default=60000
         Background points drawn (a random subset, through ``random_state``).
     elev, azim : float, default=35, -60
         Viewing angles in degrees.
     title : str, default=None
     random_state : int, default=0
+    classes : sequence, default=None
+        Class list of the background colours, as in :func:`plot_labelled_scene`.
 
     Returns
     -------
@@ -254,11 +409,12 @@ def plot_objects(scene, objects, *, path=None, labels=None, max_points=60000, el
     idx = _subsample(scene.n_points, max_points, random_state)
     P = scene.points[idx]
     if labels is not None:
-        labels = np.asarray(labels).astype(str)
-        if len(labels) != scene.n_points:
+        labels = np.asarray(labels)
+        if labels.ndim != 1 or len(labels) != scene.n_points:
             raise ValueError(f"labels has {len(labels)} entries for {scene.n_points} points")
-        seen = sorted(set(np.unique(labels[idx]).tolist()) - {"", "-1"})
-        back = _colours(labels[idx], _palette(seen))
+        labels = _point_labels("labels", labels, scene.n_points)
+        back = _colours(labels[idx].astype(str), _keyed(_scene_palette(scene, [labels],
+                                                                        classes)))
     else:
         back = np.tile((0.5, 0.5, 0.5), (len(idx), 1))
     fig = plt.figure(figsize=(8, 6))

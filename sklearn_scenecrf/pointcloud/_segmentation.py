@@ -10,6 +10,8 @@ plane.  :func:`segment_labels` and :func:`segment_purity` measure how well
 segments agree with ground-truth point labels.
 """
 
+import logging
+import time
 from concurrent.futures import ThreadPoolExecutor
 from numbers import Integral, Real
 
@@ -20,9 +22,9 @@ from scipy.sparse.csgraph import connected_components, dijkstra
 from scipy.spatial import cKDTree
 from sklearn.base import BaseEstimator, TransformerMixin
 from sklearn.utils._param_validation import Interval
-from sklearn.utils.parallel import Parallel, delayed
 
 from ..utils._checks import N_JOBS
+from ..utils._progress import VerboseDefaultMixin, log, map_items, progress
 from ..utils._voxels import voxel_keys
 from ._scene import Scene, check_scenes
 
@@ -42,6 +44,8 @@ MIN_POINTS = 3
 
 _CHUNK = 50_000  # points per normal-estimation chunk (bounds memory)
 _PAIR_CHUNK = 250_000  # pairs per test chunk
+
+_logger = logging.getLogger(__name__)
 
 
 # ----------------------------------------------------------------------------
@@ -460,7 +464,8 @@ def _check_scenes(X):
 
 # auto_wrap_output_keys=None: the output is a list of scenes or graphs, not a table, so
 # scikit-learn's set_output and transform_output="pandas" leave it alone
-class SceneSegmenter(TransformerMixin, BaseEstimator, auto_wrap_output_keys=None):
+class SceneSegmenter(VerboseDefaultMixin, TransformerMixin, BaseEstimator,
+                     auto_wrap_output_keys=None):
     """Over-segment scenes into smooth, continuous surface patches.
 
     The paper's criterion (Koppula et al. 2011, Sec. III): segments are
@@ -535,6 +540,11 @@ class SceneSegmenter(TransformerMixin, BaseEstimator, auto_wrap_output_keys=None
         a single scene uses that many threads for the normals and for the
         blocks of the neighbour search (``None``: 1, ``-1``: all cores).
         The result does not depend on it.
+    verbose : int, default=0
+        0: silent.  1 and more: a progress bar on stderr over the scenes
+        (advancing as each finishes, also in parallel) and a log line on
+        the ``sklearn_scenecrf`` logger when :meth:`transform` ends (see
+        :ref:`progress`).  The result does not depend on it.
 
     Attributes
     ----------
@@ -614,11 +624,12 @@ class SceneSegmenter(TransformerMixin, BaseEstimator, auto_wrap_output_keys=None
         "color_threshold": [Interval(Real, 0, None, closed="neither"), None],
         "chunk_size": [Interval(Integral, 1, None, closed="left"), None],
         "n_jobs": N_JOBS,
+        "verbose": ["verbose"],
     }
 
     def __init__(self, *, radius=0.03, angle_threshold=15, distance_threshold=0.01,
                  min_size=50, voxel_size=None, normal_neighbors=30, color_threshold=None,
-                 chunk_size=100_000, n_jobs=None):
+                 chunk_size=100_000, n_jobs=None, verbose=0):
         self.radius = radius
         self.angle_threshold = angle_threshold
         self.distance_threshold = distance_threshold
@@ -628,13 +639,15 @@ class SceneSegmenter(TransformerMixin, BaseEstimator, auto_wrap_output_keys=None
         self.color_threshold = color_threshold
         self.chunk_size = chunk_size
         self.n_jobs = n_jobs
+        self.verbose = verbose
 
     def __sklearn_tags__(self):
         tags = super().__sklearn_tags__()
-        tags.input_tags.two_d_array = False
+        tags.input_tags.two_d_array = False  # X is a list of Scene
         tags.input_tags.sparse = False
-        tags.target_tags.required = False
-        tags.requires_fit = False
+        tags.target_tags.required = False  # y is ignored
+        tags.transformer_tags.preserves_dtype = []  # scenes out, not arrays
+        tags.requires_fit = False  # stateless: transform works unfitted
         return tags
 
     def _check_params(self):
@@ -678,9 +691,21 @@ class SceneSegmenter(TransformerMixin, BaseEstimator, auto_wrap_output_keys=None
         self._check_params()
         scenes = _check_scenes(X)
         n_jobs = effective_n_jobs(self.n_jobs)
-        if len(scenes) > 1 and n_jobs > 1:  # scenes in parallel, one thread each
-            return Parallel(n_jobs=self.n_jobs)(delayed(self._segment)(s, 1) for s in scenes)
-        return [self._segment(s, n_jobs) for s in scenes]
+        t0 = time.perf_counter()
+        with progress(self.verbose, desc="segmenting scenes", total=len(scenes)) as bar:
+            if len(scenes) > 1 and n_jobs > 1:  # scenes in parallel, one thread each
+                out = map_items(self._segment, [(s, 1) for s in scenes], n_jobs=self.n_jobs,
+                                bar=bar)
+            else:
+                out = []
+                for s in scenes:
+                    out.append(self._segment(s, n_jobs))
+                    bar.update(1)
+        if self.verbose:
+            log(_logger, self.verbose, 1, "SceneSegmenter: %d scenes, %d segments in %.2f s",
+                len(out), sum(int(s.segments.max()) + 1 for s in out),
+                time.perf_counter() - t0)
+        return out
 
     def _segment(self, scene, workers):
         points = scene.points

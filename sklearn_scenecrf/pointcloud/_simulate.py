@@ -746,6 +746,82 @@ def _cameras(rng, room, n_views):
     return poses
 
 
+def _texture(rng, nb):
+    """Per-box procedural texture: two plane waves in world coordinates."""
+    k1 = rng.normal(0, 1, (nb, 3)) * rng.uniform(3, 40, (nb, 1))
+    k2 = rng.normal(0, 1, (nb, 3)) * rng.uniform(3, 40, (nb, 1))
+    ph = rng.uniform(0, 2 * np.pi, (nb, 2))
+    amp = rng.uniform(0.0, 0.08, (nb, 2))
+    return k1, k2, ph, amp
+
+
+def _lit(rng, room, texture, b, p, n):
+    """Texture x (ambient + diffuse from a ceiling light) at points ``p`` of boxes ``b``."""
+    k1, k2, ph, amp = texture
+    tex = (1 + amp[b, 0] * np.sin(np.einsum("ij,ij->i", p, k1[b]) + ph[b, 0])
+           + amp[b, 1] * np.sin(np.einsum("ij,ij->i", p, k2[b]) + ph[b, 1]))
+    light = np.array([room.Lx / 2, room.Ly / 2, room.Hz - 0.05]) + rng.normal(0, 0.3, 3) * (1, 1, 0)
+    to_l = light - p
+    dist = np.linalg.norm(to_l, axis=1)
+    lam = np.abs(np.einsum("ij,ij->i", n, to_l)) / np.maximum(dist, 1e-6)
+    amb = rng.uniform(0.35, 0.55)
+    return tex * (amb + (1 - amb) * lam / (1 + 0.05 * dist ** 2))
+
+
+def _inside_other_box(points, own_box, boxes, margin=1e-4):
+    """Points strictly inside a box other than their own (hidden contact faces)."""
+    hidden = np.zeros(len(points), bool)
+    for k, b in enumerate(boxes):
+        local = np.abs((points - b.center) @ b.rot)  # rot's columns are the box axes
+        inside = np.all(local < b.size / 2 - margin, axis=1) & (own_box != k)
+        hidden |= inside
+    return hidden
+
+
+def _sample_surfaces(rng, room, boxes, classes, n_points, density):
+    """Points drawn uniformly over the room's inner surfaces (no sensor, no occlusion).
+
+    Triangles are picked in proportion to their area and points placed
+    uniformly inside them; samples outside the room (the walls' and floor's
+    outer faces) or inside another box (faces resting on or against
+    something) are dropped, so every point lies on a surface one could touch.
+    """
+    V, T, box_of, face_of = _triangles(boxes)
+    cls_index = {c: i for i, c in enumerate(classes)}
+    tri_label = np.array([[cls_index[lab] for lab in b.labels] for b in boxes])[box_of, face_of]
+    tri_color = np.array([b.colors for b in boxes])[box_of, face_of]
+    A, B, C = V[T[:, 0]], V[T[:, 1]], V[T[:, 2]]
+    cross = np.cross(B - A, C - A)
+    area = 0.5 * np.linalg.norm(cross, axis=1)
+    normal = cross / np.maximum(2 * area, 1e-12)[:, None]
+    texture = _texture(rng, len(boxes))
+    lo, hi = np.array([0.0, 0.0, 0.0]) - 1e-6, np.array([room.Lx, room.Ly, room.Hz]) + 1e-6
+
+    def draw(m):
+        tri = rng.choice(len(T), m, p=area / area.sum())
+        r1, r2 = np.sqrt(rng.random(m)), rng.random(m)
+        p = ((1 - r1)[:, None] * A[tri] + (r1 * (1 - r2))[:, None] * B[tri]
+             + (r1 * r2)[:, None] * C[tri])
+        keep = np.all((p >= lo) & (p <= hi), axis=1)
+        keep[keep] &= ~_inside_other_box(p[keep], box_of[tri[keep]], boxes)
+        return p[keep], tri[keep]
+
+    # the share of the mesh's area that is inside the room, measured on a first draw
+    probe = 20_000
+    p, tri = draw(probe)
+    share = max(len(p) / probe, 1e-3)
+    inner_area = share * area.sum()
+    target = n_points if n_points is not None else max(int(round(density * inner_area)), 1)
+    while len(p) < target:
+        q, t = draw(int((target - len(p)) / share * 1.1) + 16)
+        p, tri = np.concatenate([p, q]), np.concatenate([tri, t])
+    sel = np.sort(rng.choice(len(p), target, replace=False))
+    p, tri = p[sel], tri[sel]
+    col = tri_color[tri] * _lit(rng, room, texture, box_of[tri], p, normal[tri])[:, None] * 1.15
+    col = np.clip(col + rng.normal(0, 0.02, col.shape), 0.0, 1.0)
+    return p, col, tri_label[tri], box_of[tri]
+
+
 def _capture(rng, room, boxes, poses, K, width, height, classes):
     import open3d as o3d
 
@@ -753,12 +829,7 @@ def _capture(rng, room, boxes, poses, K, width, height, classes):
     cls_index = {c: i for i, c in enumerate(classes)}
     tri_label = np.array([[cls_index[l] for l in b.labels] for b in boxes])[box_of, face_of]
     tri_color = np.array([b.colors for b in boxes])[box_of, face_of]
-    nb = len(boxes)
-    # per-box procedural texture: two plane waves in world coordinates
-    k1 = rng.normal(0, 1, (nb, 3)) * rng.uniform(3, 40, (nb, 1))
-    k2 = rng.normal(0, 1, (nb, 3)) * rng.uniform(3, 40, (nb, 1))
-    ph = rng.uniform(0, 2 * np.pi, (nb, 2))
-    amp = rng.uniform(0.0, 0.08, (nb, 2))
+    texture = _texture(rng, len(boxes))
 
     scene = o3d.t.geometry.RaycastingScene()
     scene.add_triangles(o3d.core.Tensor(V.astype(np.float32)), o3d.core.Tensor(T.astype(np.uint32)))
@@ -780,17 +851,9 @@ def _capture(rng, room, boxes, poses, K, width, height, classes):
 
     # colour: albedo x texture x (ambient + diffuse from a ceiling light), then
     # per-view exposure / white balance and sensor noise
-    b = box_of[tri]
-    tex = (1 + amp[b, 0] * np.sin(np.einsum("ij,ij->i", p, k1[b]) + ph[b, 0])
-           + amp[b, 1] * np.sin(np.einsum("ij,ij->i", p, k2[b]) + ph[b, 1]))
-    light = np.array([room.Lx / 2, room.Ly / 2, room.Hz - 0.05]) + rng.normal(0, 0.3, 3) * (1, 1, 0)
-    to_l = light - p
-    dist = np.linalg.norm(to_l, axis=1)
-    lam = np.abs(np.einsum("ij,ij->i", n, to_l)) / np.maximum(dist, 1e-6)
-    amb = rng.uniform(0.35, 0.55)
-    shade = amb + (1 - amb) * lam / (1 + 0.05 * dist ** 2)
+    lit = _lit(rng, room, texture, box_of[tri], p, n)
     gain = rng.uniform(0.88, 1.12, (n_views, 1)) * (1 + rng.normal(0, 0.03, (n_views, 3)))
-    col = tri_color[tri] * (tex * shade)[:, None] * gain[view] * 1.15
+    col = tri_color[tri] * lit[:, None] * gain[view] * 1.15
     col = np.clip(col + rng.normal(0, 0.02, col.shape), 0.0, 1.0)
     images = np.zeros((n_views * len(u), 3), np.float32)
     images[hit] = col
@@ -837,10 +900,18 @@ def _voxel_thin(rng, points, n):
     return np.sort(order[best])
 
 
-def _simulate(rng, kind, index, n_views, width, height, n_points):
+def _simulate(rng, kind, index, n_views, width, height, n_points, capture="kinect",
+              density=None):
     classes = _CLASSES[kind]
     room = _Room(rng)
     (_office if kind == "office" else _home)(rng, room)
+    metadata = {"kind": kind, "room_size": (room.Lx, room.Ly, room.Hz), "classes": classes}
+    if capture == "surface":
+        boxes = room.shell(rng) + room.boxes
+        pts, col, lab, box = _sample_surfaces(rng, room, boxes, classes, n_points, density)
+        scene = Scene(points=pts, colors=col, labels=np.asarray(classes)[lab],
+                      name=f"{kind}_{index:03d}", metadata={**metadata, "capture": "surface"})
+        return scene, box
     poses = _cameras(rng, room, n_views)
     boxes = room.shell(rng) + room.boxes
     K = _intrinsics(width, height)
@@ -850,13 +921,13 @@ def _simulate(rng, kind, index, n_views, width, height, n_points):
         pts, col, view, pix, lab, box = pts[sel], col[sel], view[sel], pix[sel], lab[sel], box[sel]
     scene = Scene(points=pts, colors=col, camera_index=view, cameras=poses, intrinsics=K, pixels=pix,
                   images=images, labels=np.asarray(classes)[lab], name=f"{kind}_{index:03d}",
-                  metadata={"kind": kind, "room_size": (room.Lx, room.Ly, room.Hz),
-                            "classes": classes})
+                  metadata=metadata)
     return scene, box
 
 
 def make_indoor_scenes(n_scenes=4, *, kind="office", n_views=8, image_size=(160, 120),
-                       n_points=None, random_state=None):
+                       n_points=None, capture="kinect", point_density=3000.0,
+                       random_state=None):
     """Simulated Kinect scans of randomly furnished offices or homes, labelled per point.
 
     Each scene is a room of random size (3-6 m a side, 2.5-3 m high) with
@@ -878,6 +949,13 @@ def make_indoor_scenes(n_scenes=4, *, kind="office", n_views=8, image_size=(160,
     ``z``; rays with no hit, a depth outside 0.4-6 m or grazing incidence
     give no point.  The views are merged into one cloud.
 
+    With ``capture="surface"`` there is no sensor: points are drawn
+    uniformly over every surface inside the room, occluded or not (as data
+    sets sampled from meshes are), without depth noise, and the scene has
+    no cameras, images or pixels.  Faces resting on or against another box
+    (a monitor's bottom on the table, the floor under a cabinet) give no
+    points.
+
     Parameters
     ----------
     n_scenes : int, default=4
@@ -896,7 +974,15 @@ def make_indoor_scenes(n_scenes=4, *, kind="office", n_views=8, image_size=(160,
         the voxel size searched to keep slightly more than ``n_points``,
         the surplus dropped at random) to exactly ``n_points``.  A scene
         that captured fewer points keeps them all.  ``None`` keeps every
-        captured point (about 100k at the default size).
+        captured point (about 100k at the default size).  With
+        ``capture="surface"``, exactly ``n_points`` samples.
+    capture : {"kinect", "surface"}, default="kinect"
+        Kinect-like views merged into one cloud, or uniform samples of the
+        room's surfaces with no sensor model.
+    point_density : float, default=3000.0
+        Samples per square metre of surface with ``capture="surface"`` and
+        ``n_points=None`` (about 200k points for a 5 x 4 m room, near the
+        density of a merged Kinect scan thinned to 1.5 cm voxels).
     random_state : int, numpy.random.Generator or None, default=None
         Seed of ``numpy.random.default_rng``; the same seed gives identical
         scenes.
@@ -933,5 +1019,11 @@ def make_indoor_scenes(n_scenes=4, *, kind="office", n_views=8, image_size=(160,
     height = check_int("image_size height", height, 2)
     if n_points is not None:
         n_points = check_int("n_points", n_points, 1)
+    if capture not in ("kinect", "surface"):
+        raise ValueError(f"capture must be 'kinect' or 'surface', got {capture!r}")
+    if (isinstance(point_density, bool) or not isinstance(point_density, (int, float, np.number))
+            or not np.isfinite(point_density) or point_density <= 0):
+        raise ValueError(f"point_density must be a positive number, got {point_density!r}")
     rng = np.random.default_rng(random_state)
-    return [_simulate(rng, kind, i, n_views, width, height, n_points)[0] for i in range(n_scenes)]
+    return [_simulate(rng, kind, i, n_views, width, height, n_points, capture,
+                      float(point_density))[0] for i in range(n_scenes)]

@@ -20,6 +20,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from sklearn.utils.validation import check_is_fitted
 
+from ..crf import single_change_scores
 from ..features import close_segment_pairs
 from ..graphs import SceneGraph
 from ..metrics import UNLABELLED
@@ -70,27 +71,14 @@ def local_margins(energy, labels):
     >>> local_margins(e, [0, 1]).tolist()
     [3.0, 2.5]
     """
-    energy = energy.canonical()  # self loops folded into the unary, one edge per pair
     y = np.asarray(labels)
-    if y.shape != (energy.n_nodes,):
+    if y.ndim != 1:
         raise ValueError(f"labels has shape {y.shape}, expected ({energy.n_nodes},)")
-    if y.dtype.kind not in "iu":
-        raise TypeError(f"labels must be class indices (ints), got dtype {y.dtype}")
-    if len(y) and (y.max() >= energy.n_classes or y.min() < -1):
-        raise ValueError(f"labels must lie in -1..{energy.n_classes - 1}")
-    S = energy.unary.copy()
-    a, b = energy.edges[:, 0], energy.edges[:, 1]
-    e = np.arange(len(a))
-    # an unlabelled neighbour has an all-zero indicator row: it adds nothing
-    ok = y[b] >= 0
-    np.add.at(S, a[ok], energy.pairwise[e[ok], :, y[b[ok]]])
-    ok = y[a] >= 0
-    np.add.at(S, b[ok], energy.pairwise[e[ok], y[a[ok]], :])
+    D = single_change_scores(energy, y)  # checks the labels; D[i, y_i] = 0
     out = np.full(len(y), np.nan)
     lab = np.flatnonzero(y >= 0)
-    own = S[lab, y[lab]]
-    S[lab, y[lab]] = -np.inf
-    out[lab] = own - S[lab].max(axis=1)
+    D[lab, y[lab]] = -np.inf
+    out[lab] = -D[lab].max(axis=1)
     return out
 
 

@@ -213,7 +213,15 @@ def test_the_lazy_package_still_gives_every_public_name():
     import sklearn_scenecrf
 
     assert set(sklearn_scenecrf.__all__) <= set(dir(sklearn_scenecrf))
-    assert set(sklearn_scenecrf.__all__) - {"__version__"} == set(sklearn_scenecrf._LAZY)
+    # the TYPE_CHECKING imports (for IDEs) name the same modules as the lazy table
+    import ast
+
+    tree = ast.parse(Path(sklearn_scenecrf.__file__).read_text())
+    block = next(n for n in tree.body if isinstance(n, ast.If)
+                 and ast.unparse(n.test) == "typing.TYPE_CHECKING")
+    typed = {a.name: node.module for node in block.body if isinstance(node, ast.ImportFrom)
+             for a in node.names}
+    assert typed == sklearn_scenecrf._LAZY
     from sklearn_scenecrf import Scene, make_indoor_scenes  # noqa: F401
 
     assert sklearn_scenecrf.pointcloud.Scene is Scene

@@ -10,6 +10,7 @@ from sklearn_scenecrf.plotting._plots import (
     plot_labelled_scene,
     plot_objects,
 )
+from sklearn_scenecrf.pointcloud import UNLABELLED_COLOR
 from sklearn_scenecrf.search import LocatedObject
 
 PNG = b"\x89PNG\r\n\x1a\n"
@@ -108,7 +109,8 @@ def test_plot_objects_writes_a_png(tmp_path):
 def test_labelled_scene_colours_are_looked_up_per_class(tmp_path):
     palette = {"wall": (1.0, 0.0, 0.0), "floor": (0.0, 1.0, 0.0)}
     got = _colours(np.array(["wall", "floor", "wall", "other"]), palette)
-    np.testing.assert_array_equal(got, [[1, 0, 0], [0, 1, 0], [1, 0, 0], [0.75, 0.75, 0.75]])
+    # a label in no class (unlabelled) takes the labelled files' unlabelled colour
+    np.testing.assert_array_equal(got, [[1, 0, 0], [0, 1, 0], [1, 0, 0], UNLABELLED_COLOR])
     rng = np.random.default_rng(0)
     scene = Scene(rng.random((300, 3)), labels=np.where(rng.random(300) < 0.5, "wall", "floor"))
     fig = plot_labelled_scene(scene, np.full(300, "wall"), path=tmp_path / "s.png")

@@ -1,4 +1,5 @@
 import pickle
+import re
 
 import numpy as np
 import pytest
@@ -355,3 +356,17 @@ def test_voxel_keys_group_points_as_their_voxels_do():
     assert np.array_equal(key[:, None] == key[None, :],
                           np.all(cells[:, None] == cells[None, :], axis=2))
     assert np.array_equal(np.argsort(key, kind="stable"), np.lexsort(cells.T[::-1]))
+
+
+# -- progress -----------------------------------------------------------------------
+@pytest.mark.parametrize("n_jobs", [1, 2])
+def test_progress_counts_every_scene_and_changes_nothing(corner, capfd, n_jobs):
+    scenes = [corner, corner.replace(points=corner.points[::-1].copy(), labels=None)]
+    ref = SceneSegmenter(radius=0.05).fit_transform(scenes)
+    assert capfd.readouterr() == ("", "")  # verbose=0: nothing
+    got = SceneSegmenter(radius=0.05, n_jobs=n_jobs, verbose=1).fit_transform(scenes)
+    states = [line for line in re.split(r"[\r\n]", capfd.readouterr().err)
+              if line.startswith("segmenting scenes:")]
+    assert states[0].startswith("segmenting scenes:   0%") and " 2/2 " in states[-1]
+    for a, b in zip(got, ref):
+        np.testing.assert_array_equal(a.segments, b.segments)

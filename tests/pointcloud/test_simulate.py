@@ -170,3 +170,77 @@ def test_bigger_captures_give_more_points():
 def test_bad_arguments(kwargs, match):
     with pytest.raises(ValueError, match=match):
         make_indoor_scenes(**{"n_scenes": 1, **kwargs})
+
+
+# -- capture="surface": rooms sampled without a sensor ------------------------------
+@pytest.fixture(scope="module")
+def surface_office():
+    return make_indoor_scenes(1, capture="surface", point_density=400, random_state=5)[0]
+
+
+def test_surface_capture_has_no_sensor_fields(surface_office):
+    s = surface_office
+    assert s.camera_index is None and s.cameras is None and s.images is None
+    assert s.metadata["capture"] == "surface"
+    assert set(s.labels) <= set(OFFICE_CLASSES) and {"wall", "floor"} <= set(s.labels)
+
+
+def test_surface_points_lie_inside_the_room_on_its_surfaces(surface_office):
+    s = surface_office
+    Lx, Ly, Hz = s.metadata["room_size"]
+    assert np.all(s.points >= -1e-6) and np.all(s.points <= np.array([Lx, Ly, Hz]) + 1e-6)
+    floor = s.points[s.labels == "floor"]
+    np.testing.assert_allclose(floor[:, 2], 0.0, atol=1e-9)  # no depth noise
+    wall = s.points[s.labels == "wall"]
+    # every wall point is on one of the four inner wall planes
+    d = np.min(np.abs(np.column_stack([wall[:, 0], wall[:, 1], Lx - wall[:, 0], Ly - wall[:, 1]])),
+               axis=1)
+    assert d.max() < 1e-6
+
+
+def test_surface_sampling_is_uniform_in_area():
+    # an empty room: floor and walls get points in proportion to their areas
+    from sklearn_scenecrf.pointcloud._simulate import _Room, _sample_surfaces
+
+    rng = np.random.default_rng(0)
+    room = _Room(rng)
+    p, _, lab, _ = _sample_surfaces(rng, room, room.shell(rng), OFFICE_CLASSES, None, 500.0)
+    labels = np.asarray(OFFICE_CLASSES)[lab]
+    floor, walls = room.Lx * room.Ly, 2 * (room.Lx + room.Ly) * room.Hz
+    assert abs(len(p) - 500 * (floor + walls)) < 0.05 * 500 * (floor + walls)
+    assert abs(np.mean(labels == "floor") - floor / (floor + walls)) < 0.01
+    on_floor = p[labels == "floor"]
+    assert abs(np.mean(on_floor[:, 0] < room.Lx / 2) - 0.5) < 0.02
+    assert abs(np.mean(on_floor[:, 1] < room.Ly / 2) - 0.5) < 0.02
+
+
+def test_surface_capture_exact_count_and_determinism():
+    a = make_indoor_scenes(2, capture="surface", n_points=3000, random_state=1)
+    b = make_indoor_scenes(2, capture="surface", n_points=3000, random_state=1)
+    assert [s.n_points for s in a] == [3000, 3000]
+    for x, y in zip(a, b):
+        np.testing.assert_array_equal(x.points, y.points)
+        np.testing.assert_array_equal(x.labels, y.labels)
+    assert not np.array_equal(a[0].points, a[1].points)
+
+
+def test_surface_capture_drops_hidden_contact_faces():
+    from sklearn_scenecrf.pointcloud._simulate import _Box, _inside_other_box
+
+    table = _Box((0, 0, 0.5), (1.0, 1.0, 1.0), "table", (0.5, 0.5, 0.5))
+    cup = _Box((0, 0, 1.05), (0.1, 0.1, 0.1), "cup", (0.5, 0.5, 0.5))
+    pts = np.array([[0.0, 0.0, 0.5],    # inside the table: hidden if it is the cup's
+                    [0.0, 0.0, 1.0],    # the contact face itself: on both surfaces
+                    [0.3, 0.3, 1.0]])   # the table's free top
+    hidden = _inside_other_box(pts, np.array([1, 1, 0]), [table, cup])
+    assert hidden.tolist() == [True, False, False]
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    ({"capture": "lidar"}, "capture"),
+    ({"capture": "surface", "point_density": 0}, "point_density"),
+    ({"capture": "surface", "point_density": float("nan")}, "point_density"),
+])
+def test_surface_capture_bad_arguments(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        make_indoor_scenes(1, random_state=0, **kwargs)
