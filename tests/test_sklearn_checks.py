@@ -114,17 +114,6 @@ _CLASSIFIER_CHECKS = {
     "check_supervised_y_2d": _on_arrays("fits with a column-vector y on"),
     "check_non_transformer_estimators_n_iter": _on_arrays("fits on iris,"),
 }
-#: scikit-learn's check of sparse input, refused by name: ``check_scenes`` names the
-#: type only (proposed fix: say "sparse input is not supported" as check_graphs does).
-_SPARSE_CHECKS = {
-    name: ("It fits on a scipy.sparse matrix and wants the error to say 'sparse'; "
-           "pointcloud.check_scenes, which these estimators validate X with, names only the "
-           "type (csr_matrix, ...) so far.")
-    for name in ("check_estimator_sparse_tag", "check_estimator_sparse_array",
-                 "check_estimator_sparse_matrix")
-}
-
-
 def expected_failed_checks(estimator):
     """``{check name: why it cannot apply}`` for one estimator."""
     if isinstance(estimator, QuantileStumpBinner):
@@ -139,8 +128,6 @@ def expected_failed_checks(estimator):
             out |= _STATELESS_CHECKS
     if isinstance(estimator, ParsimoniousMRFClassifier):
         out |= _CLASSIFIER_CHECKS
-    if isinstance(estimator, ON_SCENES):
-        out |= _SPARSE_CHECKS
     return {name: reason.format(x=x) for name, reason in out.items()}
 
 
@@ -205,8 +192,6 @@ def test_the_expected_failures_fail_for_the_reason_given(estimator, check):
             check(estimator)
     if "refuses the array" in reason:
         assert _refused_as_no_scenes(info.value), info.value
-    elif "'sparse'" in reason:
-        assert not re.search("[Ss]parse", str(info.value.__cause__ or info.value))
     else:  # QuantileStumpBinner on an X without columns
         assert "does not raise" in str(info.value) or "Did not raise" in str(info.value)
 

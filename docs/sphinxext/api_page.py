@@ -15,8 +15,11 @@ import sklearn_scenecrf
 API_SECTIONS = [
     ("Scenes and point-cloud files",
      "A scan is a :class:`Scene` of numpy arrays; it is read from and written to "
-     "``.pcd`` and ``.ply`` files, or simulated.",
-     ["pointcloud._scene", "pointcloud._io", "pointcloud._simulate"]),
+     "``.pcd``, ``.ply``, ``.xyz``/``.pts``/``.txt``, ``.npy``, LAS/LAZ files and S3DIS "
+     "rooms (written to all but LAS and S3DIS), or simulated; organised RGB-D frames keep "
+     "their pixel grid.",
+     ["pointcloud._scene", "pointcloud._io", "pointcloud._formats", "pointcloud._simulate",
+      "pointcloud._organised", "pointcloud._gravity"]),
     ("The front end: segments, features, context edges",
      "Transformers from scans to :class:`SceneGraph`: over-segmentation, node features "
      "N1-N9, context edges with features E1-E8, and the authors' binning.",
@@ -28,11 +31,13 @@ API_SECTIONS = [
      "The labelling problem of one scene and the backends that maximise it.",
      ["crf._energy", "inference"]),
     ("Metrics",
-     "Micro and macro precision and recall as the paper defines them.",
+     "Micro and macro precision and recall as the paper defines them; point accuracy and "
+     "IoU.",
      ["metrics", "crf._attributes"]),
     ("Finding objects", "Search a labelled scan for an object, as the paper's robot does.",
      ["search"]),
-    ("Pictures", "Ground truth beside prediction, confusion matrices.", ["plotting"]),
+    ("Pictures", "Ground truth beside prediction, confusion matrices, the HTML viewer.",
+     ["plotting"]),
     ("Saving models",
      "Model files that load without running code from the file, record the package "
      "version, classes and feature names, and refuse an incompatible release.",
@@ -47,12 +52,16 @@ API_SUBMODULE_ITEMS = [
     ("sklearn_scenecrf.pointcloud", ["OFFICE_CLASSES", "HOME_CLASSES", "OFFICE_OBJECT_PARTS",
                                    "HOME_OBJECT_PARTS"], []),
     ("sklearn_scenecrf.pointcloud", ["SUPPORTED_EXTENSIONS", "UNLABELLED_COLOR"], ["class_colors"]),
+    ("sklearn_scenecrf.pointcloud", [], ["OrganisedFrame", "read_organised", "frame_from_rgbd",
+                                         "organised_normals", "segment_organised",
+                                         "estimate_up"]),
     ("sklearn_scenecrf.features", ["NODE_FEATURE_NAMES", "EDGE_FEATURE_NAMES"], []),
     ("sklearn_scenecrf.features", ["N_HOG"], ["felzenszwalb_hog"]),
     ("sklearn_scenecrf.crf", [], ["JointFeatureMap", "class_pair_mask"]),
     ("sklearn_scenecrf.metrics", ["UNLABELLED"],
      ["micro_precision", "micro_recall", "macro_precision", "macro_recall", "get_scorer",
-      "is_unlabelled"]),
+      "is_unlabelled", "point_accuracy", "per_class_iou", "mean_iou"]),
+    ("sklearn_scenecrf.crf", [], ["single_change_scores"]),
     ("sklearn_scenecrf.crf", ["ATTRIBUTES", "OFFICE_ATTRIBUTES", "HOME_ATTRIBUTES"],
      ["attribute_matrix"]),
     ("sklearn_scenecrf.datasets", ["CORNELL_EDGE_FEATURES", "PAPER_EDGE_FEATURES"], []),

@@ -42,6 +42,7 @@ import contextlib
 import csv
 import hashlib
 import json
+import logging
 import os
 import sys
 import time
@@ -78,7 +79,8 @@ def _kind_parts(kind):
     from ..pointcloud import HOME_OBJECT_PARTS, OFFICE_OBJECT_PARTS
 
     return {"office": OFFICE_OBJECT_PARTS, "home": HOME_OBJECT_PARTS}[kind]
-_SCAN_EXTENSIONS = (".pcd", ".ply")
+#: what ``label`` writes its labelled cloud as (the formats with named per-point fields)
+_LABELLED_EXTENSIONS = (".pcd", ".ply")
 
 #: ``train --simulate`` and ``simulate`` draw their scans from different streams of
 #: one ``--random-state`` (spawn keys of a numpy SeedSequence), so that, whatever the
@@ -434,15 +436,25 @@ def _inference_name(text):
 
 # -- shared steps ---------------------------------------------------------------------
 def _scan_files(inputs):
-    """The .pcd/.ply files named, directories expanded (not recursively), sorted."""
+    """The scans named: files, S3DIS room folders (with ``Annotations/``), and the
+    point files and rooms in other directories (not recursively), sorted."""
+    from ..pointcloud import SUPPORTED_EXTENSIONS
+
+    def is_room(q):
+        return (q / "Annotations").is_dir()
+
     files = []
     for raw in inputs:
         p = Path(raw)
-        if p.is_dir():
+        if p.is_dir() and is_room(p):
+            files.append(p)
+        elif p.is_dir():
             found = sorted(q for q in p.iterdir()
-                           if q.is_file() and q.suffix.lower() in _SCAN_EXTENSIONS)
+                           if (q.is_file() and q.suffix.lower() in SUPPORTED_EXTENSIONS)
+                           or (q.is_dir() and is_room(q)))
             if not found:
-                raise CLIError(f"{p} holds no .pcd or .ply files")
+                raise CLIError(f"{p} holds no point files ({', '.join(SUPPORTED_EXTENSIONS)}) "
+                               "or S3DIS rooms")
             files += found
         elif p.exists():
             files.append(p)
@@ -459,6 +471,8 @@ def _read(path, **kwargs):
         return read_scene(path, **kwargs)
     except FileNotFoundError as exc:
         raise CLIError(str(exc)) from None
+    except ImportError as exc:  # e.g. a .las file without the [las] extra
+        raise CLIError(f"cannot read the scan {path}: {exc}") from None
     except ValueError as exc:
         raise CLIError(f"cannot read the scan: {exc}") from None
     except OSError as exc:  # a directory, no permission
@@ -651,6 +665,8 @@ def cmd_train(args, parser):
     parts = _parts_for(parts, int_labels, args.object_parts)
 
     pipe = _pipeline(args, args.potentials, parts, context_range)
+    # the stages below report the per-scene work; verbose adds the learner's own bar
+    pipe.set_params(mrf__verbose=args.verbose)
     segmenter = pipe.named_steps["segment"].fit(scenes)
     with progress.stage("segmenting", total=len(scenes)) as st:
         segmented = []
@@ -670,12 +686,13 @@ def cmd_train(args, parser):
                    f"{sum(g.n_edges for g in graphs)} directed edges")
     binner, clf = pipe.named_steps["bins"], pipe.named_steps["mrf"]
     with progress.stage("learning the MRF (cutting plane)") as st:
-        with warnings.catch_warnings(record=True) as caught:
+        with warnings.catch_warnings(record=True) as caught, _package_log(args.verbose):
             warnings.simplefilter("always", UserWarning)
             binned = binner.fit(graphs).transform(graphs)
             clf.fit(binned)
         st.note = (f"{clf.n_iter_} rounds, "
                    f"{_learning_state(clf)}")
+    clf.set_params(verbose=0)  # the saved model labels quietly
     for msg in dict.fromkeys(str(w.message) for w in caught):
         progress.note(f"{msg}")
     with progress.stage("saving") as st, _writing("model file", out):
@@ -699,6 +716,24 @@ def cmd_train(args, parser):
     print(f"classes: {' '.join(str(c) for c in clf.classes_)}")
     print(f"wrote {out}")
     return 0
+
+
+@contextlib.contextmanager
+def _package_log(verbose):
+    """The package's log records on stderr while learning, at ``-vv``."""
+    if verbose < 2:
+        yield
+        return
+    logger = logging.getLogger("sklearn_scenecrf")
+    handler, level = logging.StreamHandler(sys.stderr), logger.level
+    handler.setFormatter(logging.Formatter("scenecrf: %(message)s"))
+    logger.addHandler(handler)
+    logger.setLevel(logging.INFO)
+    try:
+        yield
+    finally:
+        logger.removeHandler(handler)
+        logger.setLevel(level)
 
 
 def _learning_state(clf):
@@ -733,7 +768,7 @@ def cmd_label(args, parser):
     png = Path(args.png or out_dir / f"{scan_path.stem}_labelled.png")
     _refuse_overwriting([("labelled cloud", ply), ("segment table", table), ("picture", png)],
                         [("model file", args.model), ("scan", scan_path)])
-    if ply.suffix.lower() not in _SCAN_EXTENSIONS:
+    if ply.suffix.lower() not in _LABELLED_EXTENSIONS:
         raise CLIError(f"the labelled cloud {ply} must end in .ply or .pcd")
     _output_dir(out_dir)
     for path, what in [(ply, "labelled cloud"), (table, "segment table"), (png, "picture")]:
@@ -1043,7 +1078,8 @@ def build_parser():
                     "images or camera poses), so the model suits scans read from files.",
         epilog="example: scenecrf train --simulate 8 --kind office --out office.skops")
     t.add_argument("scans", nargs="*", metavar="SCAN",
-                   help=".pcd/.ply files with per-point labels, or directories of them")
+                   help="point files with per-point labels (.pcd, .ply, .xyz/.pts/.txt, "
+                        ".npy, .las/.laz), S3DIS room folders, or directories of them")
     t.add_argument("--simulate", type=positive_int, default=None, metavar="N",
                    help="train on N simulated scans instead")
     t.add_argument("--kind", choices=["office", "home"], default=None,
@@ -1059,7 +1095,11 @@ def build_parser():
     t.add_argument("--out", default="model.skops", help="model file to write")
     _add_model_options(t)
     t.add_argument("--n-jobs", type=int, default=1, help="worker processes")
-    t.add_argument("-q", "--quiet", action="store_true", help="no progress on stderr")
+    noise = t.add_mutually_exclusive_group()
+    noise.add_argument("-q", "--quiet", action="store_true", help="no progress on stderr")
+    noise.add_argument("-v", "--verbose", action="count", default=0,
+                       help="-v: a progress bar over the learning rounds, with the duality "
+                            "gap and its target; -vv: also a log line per round")
     t.set_defaults(func=cmd_train)
 
     lab = add(

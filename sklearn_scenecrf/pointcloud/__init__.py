@@ -1,15 +1,18 @@
-"""Point clouds: the :class:`Scene` dataclass, PCD/PLY readers and writers, simulated
-Kinect captures of offices and homes, and the over-segmentation into segments.
+"""Point clouds: the :class:`Scene` dataclass, readers and writers of point files (PCD,
+PLY, XYZ/PTS/TXT, ``.npy``, LAS/LAZ, S3DIS rooms), simulated Kinect captures of offices
+and homes, organised RGB-D frames and their grid segmentation, the direction of gravity,
+and the over-segmentation into segments.
 """
-from ._io import (
-                  SUPPORTED_EXTENSIONS,
-                  UNLABELLED_COLOR,
-                  class_colors,
-                  read_scene,
-                  write_labelled_scene,
-                  write_scene,
+from ._gravity import estimate_up
+from ._io import SUPPORTED_EXTENSIONS, read_scene, write_labelled_scene, write_scene
+from ._organised import (
+                  OrganisedFrame,
+                  frame_from_rgbd,
+                  organised_normals,
+                  read_organised,
+                  segment_organised,
 )
-from ._scene import NO_COLOR, Scene, check_scenes
+from ._scene import NO_COLOR, UNLABELLED_COLOR, Scene, check_scenes, class_colors
 from ._segmentation import SceneSegmenter, segment_labels, segment_purity
 from ._simulate import (
                   HOME_CLASSES,
@@ -33,6 +36,12 @@ __all__ = [
     "segment_labels",
     "segment_purity",
     "make_indoor_scenes",
+    "OrganisedFrame",
+    "read_organised",
+    "frame_from_rgbd",
+    "organised_normals",
+    "segment_organised",
+    "estimate_up",
     "OFFICE_CLASSES",
     "HOME_CLASSES",
     "OFFICE_OBJECT_PARTS",

@@ -131,7 +131,7 @@ def estimate_up(points, normals=None, *, prior=None, max_angle=60.0, tolerance=1
     Examples
     --------
     >>> import numpy as np
-    >>> from sklearn_scenecrf.pointcloud._gravity import estimate_up
+    >>> from sklearn_scenecrf.pointcloud import estimate_up
     >>> rng = np.random.default_rng(0)
     >>> floor = np.c_[rng.uniform(0, 2, (3000, 2)), rng.normal(0, 0.002, 3000)]
     >>> box = rng.uniform(0.5, 0.8, (1000, 3))

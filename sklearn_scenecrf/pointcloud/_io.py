@@ -1,8 +1,11 @@
-"""Read and write scenes as PCD and PLY point clouds.
+"""Read and write scenes as point files: PCD and PLY here, the others in ``_formats``.
 
 :func:`read_scene` loads a ``.pcd`` (PCL) or ``.ply`` file into a
 :class:`~sklearn_scenecrf.pointcloud.Scene`, :func:`write_scene` writes one back,
 and :func:`write_labelled_scene` writes a cloud coloured by class for viewing.
+The same two functions read text point files (``.xyz``, ``.pts``, ``.txt``),
+``.npy`` arrays, LAS/LAZ and S3DIS room folders, and write the text files and
+``.npy`` (``_formats``; their columns are interpreted by the rules below).
 
 The parsers are our own numpy code, not Open3D's: Open3D cannot store
 comments (where the class names go), quantises PCD colours to 8 bits, prints
@@ -78,6 +81,10 @@ labels            ``labels`` (as stored) or          same
 * ``distance`` (Cornell) goes to ``metadata["distance"]``; any other field is
   kept, not dropped, in ``metadata["extra_fields"][name]``.  Both are written
   back by :func:`write_scene` when their length matches the scene's.
+* Attributes: ``Scene.attributes`` column ``k`` is the field
+  ``attr_<name k>`` (``uchar`` 0/1; the name percent-encoded like the class
+  names), read back in field order with its names; a value other than 0 or
+  1 is an error naming the field and row.
 
 Precision: :func:`write_scene` stores coordinates, colours and normals as
 float64 (PCD ``F 8``, PLY ``double``; ASCII files use the shortest decimal
@@ -103,25 +110,38 @@ from urllib.parse import quote, unquote
 import numpy as np
 
 from ..utils._atomic import atomic_open
-from ._scene import Scene
+from ._formats import (
+    TEXT_EXTENSIONS,
+    _check_columns,
+    _read_las,
+    _read_npy,
+    _read_s3dis,
+    _read_text,
+    _write_npy,
+    _write_text,
+)
+from ._scene import (
+    UNLABELLED_COLOR,
+    Scene,
+    _class_list,
+    _index_colors,
+    _label_codes,
+    _label_color_index,
+    class_colors,
+)
 
 __all__ = ["read_scene", "write_scene", "write_labelled_scene", "class_colors",
            "SUPPORTED_EXTENSIONS", "UNLABELLED_COLOR"]
 
-#: File extensions :func:`read_scene` and :func:`write_scene` understand.
-SUPPORTED_EXTENSIONS = (".pcd", ".ply")
-
-#: Colour of unlabelled points in :func:`write_labelled_scene` (black: it is
-#: in no class palette, unlike grey).
-UNLABELLED_COLOR = (0.0, 0.0, 0.0)
+#: File extensions :func:`read_scene` understands (besides S3DIS room folders);
+#: :func:`write_scene` writes all but ``.las`` and ``.laz``.
+SUPPORTED_EXTENSIONS = (".pcd", ".ply", ".xyz", ".pts", ".txt", ".npy", ".las", ".laz")
+# what write_scene writes
+_WRITABLE = (".pcd", ".ply", ".xyz", ".pts", ".txt", ".npy")
 
 _CLASSES_TAG = "scenecrf_classes"
-
-# matplotlib's tab20, the ten strong colours first (tab10 order), then their
-# light partners: the first classes get the most distinct colours.
-_TAB20 = ("1f77b4 ff7f0e 2ca02c d62728 9467bd 8c564b e377c2 7f7f7f bcbd22 17becf "
-          "aec7e8 ffbb78 98df8a ff9896 c5b0d5 c49c94 f7b6d2 c7c7c7 dbdb8d 9edae5").split()
-_PALETTE = np.array([[int(h[i:i + 2], 16) for i in (0, 2, 4)] for h in _TAB20]) / 255.0
+# attribute k is the field attr_<percent-encoded name k>
+_ATTR_PREFIX = "attr_"
 
 # Field-name aliases, preferred first.
 _XYZ = ("x", "y", "z")
@@ -153,30 +173,70 @@ _INT = re.compile(r"[+-]?[0-9]+")
 
 
 # -- public API -------------------------------------------------------------------
-def read_scene(path, *, remove_nonfinite=False, name=None):
-    """Read a scene from a ``.pcd`` or ``.ply`` point cloud.
+def read_scene(path, *, remove_nonfinite=False, name=None, columns=None,
+               instances_as_segments=False):
+    """Read a scene from a point file or an S3DIS room folder.
+
+    The format follows the extension: ``.pcd`` (PCL), ``.ply``, the text
+    point files ``.xyz``, ``.pts`` and ``.txt``, ``.npy`` arrays, ``.las``
+    and ``.laz`` (through laspy, the ``[las]`` extra); a folder is read as an
+    S3DIS room.  The user guide page "Bringing your own scans" has the
+    mapping of each format; in short:
+
+    * PCD / PLY: fields by name (module docstring), e.g. the Cornell layout
+      ``x y z rgb cameraIndex distance segment label``.
+    * Text: one point a line, values separated by whitespace, commas or
+      semicolons; ``#`` comments.  The columns are named by ``columns``, else
+      by a header line (``//x y z r g b``, CloudCompare's, or a line of
+      names), else by their number: ``x y z``, then ``r g b`` if there are
+      at least 6, the rest ``column_<k>`` (``.pts``: 4 or 7 values are ``x y
+      z intensity [r g b]``).  A first line holding one integer is a point
+      count (PTS), checked against the rows.  Colours are 0-255 if any value
+      exceeds 1, else 0-1 (``metadata["color_range"]`` says which).
+    * ``.npy``: a structured array (fields by name, as in PCD) or an ``(n,
+      k)`` array, named like a text file without header except that 7
+      columns are ``x y z r g b labels``.  Object arrays are refused (they
+      would need pickle).
+    * LAS / LAZ: scaled ``x y z``, 16-bit RGB divided by 65535 (by 255 when
+      no value exceeds 255), ``classification`` as int labels (0, never
+      classified, is unlabelled); other dimensions in
+      ``metadata["extra_fields"]``.
+    * An S3DIS room folder (holding ``Annotations/<class>_<k>.txt``, each
+      ``x y z r g b`` with colours 0-255): the union of the annotation
+      files, labelled with their class names.  ``metadata["instances"]``
+      lists the files' names (``chair_1``, ...) and each point's instance id
+      (its file's position there) is ``metadata["extra_fields"]["instance"]``,
+      or ``segments`` with ``instances_as_segments=True``.
 
     Parameters
     ----------
     path : str or path-like
-        A PCD file (``DATA ascii``, ``binary`` or ``binary_compressed``) or a
-        PLY file (``ascii``, ``binary_little_endian`` or
-        ``binary_big_endian``).  See the module docstring for the fields
-        read, including the Cornell layout
-        ``x y z rgb cameraIndex distance segment label``.
+        A file with one of :data:`SUPPORTED_EXTENSIONS`, or an S3DIS room
+        folder (or its ``Annotations`` folder).
     remove_nonfinite : bool, default=False
         Drop the points whose coordinates, colours, normals or integer
         fields hold NaN or inf (every per-point field consistently).  When
         False such points raise a ValueError.
     name : str, default=None
-        The scene's name; the file name without extension by default.
+        The scene's name; the file name without extension (the folder's
+        name for S3DIS) by default.
+    columns : sequence of str, default=None
+        Text files and plain ``.npy`` arrays only: the name of every column,
+        e.g. ``("x", "y", "z", "r", "g", "b", "label")``.  Names map to
+        Scene fields as PCD field names do (``label``: 0 is unlabelled;
+        ``labels``: as stored, -1 unlabelled; ``nx ny nz``, ``segments``,
+        ``attr_<name>``...); others go to ``metadata["extra_fields"]``.
+    instances_as_segments : bool, default=False
+        S3DIS folders only: the instance ids become the ``segments``.
 
     Returns
     -------
     scene : Scene
         With ``metadata`` holding ``path``, ``format`` (e.g. ``"pcd
         binary"``), and when present ``classes``, ``distance``,
-        ``extra_fields`` and ``n_removed_nonfinite``.
+        ``extra_fields``, ``n_removed_nonfinite``, ``color_range``,
+        ``columns`` (text and ``.npy``: the names given to the columns) and
+        ``instances`` (S3DIS).
 
     Raises
     ------
@@ -184,15 +244,21 @@ def read_scene(path, *, remove_nonfinite=False, name=None):
         If ``path`` does not exist.
     OSError
         If the file cannot be read (permissions, I/O errors).
+    ImportError
+        For ``.las`` / ``.laz`` without laspy (or lazrs for LAZ): install the
+        ``[las]`` extra.
     ValueError
-        If the extension is not ``.pcd`` or ``.ply``, or the file is corrupt:
-        bad header, counts that disagree (``POINTS`` and ``WIDTH x HEIGHT``,
-        the header and the compressed block) or that the data cannot hold,
-        fewer data than declared, non-numeric values, integers outside their
-        field's type, no points, or non-finite points without
-        ``remove_nonfinite``.  The message names the file, and the counts or
-        the field and first bad row.  No other exception comes out of a bad
-        file.
+        If the extension is not supported, or the file is corrupt: bad
+        header, counts that disagree (``POINTS`` and ``WIDTH x HEIGHT``,
+        the header and the compressed block, a PTS count and its rows, a LAS
+        header and its points) or that the data cannot hold, fewer data than
+        declared, non-numeric values, a row of another width than the rows
+        before, integers outside their field's type, colours outside their
+        range, no points, or non-finite points without
+        ``remove_nonfinite``; an S3DIS folder without ``Annotations``; an
+        option given for a format it does not apply to.  The message names
+        the file, and the counts or the field and first bad row (text files:
+        the 1-based line).  No other exception comes out of a bad file.
 
     Examples
     --------
@@ -205,51 +271,106 @@ def read_scene(path, *, remove_nonfinite=False, name=None):
     ...     t = read_scene(write_scene(s, os.path.join(d, "s.pcd")))
     >>> t.labels.tolist(), bool(np.array_equal(t.points, s.points))
     (['wall', 'floor'], True)
+    >>> with tempfile.TemporaryDirectory() as d:
+    ...     with open(os.path.join(d, "s.xyz"), "w") as fh:
+    ...         _ = fh.write("0 0 0 255 0 0 1\\n1 0 0 0 0 255 2\\n")
+    ...     t = read_scene(os.path.join(d, "s.xyz"),
+    ...                    columns=("x", "y", "z", "r", "g", "b", "labels"))
+    >>> t.colors.tolist(), t.labels.tolist(), t.metadata["color_range"]
+    ([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0]], [1, 2], '0-255')
     """
     path = _as_path(path)
     if not isinstance(remove_nonfinite, (bool, np.bool_)):
         raise TypeError(f"remove_nonfinite must be True or False, got {remove_nonfinite!r}")
+    if not isinstance(instances_as_segments, (bool, np.bool_)):
+        raise TypeError(f"instances_as_segments must be True or False, got "
+                        f"{instances_as_segments!r}")
     if name is not None and not isinstance(name, str):
         raise TypeError(f"name must be a str or None, got {type(name).__name__}")
-    ext = _check_extension(path)
-    if not path.is_file():
-        if path.exists():
-            raise ValueError(f"{path}: is not a file")
-        raise FileNotFoundError(f"no such point-cloud file: {path}")
-    raw = path.read_bytes()
-    if not raw or raw.isspace():
-        raise ValueError(f"{path}: the file is empty")
-    # A float32 signalling NaN (a flipped bit) warns "invalid value" when widened; it
-    # is a NaN like any other here, handled as such.
-    with np.errstate(invalid="ignore"):
-        if ext == ".pcd":
-            cols, kinds, comments, fmt = _read_pcd(path, raw)
+    if columns is not None:
+        columns = _check_columns(columns)
+    if path.is_dir() and path.suffix.lower() not in SUPPORTED_EXTENSIONS:
+        ext = "s3dis"
+    elif not path.suffix and not path.exists():
+        raise FileNotFoundError(f"no such point-cloud file or S3DIS room folder: {path}")
+    else:
+        ext = _check_extension(path)
+        if not path.is_file():
+            if path.exists():
+                raise ValueError(f"{path}: is not a file")
+            raise FileNotFoundError(f"no such point-cloud file: {path}")
+    if columns is not None and ext not in TEXT_EXTENSIONS + (".npy",):
+        raise ValueError(f"{path}: columns= applies to {', '.join(TEXT_EXTENSIONS)} and .npy "
+                         "files only")
+    if instances_as_segments and ext != "s3dis":
+        raise ValueError(f"{path}: instances_as_segments=True applies to S3DIS room folders "
+                         "only")
+    if name is None:
+        name = path.stem if ext != "s3dis" else (
+            path.parent.name if path.name == "Annotations" else path.name)
+    if ext in (".pcd", ".ply"):
+        raw = path.read_bytes()
+        if not raw or raw.isspace():
+            raise ValueError(f"{path}: the file is empty")
+        # A float32 signalling NaN (a flipped bit) warns "invalid value" when widened; it
+        # is a NaN like any other here, handled as such.
+        with np.errstate(invalid="ignore"):
+            if ext == ".pcd":
+                cols, kinds, comments, fmt = _read_pcd(path, raw)
+            else:
+                cols, kinds, comments, fmt = _read_ply(path, raw)
+            return _scene_from_columns(path, cols, kinds, comments, fmt, size=len(raw),
+                                       remove_nonfinite=remove_nonfinite, name=name)
+    if ext == "s3dis":
+        cols, comments, fmt, more = _read_s3dis(path,
+                                                instances_as_segments=instances_as_segments)
+        size = 0  # labels are class names there, not codes to keep in proportion
+    else:
+        size = path.stat().st_size
+        if ext in TEXT_EXTENSIONS:
+            cols, comments, fmt, more = _read_text(path, columns=columns)
+        elif ext == ".npy":
+            cols, comments, fmt, more = _read_npy(path, columns=columns)
         else:
-            cols, kinds, comments, fmt = _read_ply(path, raw)
-        return _scene_from_columns(path, cols, kinds, comments, fmt, size=len(raw),
-                                   remove_nonfinite=remove_nonfinite,
-                                   name=path.stem if name is None else name)
+            cols, comments, fmt, more = _read_las(path)
+    kinds = {f: np.asarray(v).dtype for f, v in cols.items()}
+    with np.errstate(invalid="ignore"):
+        return _scene_from_columns(path, cols, kinds, comments, fmt, size=max(size, 1),
+                                   remove_nonfinite=remove_nonfinite, name=name,
+                                   more_metadata=more)
 
 
 def write_scene(scene, path, *, colors=None, binary=True):
-    """Write every per-point field of a scene to a ``.pcd`` or ``.ply`` file.
+    """Write every per-point field of a scene to a PCD, PLY, text or ``.npy`` file.
 
-    Points, colours, normals, ``camera_index``, ``segments`` and ``labels``
-    are written so that :func:`read_scene` gives back equal arrays;
-    ``metadata["distance"]`` and ``metadata["extra_fields"]`` too.  String
-    labels are written as int codes plus a ``scenecrf_classes`` header
-    comment (module docstring).
+    Points, colours, normals, ``camera_index``, ``segments``, ``labels``
+    and ``attributes`` (one field ``attr_<name>`` each, 0/1) are written so
+    that :func:`read_scene` gives back equal arrays; ``metadata["distance"]``
+    and ``metadata["extra_fields"]`` too.  String labels are written as int
+    codes plus a ``scenecrf_classes`` header comment (module docstring), or
+    as strings in ``.npy``.
+
+    * ``.xyz``, ``.txt``: a ``# created by ...`` comment, the class comment,
+      a ``//x y z r g b nx ny nz camera_index segments labels ...`` line
+      naming the columns, then one point a line, floats as the shortest
+      decimal that reads back to the same float64 (colours as floats in [0,
+      1]).  ``.pts`` is the same after a first line holding the point count.
+    * ``.npy``: one structured array, a field a column (float64 ``x y z r g
+      b nx ny nz``, int32 ``camera_index segments``, ``labels`` as int32 or
+      as strings), read back with ``allow_pickle=False``.
 
     Parameters
     ----------
     scene : Scene
     path : str or path-like
-        Ending in ``.pcd`` or ``.ply``; overwritten if it exists.
+        Ending in ``.pcd``, ``.ply``, ``.xyz``, ``.pts``, ``.txt`` or
+        ``.npy``; overwritten if it exists.  (LAS/LAZ are read, not written.)
     colors : array-like of shape (n_points, 3), default=None
         Colours to write instead of ``scene.colors`` (floats in [0, 1] or
         uint8), e.g. colours by class.
     binary : bool, default=True
         PCD ``DATA binary`` / PLY ``binary_little_endian``; else ASCII.
+        Text files are always text and ``.npy`` always binary.
 
     Returns
     -------
@@ -287,7 +408,7 @@ def write_scene(scene, path, *, colors=None, binary=True):
     path = _as_path(path)
     if not isinstance(binary, (bool, np.bool_)):
         raise TypeError(f"binary must be True or False, got {binary!r}")
-    ext = _check_extension(path)
+    ext = _check_extension(path, writing=True)
     n = scene.n_points
     if colors is not None:
         colors = np.asarray(colors)
@@ -311,10 +432,13 @@ def write_scene(scene, path, *, colors=None, binary=True):
         if ext == ".pcd":
             # Packed float32 rgb for PCL-aware viewers, exact floats for us.
             columns.append(("rgb", _pack_rgb(colors), "f4"))
-            names = _COLOR_GROUPS[0]
-        else:
-            names = _COLOR_GROUPS[1]
-        columns += [(a, colors[:, i], "f8") for i, a in enumerate(names)]
+        elif ext == ".ply":
+            # 8-bit red green blue for other viewers (Open3D, MeshLab and CloudCompare
+            # take double colours for 0-255 ones: near black), exact floats for us as
+            # r g b, which read_scene prefers
+            columns += [(a, np.round(255 * colors[:, i]), "u1")
+                        for i, a in enumerate(_COLOR_GROUPS[1])]
+        columns += [(a, colors[:, i], "f8") for i, a in enumerate(_COLOR_GROUPS[0])]
     if scene.normals is not None:
         names = _NORMAL_GROUPS[0] if ext == ".pcd" else _NORMAL_GROUPS[1]
         columns += [(a, scene.normals[:, i], "f8") for i, a in enumerate(names)]
@@ -323,12 +447,17 @@ def write_scene(scene, path, *, colors=None, binary=True):
             columns.append((key, value, "i4"))
     classes = None
     if scene.labels is not None:
-        if scene.labels.dtype.kind in "US":
+        if scene.labels.dtype.kind in "US" and ext == ".npy":
+            labels = scene.labels.astype(str)
+            columns.append(("labels", labels, labels.dtype.str))
+        elif scene.labels.dtype.kind in "US":
             classes = _class_list(scene.labels, scene.metadata.get("classes"))
-            codes = _label_codes(scene.labels, classes)
+            columns.append(("labels", _label_codes(scene.labels, classes), "i4"))
         else:
-            codes = scene.labels
-        columns.append(("labels", codes, "i4"))
+            columns.append(("labels", scene.labels, "i4"))
+    if scene.attributes is not None:
+        columns += [(_ATTR_PREFIX + quote(a, safe=""), scene.attributes[:, j], "u1")
+                    for j, a in enumerate(scene.attribute_names)]
     columns += _metadata_columns(scene, ext)
     # Every value must fit its field's type (no wraparound), checked before writing.
     columns = [(f, _fit(path, f, v, c), c) for f, v, c in columns]
@@ -336,50 +465,16 @@ def write_scene(scene, path, *, colors=None, binary=True):
     comments = ["created by sklearn-scenecrf"]
     if classes is not None:
         comments.append(" ".join([_CLASSES_TAG] + [quote(str(c), safe="") for c in classes]))
-    writer = _write_pcd if ext == ".pcd" else _write_ply
     with atomic_open(path, "wb") as fh:  # the old file stays until the new one is whole
-        writer(fh, n, columns, comments, binary)
+        if ext == ".pcd":
+            _write_pcd(fh, n, columns, comments, binary)
+        elif ext == ".ply":
+            _write_ply(fh, n, columns, comments, binary)
+        elif ext == ".npy":
+            _write_npy(fh, n, columns)
+        else:
+            _write_text(fh, n, columns, comments, count_line=ext == ".pts")
     return path
-
-
-def class_colors(classes):
-    """Distinct colours for ``classes`` classes (a fixed qualitative palette).
-
-    The first 20 are matplotlib's ``tab20`` (its ten strong colours, then
-    their light partners), hard-coded so matplotlib is not needed; beyond 20,
-    hues follow the golden ratio.  Colour ``k`` is always the same, so
-    classes keep their colours across scenes.
-
-    Parameters
-    ----------
-    classes : int or sequence
-        The number of classes ``K``, or the classes themselves.
-
-    Returns
-    -------
-    colors : ndarray of shape (K, 3)
-        RGB floats in [0, 1].
-
-    Examples
-    --------
-    >>> from sklearn_scenecrf.pointcloud import class_colors
-    >>> class_colors(["wall", "floor", "table"]).round(3)
-    array([[0.122, 0.467, 0.706],
-           [1.   , 0.498, 0.055],
-           [0.173, 0.627, 0.173]])
-    """
-    k = classes if isinstance(classes, (int, np.integer)) else len(classes)
-    if k < 0:
-        raise ValueError(f"the number of classes must be >= 0, got {k}")
-    if k <= len(_PALETTE):
-        return _PALETTE[:k].copy()
-    extra = np.arange(k - len(_PALETTE))
-    # Golden-ratio hue steps spread any number of hues; vary value/saturation
-    # in a short cycle so neighbouring extra colours differ in more than hue.
-    hue = (0.13 + extra * 0.6180339887498949) % 1.0
-    sat = 0.55 + 0.35 * ((extra // 3) % 2)
-    val = 0.95 - 0.25 * (extra % 3) / 2
-    return np.vstack([_PALETTE, _hsv_to_rgb(hue, sat, val)])
 
 
 def write_labelled_scene(scene, path, labels_per_point=None, *, classes=None, binary=True):
@@ -430,18 +525,8 @@ def write_labelled_scene(scene, path, labels_per_point=None, *, classes=None, bi
     labelled = scene.replace(labels=labels)  # validates length and type
     labels = labelled.labels
     is_str = labels.dtype.kind in "US"
-    if classes is not None:
-        classes = list(classes)
-        index = _label_codes(labels, classes) if is_str else _int_codes(labels, classes)
-    elif is_str:
-        classes = _class_list(labels, scene.metadata.get("classes"))
-        index = _label_codes(labels, classes)
-    else:
-        index = labels.astype(np.int64)
-    index = np.where(index < 0, -1, index)
-    palette = np.vstack([class_colors(int(index.max()) + 1 if index.size else 0),
-                         [UNLABELLED_COLOR]])
-    colors = palette[index]  # -1 picks the appended unlabelled colour
+    index, classes = _label_color_index(labels, classes, scene.metadata.get("classes"))
+    colors = _index_colors(index)
     metadata = dict(scene.metadata)
     if is_str:
         metadata["classes"] = list(classes)
@@ -455,11 +540,16 @@ def _as_path(path):
     return Path(path.decode() if isinstance(path, bytes) else path)
 
 
-def _check_extension(path):
+def _check_extension(path, writing=False):
     ext = path.suffix.lower()
+    if writing and ext not in _WRITABLE:
+        why = " (read only)" if ext in SUPPORTED_EXTENSIONS else ""
+        raise ValueError(f"{path}: unsupported point-cloud extension {path.suffix!r} for "
+                         f"writing{why}; write_scene writes: {', '.join(_WRITABLE)}")
     if ext not in SUPPORTED_EXTENSIONS:
         raise ValueError(f"{path}: unsupported point-cloud extension {path.suffix!r}; "
-                         f"supported: {', '.join(SUPPORTED_EXTENSIONS)}")
+                         f"supported: {', '.join(SUPPORTED_EXTENSIONS)}, or an S3DIS room "
+                         "folder")
     return ext
 
 
@@ -838,10 +928,12 @@ def _read_ply(path, raw):
     return cols, kinds, comments, f"ply {fmt}"
 
 
-def _scene_from_columns(path, cols, kinds, comments, fmt, *, size, remove_nonfinite, name):
+def _scene_from_columns(path, cols, kinds, comments, fmt, *, size, remove_nonfinite, name,
+                        more_metadata=None):
     """Interpret named per-point columns as a Scene (see the module docstring).
 
-    ``size`` is the file's size in bytes, to keep the string labels in proportion.
+    ``size`` is the file's size in bytes, to keep the string labels in proportion;
+    ``more_metadata`` goes into the scene's metadata.
     """
     missing = [a for a in _XYZ if a not in cols]
     if missing:
@@ -858,7 +950,9 @@ def _scene_from_columns(path, cols, kinds, comments, fmt, *, size, remove_nonfin
             c = c / np.iinfo(kind).max  # uchar 0-255 -> [0, 1]
         per_point["colors"] = c
         used.update(group)
-        used.update(a for a in _PACKED_COLOR if a in cols)  # redundant 8-bit copy
+        # redundant 8-bit copies (a PLY of write_scene has red green blue beside r g b)
+        used.update(a for a in _PACKED_COLOR if a in cols)
+        used.update(a for g in _COLOR_GROUPS[1:] for a in g if a in cols)
     else:
         packed = next((a for a in _PACKED_COLOR if a in cols), None)
         if packed is not None:
@@ -897,6 +991,10 @@ def _scene_from_columns(path, cols, kinds, comments, fmt, *, size, remove_nonfin
         labels = None
     if labels is not None:
         per_point["labels"] = labels
+    attr_fields = [f for f in cols if f.startswith(_ATTR_PREFIX) and np.ndim(cols[f]) == 1]
+    if attr_fields:
+        per_point["attributes"] = np.column_stack([cols[f] for f in attr_fields])
+        used.update(attr_fields)
 
     # Non-finite rows: the float fields, and ASCII int fields that failed to cast.
     bad = np.zeros(n, bool)
@@ -920,6 +1018,16 @@ def _scene_from_columns(path, cols, kinds, comments, fmt, *, size, remove_nonfin
     for key in ("camera_index", "segments"):
         if key in per_point:
             _check_int64(path, source[key], per_point[key])
+
+    if "attributes" in per_point:
+        att = per_point["attributes"]
+        for j, f in enumerate(attr_fields):
+            bad = ~((att[:, j] == 0) | (att[:, j] == 1))
+            if bad.any():
+                i = int(np.argmax(bad))
+                raise ValueError(f"{path}: attribute field {f!r}: row {i} (0-based point "
+                                 f"index) holds {att[i, j].item()!r}, not 0 or 1")
+        per_point["attribute_names"] = [unquote(f[len(_ATTR_PREFIX):]) for f in attr_fields]
 
     if "labels" in per_point:
         labels = per_point["labels"]
@@ -953,6 +1061,7 @@ def _scene_from_columns(path, cols, kinds, comments, fmt, *, size, remove_nonfin
         metadata["extra_fields"] = extra
     if n_bad:
         metadata["n_removed_nonfinite"] = n_bad
+    metadata.update(more_metadata or {})
     try:
         return Scene(name=name, metadata=metadata, **per_point)
     except (TypeError, ValueError) as exc:
@@ -1024,41 +1133,6 @@ def _fit(path, field, values, code):
     return v.astype(d)
 
 
-def _class_list(labels, known=None):
-    """Classes in code order: ``known`` first (kept stable), then the rest sorted."""
-    present = np.unique(labels[labels != ""]).tolist()
-    known = [str(c) for c in known] if known is not None else []
-    known = [c for c in dict.fromkeys(known) if c != ""]
-    return known + [c for c in present if c not in set(known)]
-
-
-def _label_codes(labels, classes):
-    """Int codes of string labels (``""`` -> -1)."""
-    classes = [str(c) for c in classes]
-    order = np.argsort(classes)
-    sorted_classes = np.asarray(classes, dtype=str)[order]
-    labels = np.asarray(labels, dtype=str)
-    pos = np.clip(np.searchsorted(sorted_classes, labels), 0, max(len(classes) - 1, 0))
-    found = (sorted_classes[pos] == labels) if len(classes) else np.zeros(len(labels), bool)
-    unknown = ~found & (labels != "")
-    if unknown.any():
-        raise ValueError(f"labels {sorted(set(labels[unknown].tolist()))[:5]} are not in "
-                         "classes")
-    return np.where(found, order[pos], -1).astype(np.int32)
-
-
-def _int_codes(labels, classes):
-    """Positions of int labels in ``classes`` (-1 for unlabelled -1)."""
-    classes = np.asarray(classes)
-    order = np.argsort(classes, kind="stable")
-    pos = np.clip(np.searchsorted(classes[order], labels), 0, max(len(classes) - 1, 0))
-    found = (classes[order][pos] == labels) if len(classes) else np.zeros(len(labels), bool)
-    unknown = ~found & (labels != -1)
-    if unknown.any():
-        raise ValueError(f"labels {np.unique(labels[unknown])[:5].tolist()} are not in classes")
-    return np.where(found, order[pos], -1)
-
-
 def _metadata_columns(scene, ext):
     """``metadata["distance"]`` and ``metadata["extra_fields"]`` as file columns."""
     n = scene.n_points
@@ -1072,14 +1146,16 @@ def _metadata_columns(scene, ext):
     for key, value in wanted:
         v = np.asarray(value)
         why = None
-        if not isinstance(key, str) or not key or any(ch.isspace() for ch in key) or key in taken:
+        if not isinstance(key, str) or not key or any(ch.isspace() for ch in key) or \
+                key in taken or key.startswith(_ATTR_PREFIX) or key.startswith("#") or \
+                key.startswith("//") or (ext in TEXT_EXTENSIONS and any(c in key for c in ",;")):
             why = "its name cannot be a field name"
         elif v.dtype.kind not in "biuf":
             why = f"its dtype {v.dtype} is not numeric"
         elif len(v) != n or v.ndim not in (1, 2):
             why = f"its shape {v.shape} is not ({n},) or ({n}, k) (subset scene?)"
-        elif v.ndim == 2 and ext == ".ply":
-            why = "PLY vertex properties are scalars"
+        elif v.ndim == 2 and ext not in (".pcd", ".npy"):
+            why = f"{ext[1:].upper()} columns are scalars"
         if why is not None:
             warnings.warn(f"metadata field {key!r} not written: {why}", stacklevel=3)
             continue
@@ -1139,15 +1215,3 @@ def _write_data(fh, n, columns, counts, binary):
     fmt = [("%s" if np.dtype(c).kind == "f" else "%d")
            for (_, _, c), k in zip(columns, counts) for _ in range(k)]
     np.savetxt(fh, table, fmt=fmt, delimiter=" ", newline="\n")
-
-
-def _hsv_to_rgb(h, s, v):
-    """Vectorised HSV -> RGB (all arrays in [0, 1])."""
-    h = np.asarray(h) * 6.0
-    i = np.floor(h).astype(int) % 6
-    f = h - np.floor(h)
-    p, q, t = v * (1 - s), v * (1 - s * f), v * (1 - s * (1 - f))
-    v = np.broadcast_to(v, h.shape)
-    table = np.stack([np.stack(x, axis=-1) for x in
-                      ((v, t, p), (q, v, p), (p, v, t), (p, q, v), (t, p, v), (v, p, q))])
-    return table[i, np.arange(len(h))]

@@ -88,7 +88,7 @@ class OrganisedFrame:
     Examples
     --------
     >>> import numpy as np
-    >>> from sklearn_scenecrf.pointcloud._organised import OrganisedFrame
+    >>> from sklearn_scenecrf.pointcloud import OrganisedFrame
     >>> pts = np.ones((2, 3, 3))
     >>> pts[0, 0] = np.nan
     >>> f = OrganisedFrame(pts)
@@ -184,7 +184,7 @@ class OrganisedFrame:
         Examples
         --------
         >>> import numpy as np
-        >>> from sklearn_scenecrf.pointcloud._organised import OrganisedFrame
+        >>> from sklearn_scenecrf.pointcloud import OrganisedFrame
         >>> pts = np.ones((2, 2, 3))
         >>> pts[1, 0] = np.nan
         >>> OrganisedFrame(pts).to_scene().metadata["grid_index"].tolist()
@@ -286,7 +286,7 @@ def read_organised(path, *, intrinsics=None, shape=None, name=None):
     >>> import os, tempfile
     >>> import numpy as np
     >>> from sklearn_scenecrf.pointcloud import Scene, write_scene
-    >>> from sklearn_scenecrf.pointcloud._organised import read_organised
+    >>> from sklearn_scenecrf.pointcloud import read_organised
     >>> u, v = np.meshgrid(np.arange(4.0), np.arange(3.0))
     >>> pts = np.c_[(u.ravel() - 1.5) / 500, (v.ravel() - 1.0) / 500, np.ones(12)]
     >>> with tempfile.TemporaryDirectory() as d:
@@ -446,7 +446,7 @@ def frame_from_rgbd(depth, color=None, intrinsics=None, *, depth_scale=1000.0,
     Examples
     --------
     >>> import numpy as np
-    >>> from sklearn_scenecrf.pointcloud._organised import frame_from_rgbd
+    >>> from sklearn_scenecrf.pointcloud import frame_from_rgbd
     >>> depth = np.full((3, 4), 2000, np.uint16)
     >>> depth[0, 0] = 0
     >>> f = frame_from_rgbd(depth, intrinsics=(500, 500, 1.5, 1.0))
@@ -787,7 +787,7 @@ def organised_normals(frame, *, window=4, radius=0.02, viewpoint=(0.0, 0.0, 0.0)
     Examples
     --------
     >>> import numpy as np
-    >>> from sklearn_scenecrf.pointcloud._organised import organised_normals
+    >>> from sklearn_scenecrf.pointcloud import organised_normals
     >>> v, u = np.indices((20, 20)) * 0.002
     >>> plane = np.stack([u, v, 1.0 + 0.5 * u], axis=2)  # z rises along x
     >>> n = organised_normals(plane)
@@ -917,7 +917,7 @@ def segment_organised(frame, *, window=4, radius=0.02, angle_threshold=20.0,
     Examples
     --------
     >>> import numpy as np
-    >>> from sklearn_scenecrf.pointcloud._organised import frame_from_rgbd
+    >>> from sklearn_scenecrf.pointcloud import frame_from_rgbd, segment_organised
     >>> depth = np.full((60, 80), 1000.0)
     >>> depth[:, 40:] = 1200.0  # a 20 cm step: two surfaces
     >>> f = frame_from_rgbd(depth, intrinsics=(525, 525, 39.5, 29.5))

@@ -10,14 +10,16 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-__all__ = ["Scene", "NO_COLOR", "check_scenes"]
+__all__ = ["Scene", "NO_COLOR", "check_scenes", "class_colors", "UNLABELLED_COLOR"]
 
 #: Colour given to every point of a scan without colour (mid grey), so the
 #: colour features of such a scan are constants (documented in NodeFeaturizer).
 NO_COLOR = 0.5
 _EMPTY_OPEN3D = ("the Open3D cloud has no points (Open3D's readers return an empty cloud "
                  "for a file they cannot read; read_scene(path) says what is wrong)")
-_PER_POINT = ("points", "colors", "normals", "camera_index", "pixels", "segments", "labels")
+_OPEN3D_INTS = ("camera_index", "segments", "labels")
+_PER_POINT = ("points", "colors", "normals", "camera_index", "pixels", "segments", "labels",
+              "attributes")
 
 
 def _numeric(name, value, dtype=float):
@@ -102,6 +104,17 @@ class Scene:
     metadata : dict, default={}
         Free-form extras; :func:`~sklearn_scenecrf.read_scene` puts the
         file's path, format and class names here.
+    attributes : array-like of shape (n_points, n_attributes), default=None
+        Multi-label attributes of each point, a 0/1 indicator matrix (bools,
+        ints or whole floats 0 and 1), stored as int8.  Needs
+        ``attribute_names``.  Cut by :meth:`subset` and
+        :meth:`drop_nonfinite` like every per-point field, and written by
+        :func:`~sklearn_scenecrf.write_scene` as one field ``attr_<name>``
+        per attribute.
+    attribute_names : sequence of str, default=None
+        The name of every column of ``attributes``, unique and non-empty
+        (e.g. :data:`~sklearn_scenecrf.crf.ATTRIBUTES`); stored as a tuple.
+        Given exactly when ``attributes`` is.
 
     See Also
     --------
@@ -129,6 +142,9 @@ class Scene:
     labels: np.ndarray = None
     name: str = None
     metadata: dict = field(default_factory=dict)
+    # appended after the 0.2 fields: positional construction is unchanged
+    attributes: np.ndarray = None
+    attribute_names: tuple = None
 
     def __post_init__(self):
         if self.points is None:
@@ -186,6 +202,8 @@ class Scene:
             self.metadata = {}
         if not isinstance(self.metadata, dict):
             raise TypeError(f"metadata must be a dict, got {type(self.metadata).__name__}")
+        self.attributes, self.attribute_names = _check_attributes(
+            self.attributes, self.attribute_names, n)
 
     def _check_images(self, images):
         try:
@@ -263,8 +281,9 @@ class Scene:
         The explicit way to accept a sensor's holes: ``Scene(...)`` itself
         refuses non-finite values.  A point is dropped when any of its
         per-point fields (``points``, ``colors``, ``normals``, and
-        ``camera_index``, ``pixels``, ``segments``, ``labels`` when given as
-        floats) holds NaN or inf; every per-point field, and the per-point
+        ``camera_index``, ``pixels``, ``segments``, ``labels``,
+        ``attributes`` when given as floats) holds NaN or inf; every
+        per-point field, and the per-point
         arrays ``metadata["distance"]`` and ``metadata["extra_fields"]``, are
         cut consistently (as :func:`~sklearn_scenecrf.read_scene` with
         ``remove_nonfinite=True`` does).
@@ -374,24 +393,60 @@ class Scene:
             return self.colors
         return np.full((self.n_points, 3), NO_COLOR)
 
+    @property
+    def classes(self):
+        """The classes of the labels, in the order of their integer codes.
+
+        String labels are stored as codes (:func:`~sklearn_scenecrf.write_scene`,
+        :meth:`to_open3d`): label ``classes[k]`` is code ``k`` and ``""`` is
+        -1.  The order is ``metadata["classes"]`` first (the class list of
+        the file the scene was read from, so that codes stay stable), then
+        every other label, sorted.  Integer labels are their own codes: the
+        list holds the distinct labels ``>= 0``, sorted.
+
+        Returns
+        -------
+        classes : list or None
+            None when the scene has no labels.
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> from sklearn_scenecrf import Scene
+        >>> Scene(np.zeros((3, 3)), labels=["wall", "", "floor"]).classes
+        ['floor', 'wall']
+        """
+        if self.labels is None:
+            return None
+        if self.labels.dtype.kind in "US":
+            return _class_list(self.labels, self.metadata.get("classes"))
+        return np.unique(self.labels[self.labels >= 0]).tolist()
+
     # -- Open3D ------------------------------------------------------------------
     @classmethod
-    def from_open3d(cls, cloud, *, remove_nonfinite=False, **kwargs):
-        """A scene from an ``open3d.geometry.PointCloud`` (or tensor PointCloud).
+    def from_open3d(cls, cloud, *, classes=None, remove_nonfinite=False, **kwargs):
+        """A scene from an ``open3d.geometry.PointCloud`` or ``open3d.t.geometry.PointCloud``.
 
-        Extra per-point fields (camera index, segments, labels) and the
-        capture go in ``kwargs``; the tensor API's extra attributes
-        ``camera_index``, ``segments`` and ``labels`` are read when present.
-        8-bit colours (the tensor API's ``uint8``) are divided by 255.
+        From a tensor cloud, ``point.positions``, ``colors`` and ``normals``
+        are read, and the integer attributes ``labels``, ``segments`` and
+        ``camera_index`` when present (shape ``(n,)`` or ``(n, 1)``), as
+        :meth:`to_open3d` writes them.  8-bit colours (``uint8``) are divided
+        by 255.  A legacy cloud has only points, colours and normals.  Other
+        per-point fields and the capture go in ``kwargs``.
 
         Parameters
         ----------
         cloud : open3d.geometry.PointCloud or open3d.t.geometry.PointCloud
+        classes : sequence of str, default=None
+            The class names of the ``labels`` codes (code ``k`` is
+            ``classes[k]``, -1 is unlabelled and becomes ``""``), e.g. the
+            :attr:`classes` of the scene given to :meth:`to_open3d`.  When
+            None the labels stay integers.
         remove_nonfinite : bool, default=False
             Drop the points holding NaN or inf (:meth:`drop_nonfinite`);
             when False they raise a ValueError.
         **kwargs
-            Other :class:`Scene` fields.
+            Other :class:`Scene` fields; they win over the cloud's.
 
         Returns
         -------
@@ -402,7 +457,9 @@ class Scene:
         ValueError
             If the cloud has no points: Open3D's readers return an empty
             cloud, with only a printed warning, for a file they cannot read
-            (:func:`~sklearn_scenecrf.read_scene` says what is wrong).
+            (:func:`~sklearn_scenecrf.read_scene` says what is wrong); if an
+            integer attribute is not one value a point, or a label code lies
+            outside ``-1 .. len(classes) - 1``.
 
         Examples
         --------
@@ -411,21 +468,30 @@ class Scene:
         >>> cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.eye(3)))
         >>> Scene.from_open3d(cloud).n_points
         3
+        >>> s = Scene(np.eye(3), labels=["wall", "", "floor"], segments=[0, 0, 1])
+        >>> t = Scene.from_open3d(s.to_open3d(tensor=True), classes=s.classes)
+        >>> t.labels.tolist(), t.segments.tolist()
+        (['wall', '', 'floor'], [0, 0, 1])
         """
         import open3d as o3d
 
         if isinstance(cloud, o3d.t.geometry.PointCloud):
             if "positions" not in cloud.point or len(cloud.point.positions) == 0:
                 raise ValueError(_EMPTY_OPEN3D)
+            points = cloud.point.positions.numpy().astype(float)
             attrs = {}
             for key in ("colors", "normals", "camera_index", "segments", "labels"):
                 if key in cloud.point:
                     v = cloud.point[key].numpy()
-                    attrs[key] = v.reshape(len(v)) if key in (
-                        "camera_index", "segments", "labels") else v
+                    if key in _OPEN3D_INTS:
+                        if v.ndim > 2 or (v.ndim == 2 and v.shape[1] != 1):
+                            raise ValueError(f"the Open3D attribute {key!r} has shape "
+                                             f"{v.shape}: need one value a point, (n,) or "
+                                             "(n, 1)")
+                        v = v.reshape(len(v))
+                    attrs[key] = v
             if "colors" in attrs and attrs["colors"].dtype == np.uint8:
                 attrs["colors"] = attrs["colors"] / 255.0
-            points = cloud.point.positions.numpy().astype(float)
         elif isinstance(cloud, o3d.geometry.PointCloud):
             if not cloud.has_points():
                 raise ValueError(_EMPTY_OPEN3D)
@@ -434,26 +500,284 @@ class Scene:
             points = np.asarray(cloud.points).copy()
         else:
             raise TypeError(f"expected an open3d PointCloud, got {type(cloud).__name__}")
+        if classes is not None and attrs.get("labels") is not None and "labels" not in kwargs:
+            attrs["labels"] = _names_of_codes(attrs["labels"], classes)
         attrs.update(kwargs)
         if remove_nonfinite:
             return cls.drop_nonfinite(points, **attrs)
         return cls(points, **attrs)
 
-    def to_open3d(self, colors=None):
-        """An ``open3d.geometry.PointCloud`` (points, colours, normals).
+    def to_open3d(self, colors=None, *, tensor=False, label_colors=False):
+        """The scene as an Open3D point cloud, with its labels and segments if asked.
 
-        ``colors`` overrides the scene's colours, e.g. colours by class.
+        Parameters
+        ----------
+        colors : array-like of shape (n_points, 3), default=None
+            Colours to give the cloud instead of the scene's (floats in
+            [0, 1]).
+        tensor : bool, default=False
+            False: a legacy ``open3d.geometry.PointCloud`` (points, colours,
+            normals only: it has no room for other fields).  True: an
+            ``open3d.t.geometry.PointCloud`` with ``point.positions``,
+            ``colors`` and ``normals`` (float64, the scene's values exactly)
+            and, when the scene has them, the int32 attributes ``labels``
+            (class codes: string labels as codes into :attr:`classes`, -1 for
+            unlabelled; int labels as they are), ``segments`` and
+            ``camera_index``, each of shape ``(n_points, 1)``.
+            :meth:`from_open3d` reads it back (with ``classes=`` for string
+            labels).
+        label_colors : bool, default=False
+            Colour the points by class instead: class ``k`` (code ``k`` as
+            above) gets ``class_colors(...)[k]``, unlabelled points
+            :data:`~sklearn_scenecrf.pointcloud.UNLABELLED_COLOR`, as
+            :func:`~sklearn_scenecrf.write_labelled_scene` does.
+
+        Returns
+        -------
+        cloud : open3d.geometry.PointCloud or open3d.t.geometry.PointCloud
+
+        Raises
+        ------
+        ValueError
+            If ``colors`` has another shape, or ``label_colors`` is asked
+            of a scene without labels or together with ``colors``; if a
+            label, segment or camera index does not fit int32.
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> from sklearn_scenecrf import Scene
+        >>> s = Scene(np.eye(3), labels=["wall", "", "floor"])
+        >>> cloud = s.to_open3d(tensor=True)
+        >>> cloud.point["labels"].numpy().ravel().tolist(), s.classes
+        ([1, -1, 0], ['floor', 'wall'])
+        >>> np.asarray(s.to_open3d(label_colors=True).colors)[1].tolist()
+        [0.0, 0.0, 0.0]
         """
         import open3d as o3d
 
-        cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(self.points))
-        c = self.colors if colors is None else _array("colors", colors, float, (3,),
-                                                       self.n_points)
+        for flag, value in (("tensor", tensor), ("label_colors", label_colors)):
+            if not isinstance(value, (bool, np.bool_)):
+                raise TypeError(f"{flag} must be True or False, got {value!r}")
+        codes = None
+        if self.labels is not None:
+            if self.labels.dtype.kind in "US":
+                codes = _label_codes(self.labels, self.classes).astype(np.int64)
+            else:
+                codes = self.labels
+        if label_colors:
+            if colors is not None:
+                raise ValueError("pass colors or label_colors=True, not both")
+            if codes is None:
+                raise ValueError("label_colors=True needs a scene with labels")
+            c = _index_colors(np.where(codes < 0, -1, codes))
+        else:
+            c = self.colors if colors is None else _array("colors", colors, float, (3,),
+                                                          self.n_points)
+        if not tensor:
+            cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(self.points))
+            if c is not None:
+                cloud.colors = o3d.utility.Vector3dVector(c)
+            if self.normals is not None:
+                cloud.normals = o3d.utility.Vector3dVector(self.normals)
+            return cloud
+        cloud = o3d.t.geometry.PointCloud(o3d.core.Tensor(np.ascontiguousarray(self.points)))
         if c is not None:
-            cloud.colors = o3d.utility.Vector3dVector(c)
+            cloud.point.colors = o3d.core.Tensor(np.ascontiguousarray(c, dtype=np.float64))
         if self.normals is not None:
-            cloud.normals = o3d.utility.Vector3dVector(self.normals)
+            cloud.point.normals = o3d.core.Tensor(np.ascontiguousarray(self.normals))
+        for key, value in (("labels", codes), ("segments", self.segments),
+                           ("camera_index", self.camera_index)):
+            if value is not None:
+                if value.size and (value.min() < -2**31 or value.max() >= 2**31):
+                    raise ValueError(f"{key} do not fit the int32 of an Open3D attribute "
+                                     f"({value.min()}..{value.max()})")
+                cloud.point[key] = o3d.core.Tensor(
+                    np.ascontiguousarray(value, dtype=np.int32).reshape(-1, 1))
         return cloud
+
+    # -- pandas ------------------------------------------------------------------
+    def to_frame(self):
+        """The points as a pandas DataFrame, one row a point.
+
+        Columns, those of the fields the scene has, in this order: ``x y
+        z``, ``r g b`` (colours in [0, 1]), ``nx ny nz``, ``camera_index``,
+        ``segment``, ``label`` and ``attr_<name>`` (0/1, int8) for every
+        attribute.  ``pixels``, the capture and ``metadata`` are left out.
+        The index is the point index.
+
+        Returns
+        -------
+        frame : pandas.DataFrame
+
+        Raises
+        ------
+        ImportError
+            If pandas is not installed.
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> from sklearn_scenecrf import Scene
+        >>> s = Scene(np.zeros((2, 3)), segments=[0, 1], labels=["wall", "floor"])
+        >>> s.to_frame().columns.tolist()
+        ['x', 'y', 'z', 'segment', 'label']
+        """
+        pd = _pandas("Scene.to_frame")
+        cols = {a: self.points[:, i] for i, a in enumerate("xyz")}
+        for key, names in (("colors", "rgb"), ("normals", ("nx", "ny", "nz"))):
+            v = getattr(self, key)
+            if v is not None:
+                cols.update({a: v[:, i] for i, a in enumerate(names)})
+        for key, name in (("camera_index", "camera_index"), ("segments", "segment"),
+                          ("labels", "label")):
+            if getattr(self, key) is not None:
+                cols[name] = getattr(self, key)
+        if self.attributes is not None:
+            cols.update({f"attr_{a}": self.attributes[:, i]
+                         for i, a in enumerate(self.attribute_names)})
+        return pd.DataFrame(cols)
+
+    def segments_frame(self):
+        """One row a segment: its size, centroid, extent, colour and majority label.
+
+        Columns: ``segment`` (the id; rows sorted by it, only ids that hold
+        points; points in no segment, ``-1``, are left out), ``n_points``,
+        ``cx cy cz`` (the mean of its points), ``dx dy dz`` (the extent of
+        its axis-aligned box, max - min), ``r g b`` (mean colour, when the
+        scene has colours), and with labels ``label`` (the majority label of
+        its labelled points, ``""`` or -1 when none is labelled; ties go to
+        the label that sorts first, as in
+        :func:`~sklearn_scenecrf.pointcloud.segment_labels`), ``purity`` (the
+        share of its labelled points with that label, NaN when none is) and
+        ``n_labelled``.
+
+        Returns
+        -------
+        frame : pandas.DataFrame
+
+        Raises
+        ------
+        ValueError
+            If the scene has no segments, or no point is in a segment.
+        ImportError
+            If pandas is not installed.
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> from sklearn_scenecrf import Scene
+        >>> s = Scene(np.array([[0.0, 0, 0], [2, 0, 0], [5, 5, 5], [9, 9, 9]]),
+        ...           segments=[3, 3, 3, -1], labels=["wall", "wall", "floor", ""])
+        >>> f = s.segments_frame()
+        >>> f[["segment", "n_points", "cx", "dx", "label"]].values.tolist()
+        [[3, 3, 2.3333333333333335, 5.0, 'wall']]
+        >>> round(float(f.purity[0]), 3)
+        0.667
+        """
+        pd = _pandas("Scene.segments_frame")
+        if self.segments is None:
+            raise ValueError("the scene has no segments: segment it first (SceneSegmenter)")
+        inside = self.segments >= 0
+        if not inside.any():
+            raise ValueError("no point is in a segment (every segment is -1)")
+        seg = self.segments[inside]
+        order = np.argsort(seg, kind="stable")
+        seg = seg[order]
+        ids, starts, counts = np.unique(seg, return_index=True, return_counts=True)
+        pts = self.points[inside][order]
+        cols = {"segment": ids, "n_points": counts}
+        centroid = np.add.reduceat(pts, starts, axis=0) / counts[:, None]
+        extent = np.maximum.reduceat(pts, starts, axis=0) - np.minimum.reduceat(pts, starts,
+                                                                               axis=0)
+        cols.update({f"c{a}": centroid[:, i] for i, a in enumerate("xyz")})
+        cols.update({f"d{a}": extent[:, i] for i, a in enumerate("xyz")})
+        if self.colors is not None:
+            mean = np.add.reduceat(self.colors[inside][order], starts, axis=0) / counts[:, None]
+            cols.update({a: mean[:, i] for i, a in enumerate("rgb")})
+        if self.labels is not None:
+            labels = self.labels[inside][order]
+            is_str = labels.dtype.kind in "US"
+            known = labels != ("" if is_str else -1)
+            values, codes = np.unique(labels, return_inverse=True)  # sorted: ties -> first
+            group = np.repeat(np.arange(len(ids)), counts)
+            # count the (segment, label) pairs; a segment's majority is its largest count,
+            # the smallest code among equal counts (codes sort like the labels)
+            key, n_pair = np.unique(group[known] * len(values) + codes[known],
+                                    return_counts=True)
+            g, c = key // len(values), key % len(values)
+            top = np.zeros(len(ids), np.int64)
+            np.maximum.at(top, g, n_pair)
+            best = n_pair == top[g]
+            major = np.full(len(ids), len(values), np.int64)
+            np.minimum.at(major, g[best], c[best])
+            n_known = np.bincount(group[known], minlength=len(ids))
+            out = np.full(len(ids), "" if is_str else -1, dtype=labels.dtype)
+            has = n_known > 0
+            out[has] = values[major[has]]
+            with np.errstate(invalid="ignore", divide="ignore"):
+                purity = np.where(has, top / np.maximum(n_known, 1), np.nan)
+            cols.update({"label": out, "purity": purity, "n_labelled": n_known})
+        return pd.DataFrame(cols)
+
+
+def _pandas(what):
+    try:
+        import pandas
+    except ImportError:
+        raise ImportError(f"{what} needs pandas, which is not installed: "
+                          "pip install pandas") from None
+    return pandas
+
+
+def _names_of_codes(codes, classes):
+    """String labels from int codes into ``classes`` (-1 -> ``""``)."""
+    classes = [str(c) for c in classes]
+    codes = np.asarray(codes)
+    if codes.dtype.kind not in "iu":
+        raise ValueError(f"labels must be integer codes to map to classes, got dtype "
+                         f"{codes.dtype}")
+    if codes.size and (codes.min() < -1 or codes.max() >= len(classes)):
+        raise ValueError(f"label codes must lie in -1..{len(classes) - 1} for the "
+                         f"{len(classes)} classes, got {codes.min()}..{codes.max()}")
+    return np.array(classes + [""], dtype=str)[codes]
+
+
+def _check_attributes(attributes, names, n):
+    """``(attributes as int8, names as a tuple)``, both checked; ``(None, None)`` if absent."""
+    if attributes is None:
+        if names is not None:
+            raise ValueError("attribute_names given without attributes")
+        return None, None
+    try:
+        arr = np.asarray(attributes)
+    except (TypeError, ValueError) as exc:
+        raise TypeError(f"attributes must be a 0/1 matrix: {exc}") from None
+    if arr.dtype.kind not in "biuf":
+        raise TypeError(f"attributes must be a 0/1 matrix of bools or numbers, got dtype "
+                        f"{arr.dtype}")
+    if arr.ndim != 2 or len(arr) != n:
+        raise ValueError(f"attributes must have shape ({n}, n_attributes), got {arr.shape}")
+    bad = ~((arr == 0) | (arr == 1))  # NaN fails too
+    if bad.any():
+        i, j = np.argwhere(bad)[0]
+        raise ValueError(f"attributes must be a 0/1 indicator matrix: row {i}, column {j} "
+                         f"holds {arr[i, j].item()!r}")
+    if names is None:
+        raise ValueError("attributes need attribute_names, one name a column")
+    if isinstance(names, str) or not hasattr(names, "__iter__"):
+        raise TypeError(f"attribute_names must be a sequence of str, got "
+                        f"{type(names).__name__}")
+    names = tuple(names)
+    if not all(isinstance(a, str) and a for a in names):
+        raise TypeError("attribute_names must be non-empty strings")
+    if len(names) != arr.shape[1]:
+        raise ValueError(f"{len(names)} attribute_names for the {arr.shape[1]} columns of "
+                         "attributes")
+    if len(set(names)) != len(names):
+        dup = sorted({a for a in names if names.count(a) > 1})
+        raise ValueError(f"attribute_names repeat {dup}")
+    return arr.astype(np.int8), names
 
 
 def _subset_metadata(metadata, mask, n):
@@ -489,6 +813,9 @@ def _int_array(name, value, n, tail=()):
     return arr.astype(np.int64)
 
 
+_SPARSE_FORMATS = ("csr", "csc", "coo", "bsr", "dia", "dok", "lil")
+
+
 def check_scenes(X, name="X"):
     """Validate a list of Scene and return it as a list.
 
@@ -520,6 +847,10 @@ def check_scenes(X, name="X"):
     """
     if isinstance(X, Scene):
         raise TypeError(f"{name} must be a list of Scene, got a single Scene; wrap it: [scene]")
+    if getattr(X, "format", None) in _SPARSE_FORMATS and hasattr(X, "nnz"):
+        # scipy.sparse without importing it: the matrices' format names
+        raise TypeError(f"{name} must be a list of Scene, got a sparse {type(X).__name__}: "
+                        "sparse input is not supported")
     if not isinstance(X, (list, tuple)):
         raise TypeError(f"{name} must be a list of Scene, got {type(X).__name__}")
     for k, s in enumerate(X):
@@ -533,3 +864,132 @@ def check_scenes(X, name="X"):
         except (TypeError, ValueError) as exc:
             raise type(exc)(f"{name}[{k}] (scene {s.name!r}): {exc}") from None
     return list(X)
+
+
+# -- class colours (shared by write_labelled_scene and Scene.to_open3d) -------------
+#: Colour of unlabelled points in :func:`write_labelled_scene` (black: it is
+#: in no class palette, unlike grey).
+UNLABELLED_COLOR = (0.0, 0.0, 0.0)
+
+
+# matplotlib's tab20, the ten strong colours first (tab10 order), then their
+# light partners: the first classes get the most distinct colours.
+_TAB20 = ("1f77b4 ff7f0e 2ca02c d62728 9467bd 8c564b e377c2 7f7f7f bcbd22 17becf "
+          "aec7e8 ffbb78 98df8a ff9896 c5b0d5 c49c94 f7b6d2 c7c7c7 dbdb8d 9edae5").split()
+_PALETTE = np.array([[int(h[i:i + 2], 16) for i in (0, 2, 4)] for h in _TAB20]) / 255.0
+
+
+def class_colors(classes):
+    """Distinct colours for ``classes`` classes (a fixed qualitative palette).
+
+    The first 20 are matplotlib's ``tab20`` (its ten strong colours, then
+    their light partners), hard-coded so matplotlib is not needed; beyond 20,
+    hues follow the golden ratio.  Colour ``k`` is always the same, so
+    classes keep their colours across scenes.
+
+    Parameters
+    ----------
+    classes : int or sequence
+        The number of classes ``K``, or the classes themselves.
+
+    Returns
+    -------
+    colors : ndarray of shape (K, 3)
+        RGB floats in [0, 1].
+
+    Examples
+    --------
+    >>> from sklearn_scenecrf.pointcloud import class_colors
+    >>> class_colors(["wall", "floor", "table"]).round(3)
+    array([[0.122, 0.467, 0.706],
+           [1.   , 0.498, 0.055],
+           [0.173, 0.627, 0.173]])
+    """
+    k = classes if isinstance(classes, (int, np.integer)) else len(classes)
+    if k < 0:
+        raise ValueError(f"the number of classes must be >= 0, got {k}")
+    if k <= len(_PALETTE):
+        return _PALETTE[:k].copy()
+    extra = np.arange(k - len(_PALETTE))
+    # Golden-ratio hue steps spread any number of hues; vary value/saturation
+    # in a short cycle so neighbouring extra colours differ in more than hue.
+    hue = (0.13 + extra * 0.6180339887498949) % 1.0
+    sat = 0.55 + 0.35 * ((extra // 3) % 2)
+    val = 0.95 - 0.25 * (extra % 3) / 2
+    return np.vstack([_PALETTE, _hsv_to_rgb(hue, sat, val)])
+
+
+
+def _class_list(labels, known=None):
+    """Classes in code order: ``known`` first (kept stable), then the rest sorted."""
+    present = np.unique(labels[labels != ""]).tolist()
+    known = [str(c) for c in known] if known is not None else []
+    known = [c for c in dict.fromkeys(known) if c != ""]
+    return known + [c for c in present if c not in set(known)]
+
+
+def _label_codes(labels, classes):
+    """Int codes of string labels (``""`` -> -1)."""
+    classes = [str(c) for c in classes]
+    order = np.argsort(classes)
+    sorted_classes = np.asarray(classes, dtype=str)[order]
+    labels = np.asarray(labels, dtype=str)
+    pos = np.clip(np.searchsorted(sorted_classes, labels), 0, max(len(classes) - 1, 0))
+    found = (sorted_classes[pos] == labels) if len(classes) else np.zeros(len(labels), bool)
+    unknown = ~found & (labels != "")
+    if unknown.any():
+        raise ValueError(f"labels {sorted(set(labels[unknown].tolist()))[:5]} are not in "
+                         "classes")
+    return np.where(found, order[pos], -1).astype(np.int32)
+
+
+def _int_codes(labels, classes):
+    """Positions of int labels in ``classes`` (-1 for unlabelled -1)."""
+    classes = np.asarray(classes)
+    order = np.argsort(classes, kind="stable")
+    pos = np.clip(np.searchsorted(classes[order], labels), 0, max(len(classes) - 1, 0))
+    found = (classes[order][pos] == labels) if len(classes) else np.zeros(len(labels), bool)
+    unknown = ~found & (labels != -1)
+    if unknown.any():
+        raise ValueError(f"labels {np.unique(labels[unknown])[:5].tolist()} are not in classes")
+    return np.where(found, order[pos], -1)
+
+
+
+def _label_color_index(labels, classes=None, known=None):
+    """``(index, classes)``: each label's colour index (-1 unlabelled) and the class list.
+
+    ``classes`` given: class ``classes[k]`` is colour ``k``.  Else int labels
+    ``k >= 0`` are colour ``k`` and string labels follow ``known`` (the
+    scene's ``metadata["classes"]``), then the others sorted.
+    """
+    is_str = labels.dtype.kind in "US"
+    if classes is not None:
+        classes = list(classes)
+        index = _label_codes(labels, classes) if is_str else _int_codes(labels, classes)
+    elif is_str:
+        classes = _class_list(labels, known)
+        index = _label_codes(labels, classes)
+    else:
+        index = labels.astype(np.int64)
+    return np.where(index < 0, -1, index), classes
+
+
+def _index_colors(index):
+    """Colour ``class_colors(...)[k]`` for index ``k``, :data:`UNLABELLED_COLOR` for -1."""
+    index = np.asarray(index, dtype=np.int64)
+    palette = np.vstack([class_colors(int(index.max()) + 1 if index.size else 0),
+                         [UNLABELLED_COLOR]])
+    return palette[index]  # -1 picks the appended unlabelled colour
+
+
+def _hsv_to_rgb(h, s, v):
+    """Vectorised HSV -> RGB (all arrays in [0, 1])."""
+    h = np.asarray(h) * 6.0
+    i = np.floor(h).astype(int) % 6
+    f = h - np.floor(h)
+    p, q, t = v * (1 - s), v * (1 - s * f), v * (1 - s * (1 - f))
+    v = np.broadcast_to(v, h.shape)
+    table = np.stack([np.stack(x, axis=-1) for x in
+                      ((v, t, p), (q, v, p), (p, v, t), (p, q, v), (t, p, v), (v, p, q))])
+    return table[i, np.arange(len(h))]

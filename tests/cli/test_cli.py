@@ -853,3 +853,44 @@ def test_every_command_that_reads_a_model_takes_trusted(capsys):
             main([cmd, "--help"])
         text = capsys.readouterr().out
         assert "--trusted" in text and "--debug" in text, cmd
+
+
+def test_train_verbose_shows_the_learning_rounds_and_quiet_excludes_it(tmp_path):
+    base = ["train", "--simulate", 3, *SMALL, "--tol", "0.1", "--max-iter", "30"]
+    res = run(*base, "--out", "v.skops", "-v", cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    assert "learning" in res.stderr and "gap=" in res.stderr and "target=" in res.stderr
+    assert "round 1:" not in res.stderr  # per-round log lines only at -vv
+    res = run(*base, "--out", "vv.skops", "-vv", cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    assert "scenecrf: " in res.stderr and "round 1" in res.stderr
+    res = run(*base, "--out", "q.skops", "-q", "-v", cwd=tmp_path)
+    assert res.returncode == 2 and "not allowed with" in res.stderr
+    # the saved model labels quietly
+    assert load_model(tmp_path / "v.skops")["pipeline"].named_steps["mrf"].verbose == 0
+
+
+def test_train_reads_other_formats_and_s3dis_rooms(tmp_path):
+    # two simulated scans as .xyz (with labels) and one as an S3DIS room folder
+    from sklearn_scenecrf.pointcloud import make_indoor_scenes, write_scene
+
+    scans = make_indoor_scenes(3, n_views=3, image_size=(80, 60), random_state=4)
+    data = tmp_path / "data"
+    data.mkdir()
+    for k, s in enumerate(scans[:2]):
+        write_scene(s.replace(camera_index=None, cameras=None, intrinsics=None, pixels=None,
+                              images=None), data / f"scan{k}.xyz")
+    room = data / "room" / "Annotations"
+    room.mkdir(parents=True)
+    s = scans[2]
+    for c in np.unique(s.labels):
+        m = s.labels == c
+        np.savetxt(room / f"{c}_1.txt", np.column_stack([s.points[m], 255 * s.colors[m]]),
+                   fmt="%.6f")
+    res = run("train", data, "--out", "m.skops", "--tol", "0.2", "--max-iter", "10", "-q",
+              cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    assert "trained on 3 scans" in res.stdout
+    (tmp_path / "empty").mkdir()
+    res = run("train", tmp_path / "empty", "--out", "n.skops", cwd=tmp_path)
+    assert res.returncode == 2 and "holds no point files" in res.stderr

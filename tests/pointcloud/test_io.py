@@ -200,12 +200,18 @@ def test_binary_compressed_pcd_decoded_by_open3d(tmp_path):
 def test_missing_file_and_unknown_extension(tmp_path):
     with pytest.raises(FileNotFoundError):
         read_scene(tmp_path / "nope.pcd")
-    (tmp_path / "s.xyz").write_text("0 0 0\n")
-    for call in (lambda: read_scene(tmp_path / "s.xyz"),
+    (tmp_path / "s.obj").write_text("v 0 0 0\n")
+    for call in (lambda: read_scene(tmp_path / "s.obj"),
                  lambda: write_scene(Scene(np.zeros((1, 3))), tmp_path / "s.obj")):
-        with pytest.raises(ValueError, match=r"\.pcd, \.ply"):
+        with pytest.raises(ValueError, match=r"s\.obj: unsupported point-cloud extension "
+                                             r"'\.obj'.*\.pcd, \.ply, \.xyz, \.pts, \.txt, \.npy"):
             call()
-    assert SUPPORTED_EXTENSIONS == (".pcd", ".ply")
+    assert SUPPORTED_EXTENSIONS == (".pcd", ".ply", ".xyz", ".pts", ".txt", ".npy", ".las",
+                                    ".laz")
+    # LAS/LAZ are read, not written: the message says so
+    with pytest.raises(ValueError, match=r"'\.las' for writing \(read only\)"):
+        write_scene(Scene(np.zeros((1, 3))), tmp_path / "s.las")
+    assert not (tmp_path / "s.las").exists()
 
 
 def _ascii_pcd(tmp_path, rows, points=3, extra_header=""):
