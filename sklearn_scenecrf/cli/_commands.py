@@ -332,7 +332,8 @@ def save_model(path, pipeline, **info):
     ``context_range``, ``object_parts``, ``potentials``, ``source``,
     ``n_scenes``, ``n_segments``, ``training_scan_hashes`` (a SHA-256 of each
     training scan's points, by which ``label`` and ``find`` tell a training
-    scan), ``settings`` and ``fit``).
+    scan), ``attribute_names`` (``None`` for a class model), ``settings`` and
+    ``fit``).
 
     Parameters
     ----------
@@ -589,7 +590,9 @@ def _describe(record):
     kind = record.get("kind") or "scans of no stated kind"
     cr = record.get("context_range")
     return (f"model: sklearn-scenecrf {record.get('version')}, {kind}, "
-            f"{len(record['classes'])} classes, {record.get('potentials', '?')} potentials, "
+            f"{len(record['classes'])} "
+            f"{'attributes' if record.get('attribute_names') else 'classes'}, "
+            f"{record.get('potentials', '?')} potentials, "
             f"context range {cr if cr is None else format(cr, 'g')} m, trained on "
             f"{record.get('n_scenes', '?')} scans ({record.get('created', '?')})")
 
@@ -664,7 +667,20 @@ def cmd_train(args, parser):
         parts = None
     parts = _parts_for(parts, int_labels, args.object_parts)
 
+    attribute_names = None
+    if args.attributes:
+        scenes, attribute_names = _with_attributes(scenes, kind)
+        parts = None  # object parts group classes; attributes have none
+        from ..inference import SINGLE_LABEL_ONLY
+
+        if args.inference in SINGLE_LABEL_ONLY:
+            if args.inference != "qpbo_complete":  # the default
+                raise CLIError(f"--inference {args.inference} labels one class a segment; "
+                               "with --attributes use qpbo, lp or mip")
+            args.inference = "qpbo"
     pipe = _pipeline(args, args.potentials, parts, context_range)
+    if args.attributes:
+        pipe.set_params(mrf__multilabel=True)
     # the stages below report the per-scene work; verbose adds the learner's own bar
     pipe.set_params(mrf__verbose=args.verbose)
     segmenter = pipe.named_steps["segment"].fit(scenes)
@@ -699,6 +715,7 @@ def cmd_train(args, parser):
         save_model(out, pipe, kind=kind, context_range=float(context_range),
                    object_parts=[[_py(c) for c in obj] for obj in parts] if parts else None,
                    potentials=args.potentials, source=source, n_scenes=len(scenes),
+                   attribute_names=attribute_names,
                    training_scan_hashes=[_scan_hash(s) for s in scenes],
                    n_segments=int(sum(g.n_nodes for g in graphs)),
                    settings={"C": args.C, "inference": args.inference,
@@ -707,15 +724,45 @@ def cmd_train(args, parser):
                    fit={"seconds": round(time.perf_counter() - t_start, 2),
                         "n_iter": int(clf.n_iter_), "converged": bool(clf.converged_)})
         st.note = str(out)
-    print(f"trained on {len(scenes)} scans ({source}): {len(clf.classes_)} classes, "
+    what = "attributes" if attribute_names is not None else "classes"
+    print(f"trained on {len(scenes)} scans ({source}): {len(clf.classes_)} {what}, "
           f"{sum(g.n_nodes for g in graphs)} segments, {args.potentials} potentials, "
           f"context range {context_range:g} m")
     print(f"learning: {clf.n_iter_} rounds, "
           f"{_learning_state(clf)}; "
           f"total {time.perf_counter() - t_start:.1f} s")
-    print(f"classes: {' '.join(str(c) for c in clf.classes_)}")
+    if attribute_names is not None:
+        print(f"attributes: {' '.join(attribute_names)}")
+    else:
+        print(f"classes: {' '.join(str(c) for c in clf.classes_)}")
     print(f"wrote {out}")
     return 0
+
+
+def _with_attributes(scenes, kind):
+    """The scans with per-point attributes (their own, or their classes' by the paper's map)."""
+    from ..crf import ATTRIBUTES, attribute_matrix
+
+    out, names = [], None
+    for s in scenes:
+        if s.attributes is None:
+            if kind is None or s.labels is None or s.labels.dtype.kind not in "US":
+                raise CLIError(f"{s.name}: no attr_<name> fields; give --kind office or home "
+                               "to take the paper's attributes of the scan's class names")
+            A = np.zeros((s.n_points, len(ATTRIBUTES)), dtype=np.int8)
+            known = s.labelled
+            try:
+                A[known] = attribute_matrix(s.labels[known], kind=kind)
+            except ValueError as exc:
+                raise CLIError(f"{s.name}: {exc}; give the scans attr_<name> fields") from None
+            s = s.replace(attributes=A, attribute_names=ATTRIBUTES)
+        these = tuple(str(a) for a in s.attribute_names)
+        if names is not None and these != names:
+            raise CLIError(f"{s.name} has the attributes {', '.join(these)}, the scans before "
+                           f"it {', '.join(names)}: give every scan the same ones")
+        names = these
+        out.append(s)
+    return out, list(names)
 
 
 @contextlib.contextmanager
@@ -779,6 +826,8 @@ def cmd_label(args, parser):
         scan = _read(scan_path)
         st.note = f"{scan.n_points} points"
     trained_on = _warn_if_trained_on(record, scan, scan_path, progress)
+    if record.get("attribute_names"):
+        return _label_attributes(record, scan, scan_path, ply, table, progress, args.inference)
     pred, seconds = _predict(record, scan, progress, args.inference)
     # one palette for the .ply, the .png and `scenecrf view`'s page (plotting.class_palette):
     # class k of the model's classes gets colour k; the .ply records string classes, so
@@ -824,6 +873,56 @@ def cmd_label(args, parser):
     for v, c in sorted(zip(seg_vals.tolist(), seg_counts.tolist()), key=lambda t: -t[1]):
         print(f"{v:{width}s} {c:8d} {points.get(v, 0):9d}")
     print(f"wrote {ply} (coloured by class), {table} and {png}")
+    return 0
+
+
+def _label_attributes(record, scan, scan_path, ply, table, progress, inference=None):
+    """``label`` with an attribute model: every segment's attributes (no picture)."""
+    from ..pointcloud import write_scene
+
+    model, names = record["pipeline"], record["attribute_names"]
+    if inference is not None:
+        model.named_steps["mrf"].set_params(inference=inference)
+    t = time.perf_counter()
+    with progress.stage("labelling") as st:
+        segmented = model[:1].transform([scan])
+        (graph,) = model[1:-1].transform(segmented)
+        (Y,) = model[-1].predict([graph])
+        seconds = time.perf_counter() - t
+        st.note = f"{graph.n_nodes} segments in {seconds:.1f} s"
+    scene = segmented[0]
+    row_of = np.full(int(scene.segments.max()) + 2, -1)
+    row_of[np.asarray(graph.segment_ids)] = np.arange(graph.n_nodes)
+    rows = row_of[scene.segments]  # -1 (no segment) picks the last, unused slot
+    per_point = np.where((rows >= 0)[:, None], np.vstack([Y, np.zeros((1, len(names)))])[rows],
+                         0).astype(np.int8)
+    words = [";".join(n for n, on in zip(names, y) if on) for y in Y]
+    point_words = np.array(words + [""], dtype=object)[rows].astype(str)
+    with progress.stage("writing") as st:
+        with _writing("labelled cloud", ply), atomic_path(ply) as tmp:
+            write_scene(scene.replace(labels=point_words, attributes=per_point,
+                                      attribute_names=names), tmp)
+        centroids = graph.metadata.get("centroids")
+        with _writing("segment table", table), \
+                atomic_open(table, "w", newline="", encoding="utf-8") as fh:
+            w = csv.writer(fh)
+            w.writerow(["segment_id", "attributes", "n_points", "centroid_x", "centroid_y",
+                        "centroid_z", *names])
+            counts = np.bincount(rows[rows >= 0], minlength=graph.n_nodes)
+            for k, sid in enumerate(graph.segment_ids):
+                c = centroids[k] if centroids is not None else (np.nan,) * 3
+                w.writerow([int(sid), words[k], int(counts[k]), f"{c[0]:.4f}", f"{c[1]:.4f}",
+                            f"{c[2]:.4f}", *map(int, Y[k])])
+        st.note = f"{ply}, {table}"
+    print(_describe(record))
+    print(f"{scan_path.name}: {scan.n_points} points, {graph.n_nodes} segments; attributes "
+          f"predicted in {seconds:.1f} s")
+    for k, sid in enumerate(graph.segment_ids):
+        print(f"segment {int(sid)}: {words[k].replace(';', ', ') or '(none)'}")
+    share = Y.mean(axis=0) if len(Y) else np.zeros(len(names))
+    print("share of segments with each attribute: "
+          + ", ".join(f"{n} {100 * v:.0f} %" for n, v in zip(names, share)))
+    print(f"wrote {ply} (attr_<name> fields, labels = the attributes) and {table}")
     return 0
 
 
@@ -1093,6 +1192,11 @@ def build_parser():
                    help="seed of the simulation (a stream of it that `scenecrf simulate` "
                         "never uses, so its scans are never training scans)")
     t.add_argument("--out", default="model.skops", help="model file to write")
+    t.add_argument("--attributes", action="store_true",
+                   help="learn attributes (multi-label: each segment gets any number of them) "
+                        "instead of classes: the scans' attr_<name> fields, or, for scans "
+                        "without them, the paper's ten attributes of their classes (--kind "
+                        "office or home); `label` then prints every segment's attributes")
     _add_model_options(t)
     t.add_argument("--n-jobs", type=int, default=1, help="worker processes")
     noise = t.add_mutually_exclusive_group()

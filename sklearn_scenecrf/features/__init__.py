@@ -8,6 +8,7 @@ from ._featurizers import (
                            EdgeGraphBuilder,
                            NodeFeaturizer,
                            close_segment_pairs,
+                           segment_attributes,
 )
 from ._hog import N_HOG, felzenszwalb_hog
 from ._stacking import SceneGraphStacker
@@ -20,6 +21,7 @@ __all__ = [
     "NODE_FEATURE_NAMES",
     "EDGE_FEATURE_NAMES",
     "close_segment_pairs",
+    "segment_attributes",
     "felzenszwalb_hog",
     "N_HOG",
     "SceneGraphStacker",

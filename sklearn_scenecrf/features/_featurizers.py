@@ -25,7 +25,7 @@ from ..utils._voxels import voxel_keys
 from ._hog import N_HOG, felzenszwalb_hog
 
 __all__ = ["NodeFeaturizer", "EdgeGraphBuilder", "NODE_FEATURE_NAMES", "EDGE_FEATURE_NAMES",
-           "close_segment_pairs"]
+           "close_segment_pairs", "segment_attributes"]
 
 _H_BINS, _S_BINS, _V_BINS = 6, 4, 4
 #: Names of the 56 node features, in column order (``get_feature_names_out``).
@@ -134,6 +134,41 @@ def _boundary_distance(points_xy, centroids_xy):
                 / np.maximum(np.einsum("ed,ed->e", ab, ab), 1e-12), 0, 1)
     closest = a[None] + t[..., None] * ab[None]
     return np.min(np.linalg.norm(centroids_xy[:, None] - closest, axis=2), axis=1)
+
+
+def segment_attributes(scene, segment_ids):
+    """0/1 attributes of segments: those held by at least half of a segment's points.
+
+    Parameters
+    ----------
+    scene : Scene
+        With ``segments`` and ``attributes``.
+    segment_ids : array-like of int
+        The segments, in the order of the rows returned.
+
+    Returns
+    -------
+    attributes : ndarray of shape (n_segments, n_attributes), int8
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from sklearn_scenecrf import Scene
+    >>> from sklearn_scenecrf.features import segment_attributes
+    >>> s = Scene(np.zeros((4, 3)), segments=[0, 0, 0, 1],
+    ...           attributes=[[1, 0], [1, 1], [0, 0], [0, 1]], attribute_names=["a", "b"])
+    >>> segment_attributes(s, [0, 1]).tolist()
+    [[1, 0], [0, 1]]
+    """
+    ids = np.asarray(segment_ids, dtype=np.intp)
+    row_of = np.full(max(int(scene.segments.max()), int(ids.max(initial=0))) + 1, -1)
+    row_of[ids] = np.arange(len(ids))  # segment ids are small ints
+    row = np.where(scene.segments >= 0, row_of[np.maximum(scene.segments, 0)], -1)
+    hit = row >= 0
+    total = np.zeros((len(ids), scene.attributes.shape[1]))
+    np.add.at(total, row[hit], scene.attributes[hit])
+    count = np.bincount(row[hit], minlength=len(ids))[:, None]
+    return ((count > 0) & (2 * total >= count)).astype(np.int8)
 
 
 def scene_node_features(scene, hog_cell_size="auto"):
@@ -349,8 +384,12 @@ class NodeFeaturizer(VerboseDefaultMixin, TransformerMixin, BaseEstimator,
                               n_jobs=self.n_jobs, bar=bar)
         out = []
         for s, (F, labels, ids, geo) in zip(scenes, parts):
-            out.append(SceneGraph(F, labels=labels, scene_id=s.name, segment_ids=ids,
-                                  metadata=geo))
+            attributes = None
+            if s.attributes is not None:
+                attributes = segment_attributes(s, ids)
+                geo = {**geo, "attribute_names": list(s.attribute_names)}
+            out.append(SceneGraph(F, labels=labels, attributes=attributes, scene_id=s.name,
+                                  segment_ids=ids, metadata=geo))
         log(_logger, self.verbose, 1, "NodeFeaturizer: %d scenes, %d segments featurised in "
             "%.2f s", len(out), sum(g.n_nodes for g in out), time.perf_counter() - t0)
         return out

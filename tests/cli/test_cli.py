@@ -894,3 +894,33 @@ def test_train_reads_other_formats_and_s3dis_rooms(tmp_path):
     (tmp_path / "empty").mkdir()
     res = run("train", tmp_path / "empty", "--out", "n.skops", cwd=tmp_path)
     assert res.returncode == 2 and "holds no point files" in res.stderr
+
+
+def test_train_and_label_attributes(tmp_path):
+    res = run("simulate", 1, "--out-dir", "scans", *SMALL, "-q", cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    res = run("train", "--simulate", 4, *SMALL, "--attributes", "--out", "a.skops", *FAST,
+              cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    assert "10 attributes" in res.stdout and "attributes: wall floor" in res.stdout
+    record = load_model(tmp_path / "a.skops")
+    assert record["attribute_names"][:2] == ["wall", "floor"]
+    assert record["pipeline"].named_steps["mrf"].multilabel
+    (scan,) = sorted((tmp_path / "scans").glob("*.ply"))
+    res = run("label", "a.skops", scan, "--out-dir", "o", "-q", cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    lines = [ln for ln in res.stdout.splitlines() if ln.startswith("segment ")]
+    assert lines and all(":" in ln for ln in lines)
+    rows = list(csv.DictReader(open(tmp_path / "o" / f"{scan.stem}_segments.csv")))
+    assert len(rows) == len(lines)
+    for row, line in zip(rows, lines):
+        on = [a for a in record["attribute_names"] if row[a] == "1"]
+        assert row["attributes"] == ";".join(on)  # the words and the 0/1 columns agree
+        assert line.split(": ", 1)[1] == (", ".join(on) or "(none)")
+    out = read_scene(tmp_path / "o" / f"{scan.stem}_labelled.ply")
+    assert out.attribute_names == tuple(record["attribute_names"])
+    assert out.attributes.shape == (out.n_points, 10)
+    # an inference that labels one class a segment cannot give attributes
+    res = run("train", "--simulate", 2, *SMALL, "--attributes", "--out", "b.skops",
+              "--inference", "expansion", *FAST, cwd=tmp_path)
+    assert res.returncode == 2 and "with --attributes use qpbo, lp or mip" in res.stderr
