@@ -21,7 +21,7 @@ if typing.TYPE_CHECKING:  # the lazy names below, for type checkers and IDEs
         SceneGraphBinner,
         SceneGraphStacker,
     )
-    from .graphs import SceneGraph
+    from .graphs import SceneGraph, point_labels
     from .inference import (
         INFERENCE_METHODS,
         InferenceFallbackWarning,
@@ -41,6 +41,7 @@ if typing.TYPE_CHECKING:  # the lazy names below, for type checkers and IDEs
         ParsimoniousMRFClassifier,
         cross_val_predict_scenes,
         make_scene_pipeline,
+        predict_points,
         scene_scorer,
     )
     from .persistence import (
@@ -57,7 +58,6 @@ if typing.TYPE_CHECKING:  # the lazy names below, for type checkers and IDEs
         plot_confusion_matrix,
         plot_labelled_scene,
         plot_objects,
-        point_labels,
         view_scene,
     )
     from .pointcloud import (
@@ -100,6 +100,7 @@ _LAZY = {
     "ParsimoniousMRFClassifier": "model",
     "make_scene_pipeline": "model",
     "scene_scorer": "model",
+    "predict_points": "model",
     "cross_val_predict_scenes": "model",
     "ModelVersionError": "persistence",
     "UntrustedModelError": "persistence",
@@ -111,7 +112,7 @@ _LAZY = {
     "plot_confusion_matrix": "plotting",
     "plot_labelled_scene": "plotting",
     "plot_objects": "plotting",
-    "point_labels": "plotting",
+    "point_labels": "graphs",
     "view_scene": "plotting",
     "class_palette": "plotting",
     "Scene": "pointcloud",

@@ -37,6 +37,7 @@ MODULES = [
     "sklearn_scenecrf.inference._qpbo", "sklearn_scenecrf.plotting._plots",
     "sklearn_scenecrf.plotting._viewer", "sklearn_scenecrf.metrics._points",
     "sklearn_scenecrf.model._selection", "sklearn_scenecrf.pointcloud._organised",
+    "sklearn_scenecrf.graphs._points", "sklearn_scenecrf.model._points",
     "sklearn_scenecrf.pointcloud._gravity", "sklearn_scenecrf.pointcloud._formats",
     "sklearn_scenecrf.search._objects", "sklearn_scenecrf.persistence._model_files",
 ]

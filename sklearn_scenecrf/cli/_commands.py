@@ -834,7 +834,8 @@ def cmd_label(args, parser):
     # integer ones keep their own colour (label k: colour k), which a file read back gives
     classes = [_py(c) for c in pred.classes] if pred.classes.dtype.kind in "US" else None
     with progress.stage("writing") as st:
-        per_point = pred.point_labels()
+        per_point = pred.point_labels(
+            unsegmented="nearest" if args.label_unsegmented else "mark")
         with _writing("labelled cloud", ply), atomic_path(ply) as tmp:
             write_labelled_scene(pred.scene, tmp, per_point, classes=classes)
         with _writing("segment table", table), \
@@ -1228,6 +1229,9 @@ def build_parser():
     lab.add_argument("--png", default=None,
                      help="picture to write: the scan coloured by predicted class, beside "
                           "its own labels if it has them (default OUT_DIR/<scan>_labelled.png)")
+    lab.add_argument("--label-unsegmented", action="store_true",
+                     help="points in no segment take the label of the nearest point that has "
+                          "one (default: they stay unlabelled)")
     lab.add_argument("--inference", type=_inference_name, default=None,
                      help="override the model's inference backend (e.g. mip)")
     _trusted_option(lab)

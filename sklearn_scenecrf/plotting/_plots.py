@@ -8,7 +8,8 @@
   located, boxed in the cloud;
 - :func:`plot_confusion_matrix`: true against predicted segment classes over
   many scenes;
-- :func:`point_labels`: per-segment labels spread to the points, for drawing
+- :func:`point_labels` (from :mod:`sklearn_scenecrf.graphs`): per-segment labels spread
+  to the points, for drawing
   or writing a labelled cloud.
 """
 
@@ -18,7 +19,7 @@ import numpy as np
 
 from ..utils._atomic import atomic_path
 
-__all__ = ["class_palette", "point_labels", "plot_labelled_scene", "plot_objects",
+__all__ = ["class_palette", "plot_labelled_scene", "plot_objects",
            "plot_confusion_matrix"]
 
 
@@ -38,55 +39,6 @@ def _pyplot():
     import matplotlib.pyplot as plt
 
     return plt
-
-
-def point_labels(scene, graph, segment_labels, missing=""):
-    """Spread per-segment labels (aligned with ``graph.segment_ids``) to the points.
-
-    Parameters
-    ----------
-    scene : Scene
-        The segmented scene the graph was built from (``scene.segments``
-        set).
-    graph : SceneGraph
-        Its graph; ``graph.segment_ids[k]`` is the segment of node ``k``.
-    segment_labels : array-like of shape (n_nodes,)
-        One label per node, e.g. one scene's output of ``predict``.
-    missing : str or int, default=""
-        Label of points in no segment (``segments == -1``) or in a segment
-        the graph does not have.
-
-    Returns
-    -------
-    labels : ndarray of shape (n_points,)
-        Strings when the segment labels are strings.
-
-    Raises
-    ------
-    ValueError
-        If the scene has no segments.
-
-    Examples
-    --------
-    >>> import numpy as np
-    >>> from sklearn_scenecrf import Scene, SceneGraph
-    >>> from sklearn_scenecrf.plotting import point_labels
-    >>> scene = Scene(np.zeros((4, 3)), segments=[0, 0, 5, -1])
-    >>> graph = SceneGraph(np.zeros((2, 1)), segment_ids=[0, 5])
-    >>> point_labels(scene, graph, ["wall", "floor"]).tolist()
-    ['wall', 'wall', 'floor', '']
-    """
-    seg_labels = np.asarray(segment_labels)
-    ids = np.asarray(graph.segment_ids)
-    out = np.full(scene.n_points, missing, dtype=object)
-    if scene.segments is None:
-        raise ValueError("the scene has no segments")
-    order = np.argsort(ids)
-    pos = np.searchsorted(ids[order], scene.segments)
-    pos = np.clip(pos, 0, len(ids) - 1)
-    hit = (scene.segments >= 0) & (ids[order][pos] == scene.segments)
-    out[hit] = seg_labels[order][pos[hit]]
-    return out.astype(str) if seg_labels.dtype.kind in "OUS" else out
 
 
 def _point_labels(name, labels, n_points):

@@ -22,7 +22,7 @@ from sklearn.utils.validation import check_is_fitted
 
 from ..crf import single_change_scores
 from ..features import close_segment_pairs
-from ..graphs import SceneGraph
+from ..graphs import SceneGraph, point_labels
 from ..metrics import UNLABELLED
 from ..pointcloud import Scene
 
@@ -141,21 +141,22 @@ class SegmentPrediction:
         """The label of segments the inference left without a class."""
         return UNLABELLED["str"] if self.classes.dtype.kind in "US" else UNLABELLED["int"]
 
-    def point_labels(self, missing=None):
+    def point_labels(self, missing=None, unsegmented="mark"):
         """Per-point labels: the segment's label, ``missing`` for points in no segment.
 
         Points of unlabelled segments get ``missing`` too; by default ``""``
         for string classes, -1 for integer ones (what
         :func:`~sklearn_scenecrf.pointcloud.write_labelled_scene` takes as unlabelled).
+        With ``unsegmented="nearest"`` points in no segment take the label of
+        the nearest point that has one (:func:`~sklearn_scenecrf.graphs.point_labels`).
         """
-        from ..plotting import point_labels
-
         is_str = self.classes.dtype.kind in "US"
         if missing is None:
             missing = "" if is_str else -1
         lab = np.asarray(self.labels)
         lab = np.where(lab == self.unlabelled, missing, lab)
-        out = point_labels(self.scene, self.graph, lab, missing=missing)
+        out = point_labels(self.scene, self.graph, lab, missing=missing,
+                           unsegmented=unsegmented)
         return out.astype(str) if is_str else out.astype(np.int64)
 
 

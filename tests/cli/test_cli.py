@@ -924,3 +924,19 @@ def test_train_and_label_attributes(tmp_path):
     res = run("train", "--simulate", 2, *SMALL, "--attributes", "--out", "b.skops",
               "--inference", "expansion", *FAST, cwd=tmp_path)
     assert res.returncode == 2 and "with --attributes use qpbo, lp or mip" in res.stderr
+
+
+def test_label_unsegmented_points_get_their_nearest_neighbours_label(tmp_path):
+    res = run("simulate", 1, "--out-dir", "scans", *SMALL, "-q", cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    res = run("train", "--simulate", 3, *SMALL, "--out", "m.skops", *FAST, cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    (scan,) = sorted((tmp_path / "scans").glob("*.ply"))
+    for flag, out in (([], "a"), (["--label-unsegmented"], "b")):
+        res = run("label", "m.skops", scan, "--out-dir", out, "-q", *flag, cwd=tmp_path)
+        assert res.returncode == 0, res.stderr
+    a = read_scene(tmp_path / "a" / f"{scan.stem}_labelled.ply")
+    b = read_scene(tmp_path / "b" / f"{scan.stem}_labelled.ply")
+    free = a.segments < 0
+    assert free.any() and (a.labels[free] == "").all() and (b.labels != "").all()
+    np.testing.assert_array_equal(a.labels[~free], b.labels[~free])
