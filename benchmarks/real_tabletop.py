@@ -236,25 +236,23 @@ def labelled_scene(frame, segments, up, name):
     return scene.replace(points=scene.points @ rotation_to_z(up).T, labels=classes, name=name)
 
 
-def predict_points(pipe, scene):
-    """Every point's predicted class: its segment's, or its nearest segmented point's."""
-    from scipy.spatial import cKDTree
+def fit_model(train, overrides, select_c):
+    """The recipe fitted on ``train``; with ``select_c``, C chosen by 3-fold inner CV."""
+    from sklearn.model_selection import GridSearchCV
 
-    from sklearn_scenecrf.plotting import point_labels
+    from sklearn_scenecrf import make_scene_pipeline, scene_scorer
 
-    (graph,) = pipe[:-1].transform([scene])
-    (pred,) = pipe[-1].predict([graph])
-    out = point_labels(scene, graph, pred)
-    free = scene.segments < 0
-    if free.any():
-        _, nearest = cKDTree(scene.points[~free]).query(scene.points[free])
-        out[free] = out[~free][nearest]
-    return out
+    pipe = make_scene_pipeline(segment="passthrough", **overrides)
+    if not select_c:
+        return pipe.fit(train)
+    search = GridSearchCV(pipe, {"mrf__C": list(select_c)}, cv=3,
+                          scoring=scene_scorer("accuracy")).fit(train)
+    return search.best_estimator_
 
 
-def labelling(scenes):
+def labelling(scenes, select_c=None):
     """Leave-one-frame-out table-against-object scores of both models."""
-    from sklearn_scenecrf import make_scene_pipeline
+    from sklearn_scenecrf import predict_points
     from sklearn_scenecrf.metrics import point_scores
 
     rows, per_model = [], {m: ([], []) for m in LABEL_MODELS}
@@ -263,8 +261,9 @@ def labelling(scenes):
         row = {"frame": test.name}
         for model, overrides in LABEL_MODELS.items():
             t = time.perf_counter()
-            pipe = make_scene_pipeline(segment="passthrough", **overrides).fit(train)
-            pred = predict_points(pipe, test)
+            pipe = fit_model(train, overrides, select_c)
+            (pred,) = predict_points(pipe, [test])  # points in no segment: the nearest's
+            row[f"{model}_C"] = float(pipe.named_steps["mrf"].C)
             row[f"{model}_s"] = time.perf_counter() - t
             sc = point_scores(test.labels, pred, labels=["table", "object"])
             row[f"{model}_accuracy"], row[f"{model}_mIoU"] = sc["accuracy"], sc["mIoU"]
@@ -357,6 +356,9 @@ def main(argv=None):
                    help="also learn table against object, leave one frame out")
     p.add_argument("--labelling-only", action="store_true",
                    help="the labelling section alone (implies --no-baseline)")
+    p.add_argument("--select-C", default=None, metavar="C1,C2,...",
+                   help="choose each model's C by 3-fold inner cross-validation (segment "
+                        "accuracy) on the training frames of every fold, from these values")
     p.add_argument("--json", default=None)
     args = p.parse_args(argv)
     if args.labelling_only:
@@ -397,7 +399,8 @@ def main(argv=None):
     if args.labelling:
         if len(scenes) < 2:
             p.error("--labelling needs at least two frames")
-        lrows, lsummary, ltargets = labelling(scenes)
+        select_c = [float(c) for c in args.select_C.split(",")] if args.select_C else None
+        lrows, lsummary, ltargets = labelling(scenes, select_c)
         print()
         for r in lrows:
             print(" ".join(f"{k}={v:.4f}" if isinstance(v, float) else f"{v:>8s}"
