@@ -54,7 +54,7 @@ API_SUBMODULE_ITEMS = [
     ("sklearn_scenecrf.pointcloud", ["SUPPORTED_EXTENSIONS", "UNLABELLED_COLOR"], ["class_colors"]),
     ("sklearn_scenecrf.pointcloud", [], ["OrganisedFrame", "read_organised", "frame_from_rgbd",
                                          "organised_normals", "segment_organised",
-                                         "estimate_up"]),
+                                         "estimate_up", "align_to_gravity"]),
     ("sklearn_scenecrf.features", ["NODE_FEATURE_NAMES", "EDGE_FEATURE_NAMES"], []),
     ("sklearn_scenecrf.features", ["N_HOG"], ["felzenszwalb_hog"]),
     ("sklearn_scenecrf.crf", [], ["JointFeatureMap", "class_pair_mask"]),

@@ -1,9 +1,10 @@
 """Point clouds: the :class:`Scene` dataclass, readers and writers of point files (PCD,
 PLY, XYZ/PTS/TXT, ``.npy``, LAS/LAZ, S3DIS rooms), simulated Kinect captures of offices
-and homes, organised RGB-D frames and their grid segmentation, the direction of gravity,
-and the over-segmentation into segments.
+and homes, organised RGB-D frames (a scene's pixel grid) and their grid segmentation, the
+direction of gravity and the rotation that puts up along +z, and the
+over-segmentation into segments.
 """
-from ._gravity import estimate_up
+from ._gravity import align_to_gravity, estimate_up
 from ._io import SUPPORTED_EXTENSIONS, read_scene, write_labelled_scene, write_scene
 from ._organised import (
                   OrganisedFrame,
@@ -42,6 +43,7 @@ __all__ = [
     "organised_normals",
     "segment_organised",
     "estimate_up",
+    "align_to_gravity",
     "OFFICE_CLASSES",
     "HOME_CLASSES",
     "OFFICE_OBJECT_PARTS",

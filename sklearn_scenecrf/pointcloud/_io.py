@@ -85,6 +85,18 @@ labels            ``labels`` (as stored) or          same
   ``attr_<name k>`` (``uchar`` 0/1; the name percent-encoded like the class
   names), read back in field order with its names; a value other than 0 or
   1 is an error naming the field and row.
+* The pixel grid (``Scene.grid_shape``, ``Scene.grid_index``): an organised
+  PCD file (``HEIGHT`` > 1) is read with its grid, row ``r * WIDTH + c`` the
+  pixel ``(r, c)``; a pixel whose coordinates are not all finite (PCL's NaN
+  points) is a hole, left out of the scene whatever ``remove_nonfinite``
+  says (only its coordinates are looked at), and the points dropped as
+  non-finite with ``remove_nonfinite=True`` become holes too.
+  :func:`write_scene` writes a scene with a grid to PCD as an organised
+  cloud (``WIDTH x HEIGHT`` rows, NaN coordinates at the holes, -1 or 0 in
+  their integer fields); to PLY and text files as a ``grid_index`` field
+  (``int``) and a ``scenecrf_grid HEIGHT WIDTH`` comment, read back
+  together.  ``.npy`` files cannot hold the shape: the grid is not written
+  there (with a warning).
 
 Precision: :func:`write_scene` stores coordinates, colours and normals as
 float64 (PCD ``F 8``, PLY ``double``; ASCII files use the shortest decimal
@@ -96,8 +108,9 @@ precision (float32 coordinates become the float64 of that float32; ASCII
 values are parsed as float64).
 
 Not stored: ``cameras``, ``intrinsics``, ``images`` and ``pixels`` (the
-capture), and any PLY element other than ``vertex`` (e.g. faces, which are
-skipped when reading).
+capture; a scene with a grid and no cameras is taken to be in its camera's
+coordinates), and any PLY element other than ``vertex`` (e.g. faces, which
+are skipped when reading).
 """
 
 import io as _stdio
@@ -140,6 +153,8 @@ SUPPORTED_EXTENSIONS = (".pcd", ".ply", ".xyz", ".pts", ".txt", ".npy", ".las", 
 _WRITABLE = (".pcd", ".ply", ".xyz", ".pts", ".txt", ".npy")
 
 _CLASSES_TAG = "scenecrf_classes"
+# the pixel grid of a scene in a PLY or text file (a PCD file is organised instead)
+_GRID_TAG = "scenecrf_grid"
 # attribute k is the field attr_<percent-encoded name k>
 _ATTR_PREFIX = "attr_"
 
@@ -184,7 +199,12 @@ def read_scene(path, *, remove_nonfinite=False, name=None, columns=None,
     mapping of each format; in short:
 
     * PCD / PLY: fields by name (module docstring), e.g. the Cornell layout
-      ``x y z rgb cameraIndex distance segment label``.
+      ``x y z rgb cameraIndex distance segment label``.  An organised PCD
+      file (``HEIGHT`` > 1, a Kinect frame) keeps its pixel grid:
+      ``grid_shape`` is ``(HEIGHT, WIDTH)`` and ``grid_index`` each point's
+      pixel; its NaN points are the grid's holes, left out without
+      ``remove_nonfinite``.  A file :func:`write_scene` wrote from a scene
+      with a grid has it back.
     * Text: one point a line, values separated by whitespace, commas or
       semicolons; ``#`` comments.  The columns are named by ``columns``, else
       by a header line (``//x y z r g b``, CloudCompare's, or a line of
@@ -216,7 +236,9 @@ def read_scene(path, *, remove_nonfinite=False, name=None, columns=None,
     remove_nonfinite : bool, default=False
         Drop the points whose coordinates, colours, normals or integer
         fields hold NaN or inf (every per-point field consistently).  When
-        False such points raise a ValueError.
+        False such points raise a ValueError.  (The holes of an organised
+        PCD file are left out either way; the points dropped become holes
+        of its grid.)
     name : str, default=None
         The scene's name; the file name without extension (the folder's
         name for S3DIS) by default.
@@ -232,7 +254,8 @@ def read_scene(path, *, remove_nonfinite=False, name=None, columns=None,
     Returns
     -------
     scene : Scene
-        With ``metadata`` holding ``path``, ``format`` (e.g. ``"pcd
+        With ``grid_shape`` and ``grid_index`` for an organised file, and
+        ``metadata`` holding ``path``, ``format`` (e.g. ``"pcd
         binary"``), and when present ``classes``, ``distance``,
         ``extra_fields``, ``n_removed_nonfinite``, ``color_range``,
         ``columns`` (text and ``.npy``: the names given to the columns) and
@@ -315,12 +338,14 @@ def read_scene(path, *, remove_nonfinite=False, name=None, columns=None,
         # A float32 signalling NaN (a flipped bit) warns "invalid value" when widened; it
         # is a NaN like any other here, handled as such.
         with np.errstate(invalid="ignore"):
+            layout = None
             if ext == ".pcd":
-                cols, kinds, comments, fmt = _read_pcd(path, raw)
+                cols, kinds, comments, fmt, layout = _read_pcd(path, raw)
             else:
                 cols, kinds, comments, fmt = _read_ply(path, raw)
             return _scene_from_columns(path, cols, kinds, comments, fmt, size=len(raw),
-                                       remove_nonfinite=remove_nonfinite, name=name)
+                                       remove_nonfinite=remove_nonfinite, name=name,
+                                       layout=layout)
     if ext == "s3dis":
         cols, comments, fmt, more = _read_s3dis(path,
                                                 instances_as_segments=instances_as_segments)
@@ -346,7 +371,12 @@ def write_scene(scene, path, *, colors=None, binary=True):
     Points, colours, normals, ``camera_index``, ``segments``, ``labels``
     and ``attributes`` (one field ``attr_<name>`` each, 0/1) are written so
     that :func:`read_scene` gives back equal arrays; ``metadata["distance"]``
-    and ``metadata["extra_fields"]`` too.  String labels are written as int
+    and ``metadata["extra_fields"]`` too, and the pixel grid
+    (``grid_shape``, ``grid_index``): a ``.pcd`` file is then organised
+    (``HEIGHT x WIDTH`` rows, NaN at the holes, as PCL writes a Kinect
+    frame), PLY and text files get a ``grid_index`` field and a
+    ``scenecrf_grid HEIGHT WIDTH`` comment, and ``.npy`` files leave it out
+    with a warning.  String labels are written as int
     codes plus a ``scenecrf_classes`` header comment (module docstring), or
     as strings in ``.npy``.
 
@@ -458,16 +488,30 @@ def write_scene(scene, path, *, colors=None, binary=True):
     if scene.attributes is not None:
         columns += [(_ATTR_PREFIX + quote(a, safe=""), scene.attributes[:, j], "u1")
                     for j, a in enumerate(scene.attribute_names)]
-    columns += _metadata_columns(scene, ext)
+    comments = ["created by sklearn-scenecrf"]
+    grid = scene.grid_shape
+    if grid is not None and ext == ".npy":
+        warnings.warn(f"{path}: the scene's grid (grid_shape, grid_index) is not written: .npy "
+                      "files have no room for it (PCD, PLY and text files keep it)",
+                      stacklevel=2)
+        grid = None
+    elif grid is not None and ext != ".pcd":
+        columns.append(("grid_index", scene.grid_index, "i4"))
+        comments.append(f"{_GRID_TAG} {grid[0]} {grid[1]}")
+    columns += _metadata_columns(scene, ext, grid_taken=grid is not None)
     # Every value must fit its field's type (no wraparound), checked before writing.
     columns = [(f, _fit(path, f, v, c), c) for f, v, c in columns]
+    rows = n
+    if grid is not None and ext == ".pcd":  # organised: a row a pixel, NaN at the holes
+        rows = grid[0] * grid[1]
+        columns = [(f, _on_grid(f, v, scene.grid_index, rows), c) for f, v, c in columns]
 
-    comments = ["created by sklearn-scenecrf"]
     if classes is not None:
         comments.append(" ".join([_CLASSES_TAG] + [quote(str(c), safe="") for c in classes]))
     with atomic_open(path, "wb") as fh:  # the old file stays until the new one is whole
         if ext == ".pcd":
-            _write_pcd(fh, n, columns, comments, binary)
+            _write_pcd(fh, rows, columns, comments, binary,
+                       layout=(1, n) if grid is None else grid)
         elif ext == ".ply":
             _write_ply(fh, n, columns, comments, binary)
         elif ext == ".npy":
@@ -670,7 +714,9 @@ def _read_pcd(path, raw):
                          "binary_compressed")
     cols = {f: v for f, v in cols.items() if not f.startswith("__pad")}
     kinds = {f: np.dtype(d) for f, d in zip(names, dtypes)}
-    return cols, kinds, comments, f"pcd {fmt}"
+    # (HEIGHT, WIDTH): the grid of an organised cloud (HEIGHT > 1), as stored
+    layout = (height, width) if "WIDTH" in head else (1, n)
+    return cols, kinds, comments, f"pcd {fmt}", layout
 
 
 def _check_room(path, n, record_size, available):
@@ -929,11 +975,12 @@ def _read_ply(path, raw):
 
 
 def _scene_from_columns(path, cols, kinds, comments, fmt, *, size, remove_nonfinite, name,
-                        more_metadata=None):
+                        more_metadata=None, layout=None):
     """Interpret named per-point columns as a Scene (see the module docstring).
 
     ``size`` is the file's size in bytes, to keep the string labels in proportion;
-    ``more_metadata`` goes into the scene's metadata.
+    ``more_metadata`` goes into the scene's metadata; ``layout`` is a PCD file's
+    ``(HEIGHT, WIDTH)``, a grid when ``HEIGHT > 1``.
     """
     missing = [a for a in _XYZ if a not in cols]
     if missing:
@@ -996,13 +1043,38 @@ def _scene_from_columns(path, cols, kinds, comments, fmt, *, size, remove_nonfin
         per_point["attributes"] = np.column_stack([cols[f] for f in attr_fields])
         used.update(attr_fields)
 
+    grid_shape = None
+    organised = layout is not None and layout[0] > 1
+    if organised:  # the rows are the pixels, row after row
+        grid_shape = tuple(layout)
+        per_point["grid_index"] = np.arange(n, dtype=np.int64)
+    else:
+        grid_shape = _grid_comment(path, comments)
+        if grid_shape is not None:
+            if "grid_index" not in cols:
+                raise ValueError(f"{path}: the {_GRID_TAG} comment needs a grid_index field")
+            per_point["grid_index"] = cols["grid_index"]
+            source["grid_index"] = "grid_index"
+            used.add("grid_index")
+    extra = {f: v for f, v in cols.items() if f not in used}
+    if organised:
+        # A pixel without a point (any coordinate NaN, as PCL writes them) is a hole of
+        # the grid, not a bad point: it is left out whatever remove_nonfinite says.
+        hole = ~np.isfinite(per_point["points"]).all(axis=1)
+        if hole.all():
+            raise ValueError(f"{path}: every pixel of the {layout[0]} x {layout[1]} organised "
+                             "cloud is a hole (NaN coordinates): no points")
+        if hole.any():
+            per_point = {k: v[~hole] for k, v in per_point.items()}
+            extra = {k: v[~hole] for k, v in extra.items()}
+            n = len(per_point["points"])
+
     # Non-finite rows: the float fields, and ASCII int fields that failed to cast.
     bad = np.zeros(n, bool)
     for v in per_point.values():
         if v.dtype.kind == "f":
             bad |= ~np.isfinite(v.reshape(n, -1)).all(axis=1)
     n_bad = int(bad.sum())
-    extra = {f: v for f, v in cols.items() if f not in used}
     if n_bad:
         if not remove_nonfinite:
             raise ValueError(f"{path}: {n_bad} of {n} points hold NaN or inf (coordinates, "
@@ -1015,8 +1087,8 @@ def _scene_from_columns(path, cols, kinds, comments, fmt, *, size, remove_nonfin
         extra = {k: v[keep] for k, v in extra.items()}
     # The int fields go into int64 arrays: integers that do not fit (a uint64
     # beyond 2**63, a float such as 1e30) would wrap around in the cast.
-    for key in ("camera_index", "segments"):
-        if key in per_point:
+    for key in ("camera_index", "segments", "grid_index"):
+        if key in per_point and key in source:
             _check_int64(path, source[key], per_point[key])
 
     if "attributes" in per_point:
@@ -1062,10 +1134,24 @@ def _scene_from_columns(path, cols, kinds, comments, fmt, *, size, remove_nonfin
     if n_bad:
         metadata["n_removed_nonfinite"] = n_bad
     metadata.update(more_metadata or {})
+    if grid_shape is not None:
+        per_point["grid_shape"] = grid_shape
     try:
         return Scene(name=name, metadata=metadata, **per_point)
     except (TypeError, ValueError) as exc:
         raise ValueError(f"{path}: {exc}") from None
+
+
+def _grid_comment(path, comments):
+    """``(height, width)`` of a ``scenecrf_grid HEIGHT WIDTH`` comment, or None."""
+    for c in comments:
+        toks = c.split()
+        if toks and toks[0] == _GRID_TAG:
+            if len(toks) != 3 or not all(_INT.fullmatch(t) and int(t) >= 1 for t in toks[1:]):
+                raise ValueError(f"{path}: bad {_GRID_TAG} comment {c[:60]!r}: it must hold "
+                                 "the grid's height and width, two integers >= 1")
+            return int(toks[1]), int(toks[2])
+    return None
 
 
 def _check_int64(path, field, values):
@@ -1133,7 +1219,22 @@ def _fit(path, field, values, code):
     return v.astype(d)
 
 
-def _metadata_columns(scene, ext):
+def _on_grid(field, values, index, rows):
+    """A column's values on the rows of an organised PCD: the points' pixels filled,
+    the holes NaN (floats), -1 (camera index, segments, labels: none) or 0."""
+    v = np.asarray(values)
+    if v.dtype.kind == "f" and field not in _PACKED_COLOR:
+        fill = np.nan
+    elif field in ("camera_index", "segments", "labels") and v.dtype.kind == "i":
+        fill = -1
+    else:
+        fill = 0
+    out = np.full((rows,) + v.shape[1:], fill, dtype=v.dtype)
+    out[index] = v
+    return out
+
+
+def _metadata_columns(scene, ext, grid_taken=False):
     """``metadata["distance"]`` and ``metadata["extra_fields"]`` as file columns."""
     n = scene.n_points
     wanted = []
@@ -1142,6 +1243,8 @@ def _metadata_columns(scene, ext):
     wanted += list((scene.metadata.get("extra_fields") or {}).items())
     taken = {"x", "y", "z", "rgb", "rgba", "camera_index", "segments", "labels",
              *_COLOR_GROUPS[0], *_COLOR_GROUPS[1], *_NORMAL_GROUPS[0], *_NORMAL_GROUPS[1]}
+    if grid_taken:
+        taken.add("grid_index")
     columns = []
     for key, value in wanted:
         v = np.asarray(value)
@@ -1175,7 +1278,7 @@ def _pcd_type(code):
     return {"f": "F", "i": "I", "u": "U"}[d.kind], d.itemsize
 
 
-def _write_pcd(fh, n, columns, comments, binary):
+def _write_pcd(fh, n, columns, comments, binary, layout):
     counts = [1 if v.ndim == 1 else v.shape[1] for _, v, _ in columns]
     header = ["# .PCD v0.7 - Point Cloud Data file format"]
     header += [f"# {c}" for c in comments]
@@ -1184,7 +1287,8 @@ def _write_pcd(fh, n, columns, comments, binary):
                "SIZE " + " ".join(str(_pcd_type(c)[1]) for _, _, c in columns),
                "TYPE " + " ".join(_pcd_type(c)[0] for _, _, c in columns),
                "COUNT " + " ".join(map(str, counts)),
-               f"WIDTH {n}", "HEIGHT 1", "VIEWPOINT 0 0 0 1 0 0 0", f"POINTS {n}",
+               f"WIDTH {layout[1]}", f"HEIGHT {layout[0]}", "VIEWPOINT 0 0 0 1 0 0 0",
+               f"POINTS {n}",
                f"DATA {'binary' if binary else 'ascii'}"]
     fh.write(("\n".join(header) + "\n").encode("ascii"))
     _write_data(fh, n, columns, counts, binary)

@@ -1,9 +1,14 @@
 """Organised RGB-D frames: the sensor's pixel grid kept, holes and all, and segmented on it.
 
 A Kinect-style frame is a ``height x width`` image of 3-D points, with holes
-(NaN) where the sensor saw nothing.  :func:`read_organised` reads one from an
-organised PCD file (or re-grids an unorganised one through the camera's
-intrinsics), :func:`frame_from_rgbd` back-projects a depth image, and
+(NaN) where the sensor saw nothing.  A :class:`Scene` keeps such a grid as
+``grid_shape`` and ``grid_index`` (its valid pixels); an :class:`OrganisedFrame`
+holds it as ``(height, width, 3)`` arrays, NaN at the holes, which is what the
+grid kernels take: :meth:`OrganisedFrame.from_scene` and
+:meth:`OrganisedFrame.to_scene` go from one to the other.  :func:`read_organised`
+reads a frame through :func:`~sklearn_scenecrf.read_scene` (re-gridding an
+unorganised cloud through the camera's intrinsics), :func:`frame_from_rgbd`
+back-projects a depth image (as :meth:`Scene.from_rgbd` does), and
 :func:`segment_organised` over-segments the frame on its grid: normals from
 pixel windows (:func:`organised_normals`), region growing over neighbouring
 pixels, no k-d tree.  The criterion is :class:`SceneSegmenter`'s (smooth,
@@ -25,18 +30,8 @@ import numpy as np
 
 from ..utils._checks import numeric_float_array
 from ..utils._numba import import_numba
-from ._io import (
-    _COLOR_GROUPS,
-    _PACKED_COLOR,
-    _as_path,
-    _check_extension,
-    _header_lines,
-    _read_pcd,
-    _read_ply,
-    _unpack_rgb,
-)
-from ._scene import Scene
-from ._segmentation import _smallest_eigenvector
+from ._io import read_scene
+from ._scene import Scene, _back_project, _label_codes, _pinhole
 
 __all__ = ["OrganisedFrame", "read_organised", "frame_from_rgbd", "organised_normals",
            "segment_organised"]
@@ -160,7 +155,7 @@ class OrganisedFrame:
         return int(self.valid.sum())
 
     def to_scene(self, segments=None):
-        """The frame's valid pixels as an (unorganised) :class:`Scene`.
+        """The frame's valid pixels as a :class:`Scene` that keeps the grid.
 
         Parameters
         ----------
@@ -171,9 +166,10 @@ class OrganisedFrame:
         -------
         scene : Scene
             The valid pixels in row-major order, with colours and labels
-            where the frame has them; ``metadata["grid_shape"]`` is
-            ``(height, width)`` and ``metadata["grid_index"]`` the flat pixel
-            index (``row * width + column``) of every point.
+            where the frame has them; ``grid_shape`` is ``(height, width)``
+            and ``grid_index`` the flat pixel index (``row * width +
+            column``) of every point.  The points stay in the frame's
+            (camera) coordinates; the scene has no cameras.
 
         Raises
         ------
@@ -181,14 +177,19 @@ class OrganisedFrame:
             If the frame has no valid pixel, or ``segments`` has the wrong
             shape.
 
+        See Also
+        --------
+        OrganisedFrame.from_scene : The way back.
+
         Examples
         --------
         >>> import numpy as np
         >>> from sklearn_scenecrf.pointcloud import OrganisedFrame
         >>> pts = np.ones((2, 2, 3))
         >>> pts[1, 0] = np.nan
-        >>> OrganisedFrame(pts).to_scene().metadata["grid_index"].tolist()
-        [0, 1, 3]
+        >>> s = OrganisedFrame(pts).to_scene()
+        >>> s.grid_shape, s.grid_index.tolist()
+        ((2, 2), [0, 1, 3])
         """
         valid = self.valid
         if not valid.any():
@@ -204,60 +205,194 @@ class OrganisedFrame:
             if seg.shape != self.shape:
                 raise ValueError(f"segments must have shape {self.shape}, got {seg.shape}")
             fields["segments"] = seg.reshape(-1)[index]
-        metadata = dict(self.metadata, grid_shape=tuple(self.shape), grid_index=index)
-        return Scene(self.points.reshape(-1, 3)[index], name=self.name, metadata=metadata,
-                     **fields)
+        return Scene(self.points.reshape(-1, 3)[index], name=self.name,
+                     metadata=dict(self.metadata), grid_shape=tuple(self.shape),
+                     grid_index=index, **fields)
+
+    @classmethod
+    def from_scene(cls, scene, *, intrinsics=None, shape=None):
+        """The organised frame of a scene: its points back on their pixels, NaN at holes.
+
+        A scene with a grid (``grid_shape``, ``grid_index``: read from an
+        organised file, made by :meth:`Scene.from_rgbd` or
+        :meth:`to_scene`) is put on it as it is.  A scene without one is
+        re-gridded through the camera's ``intrinsics``: every point's
+        projection must fall on a pixel centre (within
+        :data:`PIXEL_TOLERANCE` pixels), inside the image, one point a pixel.
+
+        The frame is in the camera's coordinates, as frames are: the points
+        of a scene with cameras are moved into the coordinates of the one
+        camera that saw them all (``cameras[k]``, ``k`` their
+        ``camera_index``, or the only camera); those of a scene without
+        cameras are taken as they are.
+
+        Parameters
+        ----------
+        scene : Scene
+        intrinsics : array-like, default=None
+            A 3x3 camera matrix or ``(fx, fy, cx, cy)`` in pixels, for a
+            scene without a grid; ``scene.intrinsics`` by default.  Pixel
+            ``(row v, column u)`` sees ``x = (u - cx) z / fx``, ``y = (v -
+            cy) z / fy``.
+        shape : (int, int), default=None
+            ``(height, width)`` of the grid of a scene without one; by
+            default ``(2 cy + 1, 2 cx + 1)`` rounded (the principal point at
+            the image's centre: 480 x 640 for PCL's Kinect ``cx = 319.5, cy
+            = 239.5``).
+
+        Returns
+        -------
+        frame : OrganisedFrame
+            ``colors`` (0 at holes) and integer ``labels`` (-1 at holes)
+            where the scene has them; string labels become their codes in
+            ``scene.classes``, which go to ``metadata["classes"]``.  The
+            metadata is the scene's without its per-point arrays, with
+            ``regridded`` (True for a scene without a grid).
+
+        Raises
+        ------
+        ValueError
+            If the points of a scene with cameras come from several, a scene
+            without a grid has no intrinsics, or its points do not project
+            onto distinct pixel centres of the grid (or have ``z <= 0``).
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> from sklearn_scenecrf import Scene
+        >>> from sklearn_scenecrf.pointcloud import OrganisedFrame
+        >>> depth = np.full((3, 4), 2000, np.uint16)
+        >>> depth[0, 0] = 0
+        >>> f = OrganisedFrame.from_scene(Scene.from_rgbd(depth, intrinsics=(500, 500, 1.5, 1)))
+        >>> f.shape, f.n_valid, bool(np.isnan(f.points[0, 0, 0]))
+        ((3, 4), 11, True)
+        """
+        if not isinstance(scene, Scene):
+            raise TypeError(f"scene must be a Scene, got {type(scene).__name__}")
+        points = _camera_points(scene)
+        regridded = scene.grid_shape is None
+        if regridded:
+            k = scene.intrinsics if intrinsics is None else intrinsics
+            if k is None:
+                raise ValueError("the scene has no grid: pass the camera's intrinsics to put "
+                                 "its points back on their pixels")
+            grid_shape, grid_index = _project_to_grid(points, k, shape)
+            scene = scene.replace(grid_shape=grid_shape, grid_index=grid_index)
+        grid = scene.to_grid(points)
+        colors = None if scene.colors is None else scene.to_grid("colors", fill=0.0)
+        metadata = {k: v for k, v in scene.metadata.items()
+                    if k not in ("distance", "extra_fields")}
+        labels = None
+        if scene.labels is not None:
+            codes = scene.labels
+            if codes.dtype.kind in "US":
+                metadata["classes"] = scene.classes
+                codes = _label_codes(codes, metadata["classes"]).astype(np.int64)
+            labels = scene.to_grid(codes, fill=-1)
+        metadata["regridded"] = regridded
+        return cls(grid, colors=colors, labels=labels, name=scene.name, metadata=metadata)
 
 
-def _intrinsics(intrinsics):
-    """``(fx, fy, cx, cy)`` from a 3x3 camera matrix or a 4-sequence."""
-    if intrinsics is None:
-        raise ValueError("intrinsics are required: a 3x3 camera matrix or (fx, fy, cx, cy)")
-    k = numeric_float_array("intrinsics", intrinsics)
-    if k.shape == (3, 3):
-        fx, fy, cx, cy = k[0, 0], k[1, 1], k[0, 2], k[1, 2]
-    elif k.shape == (4,):
-        fx, fy, cx, cy = k
+def _frame_pose(scene):
+    """The camera-to-world pose (4x4) of the one camera that saw the scene's points,
+    the identity for a scene without cameras (already in camera coordinates)."""
+    if scene.cameras is None:
+        return np.eye(4)
+    if scene.camera_index is not None:
+        used = np.unique(scene.camera_index)
     else:
-        raise ValueError(f"intrinsics must be a 3x3 camera matrix or (fx, fy, cx, cy), "
-                         f"got shape {k.shape}")
-    if not np.all(np.isfinite([fx, fy, cx, cy])) or fx <= 0 or fy <= 0:
-        raise ValueError(f"intrinsics need finite focal lengths > 0 and a finite principal "
-                         f"point, got fx={fx}, fy={fy}, cx={cx}, cy={cy}")
-    return float(fx), float(fy), float(cx), float(cy)
+        used = np.arange(len(scene.cameras))
+    if len(used) != 1 or used[0] < 0:
+        raise ValueError(f"a frame is one camera's: the scene's points come from cameras "
+                         f"{used.tolist()[:5]} (camera_index; -1: none)")
+    return scene.cameras[used[0]]
 
 
-def _grid_size(path):
-    """``(WIDTH, HEIGHT)`` of a PCD header (already checked by :func:`_read_pcd`)."""
-    raw = path.read_bytes()
-    size = {"WIDTH": None, "HEIGHT": 1}
-    is_data = lambda s: s.split(" ", 1)[0].upper() == "DATA"  # noqa: E731
-    for line, _ in _header_lines(path, raw, "PCD", is_data):
-        key, _, rest = line.partition(" ")
-        if key.upper() in size and rest.strip():
-            size[key.upper()] = int(rest.split()[0])
-    return size["WIDTH"], size["HEIGHT"]
+def _camera_points(scene):
+    """The scene's points in the coordinates of the one camera that saw them."""
+    if scene.cameras is None:
+        return scene.points
+    pose = _frame_pose(scene)
+    return (scene.points - pose[:3, 3]) @ pose[:3, :3]
+
+
+def _grid_segments(scene, **params):
+    """``(segments, normals)`` of a scene with a grid, one row a point, from
+    :func:`segment_organised` (``params``) on its frame in camera coordinates.
+
+    The normals are the segmentation's, turned back into the scene's coordinates
+    and pointing towards the camera; a point whose window holds fewer than 3
+    points gets the unit vector towards the camera.  What ``SceneSegmenter``
+    does with a scene that has a grid.
+    """
+    if scene.grid_shape is None:
+        raise ValueError("the scene has no grid (grid_shape and grid_index are None)")
+    pose = _frame_pose(scene)
+    frame = OrganisedFrame.from_scene(scene)
+    seg, nrm = segment_organised(frame, return_normals=True, **params)
+    rows = scene.grid_index
+    normals = nrm.reshape(-1, 3)[rows]
+    missing = ~np.isfinite(normals).all(axis=1)
+    if missing.any():
+        towards = -frame.points.reshape(-1, 3)[rows[missing]]
+        normals[missing] = towards / np.linalg.norm(towards, axis=1, keepdims=True)
+    return seg.reshape(-1)[rows], normals @ pose[:3, :3].T
+
+
+def _project_to_grid(points, intrinsics, shape):
+    """``(grid_shape, grid_index)`` of points in camera coordinates, by projection."""
+    fx, fy, cx, cy = _pinhole(intrinsics)
+    if shape is None:
+        shape = (int(round(2 * cy + 1)), int(round(2 * cx + 1)))
+    if (isinstance(shape, (str, bytes)) or not hasattr(shape, "__len__") or len(shape) != 2
+            or not all(isinstance(s, Integral) and not isinstance(s, bool) and s > 0
+                       for s in shape)):
+        raise ValueError(f"shape must be (height, width), two integers > 0, got {shape!r}")
+    height, width = int(shape[0]), int(shape[1])
+    p = points
+    if np.any(p[:, 2] <= 0):
+        raise ValueError(f"{int(np.sum(p[:, 2] <= 0))} points have z <= 0: not in the "
+                         "camera's coordinates (z forward)")
+    u = p[:, 0] / p[:, 2] * fx + cx
+    v = p[:, 1] / p[:, 2] * fy + cy
+    ui, vi = np.round(u), np.round(v)
+    off = np.maximum(np.abs(u - ui), np.abs(v - vi))
+    if off.max() > PIXEL_TOLERANCE:
+        raise ValueError(f"{int(np.sum(off > PIXEL_TOLERANCE))} of {len(p)} points project up "
+                         f"to {off.max():.3g} pixels off a pixel centre (tolerance "
+                         f"{PIXEL_TOLERANCE}): the intrinsics {fx, fy, cx, cy} are not the "
+                         "cloud's")
+    inside = (ui >= 0) & (ui < width) & (vi >= 0) & (vi < height)
+    if not inside.all():
+        raise ValueError(f"{int(np.sum(~inside))} points project outside the {height} x "
+                         f"{width} grid")
+    flat = vi.astype(np.int64) * width + ui.astype(np.int64)
+    n_same = len(flat) - len(np.unique(flat))
+    if n_same:
+        raise ValueError(f"{n_same} points fall on a pixel another point already holds")
+    return (height, width), flat
 
 
 def read_organised(path, *, intrinsics=None, shape=None, name=None):
-    """Read an organised frame, holes kept, from a PCD (or re-grid a cloud).
+    """Read an organised frame, holes kept, from a point file (or re-grid a cloud).
 
-    An organised PCD file (``HEIGHT`` > 1; any ``DATA``, compressed too) is
-    read as its ``HEIGHT x WIDTH`` grid as stored, NaN points and all
-    (:func:`~sklearn_scenecrf.read_scene` drops or refuses them).  An
-    unorganised cloud (``HEIGHT 1``, or a PLY file) that was cut out of such
-    a frame, its holes dropped, is put back on its grid through the
-    camera's ``intrinsics``: every point's projection must fall on a pixel
-    centre (within :data:`PIXEL_TOLERANCE` pixels), inside the image, one
-    point a pixel.
+    :func:`~sklearn_scenecrf.read_scene` reads the file (any format it
+    reads, with its checks; points holding NaN or inf dropped, as
+    ``remove_nonfinite=True``), and :meth:`OrganisedFrame.from_scene` puts
+    the points on their pixels: an organised PCD file (``HEIGHT`` > 1; any
+    ``DATA``, compressed too) or a file :func:`~sklearn_scenecrf.write_scene`
+    wrote from a scene with a grid has its grid; an unorganised cloud (cut
+    out of such a frame, its holes dropped) is put back on its grid through
+    the camera's ``intrinsics``: every point's projection must fall on a
+    pixel centre (within :data:`PIXEL_TOLERANCE` pixels), inside the image,
+    one point a pixel.
 
     Parameters
     ----------
     path : str or path-like
-        A ``.pcd`` or ``.ply`` file with ``x y z`` and optionally colours
-        (``rgb``/``rgba`` packed or ``r g b``) and an integer ``label``
-        field (``0`` read as ``-1``, unlabelled, as
-        :func:`~sklearn_scenecrf.read_scene` does) or ``labels``.
+        A point file :func:`~sklearn_scenecrf.read_scene` reads, with ``x y
+        z`` and optionally colours and integer labels (a ``label`` field's
+        ``0`` read as ``-1``, unlabelled).
     intrinsics : array-like, default=None
         A 3x3 camera matrix or ``(fx, fy, cx, cy)`` in pixels; needed only
         for an unorganised cloud.  Pixel ``(row v, column u)`` sees
@@ -272,14 +407,19 @@ def read_organised(path, *, intrinsics=None, shape=None, name=None):
     Returns
     -------
     frame : OrganisedFrame
-        ``metadata`` holds ``path``, ``format`` and ``regridded``.
+        ``metadata`` holds ``path``, ``format`` and ``regridded`` (and
+        ``classes`` for string labels).
 
     Raises
     ------
     ValueError
         For a corrupt file (as :func:`~sklearn_scenecrf.read_scene`), an
-        unorganised cloud without ``intrinsics``, points that do not project
-        onto distinct pixel centres of the grid, or non-integer labels.
+        unorganised cloud without ``intrinsics``, or points that do not
+        project onto distinct pixel centres of the grid.
+
+    See Also
+    --------
+    read_scene : The same reading, as a :class:`Scene` that keeps the grid.
 
     Examples
     --------
@@ -295,116 +435,18 @@ def read_organised(path, *, intrinsics=None, shape=None, name=None):
     >>> f.shape, f.n_valid, bool(np.isnan(f.points[0, 0, 0]))
     ((3, 4), 11, True)
     """
-    path = _as_path(path)
-    if name is not None and not isinstance(name, str):
-        raise TypeError(f"name must be a str or None, got {type(name).__name__}")
-    ext = _check_extension(path)
-    if not path.is_file():
-        if path.exists():
-            raise ValueError(f"{path}: is not a file")
-        raise FileNotFoundError(f"no such point-cloud file: {path}")
-    raw = path.read_bytes()
-    if not raw or raw.isspace():
-        raise ValueError(f"{path}: the file is empty")
-    with np.errstate(invalid="ignore"):
-        if ext == ".pcd":
-            cols, kinds, _, fmt = _read_pcd(path, raw)
-            width, height = _grid_size(path)
-        else:
-            cols, kinds, _, fmt = _read_ply(path, raw)
-            width, height = len(next(iter(cols.values()))), 1
-    for a in "xyz":
-        if a not in cols:
-            raise ValueError(f"{path}: no {a} field; fields: {' '.join(cols)}")
-    pts = np.column_stack([cols[a] for a in "xyz"]).astype(float)
-    colors = _colors(cols, kinds)
-    labels = _labels(path, cols)
-    regridded = height <= 1
-    if not regridded:
-        grid = (height, width)
-        pts = pts.reshape(*grid, 3)
-        colors = None if colors is None else colors.reshape(*grid, 3)
-        labels = None if labels is None else labels.reshape(grid)
-    else:
-        if intrinsics is None:
-            raise ValueError(f"{path}: the cloud is not organised (HEIGHT 1): pass the "
-                             "camera's intrinsics to put its points back on their pixels")
-        pts, colors, labels = _regrid(path, pts, colors, labels, intrinsics, shape)
-    if colors is not None:
-        colors = np.where(np.isfinite(colors), np.clip(colors, 0, 1), 0.0)
-    metadata = {"path": str(path), "format": fmt, "regridded": regridded}
-    return OrganisedFrame(pts, colors=colors, labels=labels,
-                          name=path.stem if name is None else name, metadata=metadata)
-
-
-def _colors(cols, kinds):
-    group = next((g for g in _COLOR_GROUPS if all(a in cols for a in g)), None)
-    if group is not None:
-        c = np.column_stack([cols[a] for a in group]).astype(float)
-        if kinds[group[0]].kind in "iu":
-            c = c / np.iinfo(kinds[group[0]]).max
-        return c
-    packed = next((a for a in _PACKED_COLOR if a in cols), None)
-    return None if packed is None else _unpack_rgb(cols[packed])
-
-
-def _labels(path, cols):
-    key = "labels" if "labels" in cols else "label" if "label" in cols else None
-    if key is None:
-        return None
-    lab = cols[key]
-    if lab.dtype.kind == "f":
-        finite = np.isfinite(lab)
-        if not np.all(lab[finite] == np.round(lab[finite])):
-            raise ValueError(f"{path}: the {key} field must hold integers")
-        lab = np.where(finite, lab, 0 if key == "label" else -1)
-    lab = lab.astype(np.int64)
-    return np.where(lab == 0, -1, lab) if key == "label" else lab
-
-
-def _regrid(path, pts, colors, labels, intrinsics, shape):
-    fx, fy, cx, cy = _intrinsics(intrinsics)
-    if shape is None:
-        shape = (int(round(2 * cy + 1)), int(round(2 * cx + 1)))
-    if (len(shape) != 2 or not all(isinstance(s, Integral) and s > 0 for s in shape)):
-        raise ValueError(f"shape must be (height, width), two integers > 0, got {shape!r}")
-    height, width = int(shape[0]), int(shape[1])
-    keep = np.isfinite(pts).all(axis=1)
-    p = pts[keep]
-    if not len(p):
-        raise ValueError(f"{path}: the cloud holds no finite point")
-    if np.any(p[:, 2] <= 0):
-        raise ValueError(f"{path}: {int(np.sum(p[:, 2] <= 0))} points have z <= 0: not in "
-                         "the camera's coordinates (z forward)")
-    u = p[:, 0] / p[:, 2] * fx + cx
-    v = p[:, 1] / p[:, 2] * fy + cy
-    ui, vi = np.round(u), np.round(v)
-    off = np.maximum(np.abs(u - ui), np.abs(v - vi))
-    if off.max() > PIXEL_TOLERANCE:
-        raise ValueError(f"{path}: {int(np.sum(off > PIXEL_TOLERANCE))} of {len(p)} points "
-                         f"project up to {off.max():.3g} pixels off a pixel centre (tolerance "
-                         f"{PIXEL_TOLERANCE}): the intrinsics {fx, fy, cx, cy} are not the "
-                         "cloud's")
-    inside = (ui >= 0) & (ui < width) & (vi >= 0) & (vi < height)
-    if not inside.all():
-        raise ValueError(f"{path}: {int(np.sum(~inside))} points project outside the "
-                         f"{height} x {width} grid")
-    flat = vi.astype(np.int64) * width + ui.astype(np.int64)
-    if len(np.unique(flat)) != len(flat):
-        raise ValueError(f"{path}: {len(flat) - len(np.unique(flat))} points fall on a pixel "
-                         "another point already holds")
-    grid = np.full((height * width, 3), np.nan)
-    grid[flat] = p
-    out_colors = out_labels = None
-    if colors is not None:
-        out_colors = np.zeros((height * width, 3))
-        out_colors[flat] = colors[keep]
-        out_colors = out_colors.reshape(height, width, 3)
-    if labels is not None:
-        out_labels = np.full(height * width, -1, np.int64)
-        out_labels[flat] = labels[keep]
-        out_labels = out_labels.reshape(height, width)
-    return grid.reshape(height, width, 3), out_colors, out_labels
+    scene = read_scene(path, remove_nonfinite=True, name=name)
+    if scene.grid_shape is None and intrinsics is None:
+        raise ValueError(f"{scene.metadata['path']}: the cloud is not organised (HEIGHT 1, no "
+                         "grid): pass the camera's intrinsics to put its points back on "
+                         "their pixels")
+    try:
+        frame = OrganisedFrame.from_scene(scene, intrinsics=intrinsics, shape=shape)
+    except ValueError as exc:
+        raise ValueError(f"{scene.metadata['path']}: {exc}") from None
+    keep = ("path", "format", "classes", "regridded")
+    frame.metadata = {k: frame.metadata[k] for k in keep if k in frame.metadata}
+    return frame
 
 
 def frame_from_rgbd(depth, color=None, intrinsics=None, *, depth_scale=1000.0,
@@ -415,7 +457,8 @@ def frame_from_rgbd(depth, color=None, intrinsics=None, *, depth_scale=1000.0,
     ``z = d / depth_scale``, ``x = (u - cx) z / fx``, ``y = (v - cy) z / fy``
     (camera coordinates: ``x`` right, ``y`` down, ``z`` forward; Open3D's
     and PCL's convention).  A depth of 0, NaN or inf, or beyond
-    ``depth_trunc``, is a hole.
+    ``depth_trunc``, is a hole.  :meth:`Scene.from_rgbd` is the same
+    back-projection (one function), as a scene that keeps the grid.
 
     Parameters
     ----------
@@ -453,27 +496,9 @@ def frame_from_rgbd(depth, color=None, intrinsics=None, *, depth_scale=1000.0,
     >>> f.n_valid, f.points[1, 3].tolist()
     (11, [0.006, 0.0, 2.0])
     """
-    d = numeric_float_array("depth", depth)
-    if d.ndim != 2 or d.size == 0:
-        raise ValueError(f"depth must be a non-empty (height, width) image, got shape "
-                         f"{d.shape}")
-    fx, fy, cx, cy = _intrinsics(intrinsics)
-    if not isinstance(depth_scale, Real) or not np.isfinite(depth_scale) or depth_scale <= 0:
-        raise ValueError(f"depth_scale must be a number > 0, got {depth_scale!r}")
-    if depth_trunc is not None and (not isinstance(depth_trunc, Real) or depth_trunc <= 0):
-        raise ValueError(f"depth_trunc must be a number > 0 or None, got {depth_trunc!r}")
-    with np.errstate(invalid="ignore"):
-        if np.any(d < 0):
-            raise ValueError(f"depth holds {int(np.sum(d < 0))} negative values")
-        z = d / float(depth_scale)
-        hole = ~np.isfinite(z) | (z <= 0)
-        if depth_trunc is not None:
-            hole |= z > depth_trunc
-    z = np.where(hole, np.nan, z)
-    v, u = np.indices(d.shape, dtype=float)
-    pts = np.stack([(u - cx) * z / fx, (v - cy) * z / fy, z], axis=2)
-    if color is not None and np.shape(color) != d.shape + (3,):
-        raise ValueError(f"color must have shape {d.shape + (3,)}, got {np.shape(color)}")
+    pts, _ = _back_project(depth, intrinsics, depth_scale, depth_trunc)
+    if color is not None and np.shape(color) != pts.shape:
+        raise ValueError(f"color must have shape {pts.shape}, got {np.shape(color)}")
     return OrganisedFrame(pts, colors=color, labels=labels, name=name)
 
 
@@ -721,6 +746,42 @@ def _check_positive(name, value, integer=False, low=0, closed=False):
     return int(value) if integer else float(value)
 
 
+def _smallest_eigenvector(a00, a01, a02, a11, a12, a22):
+    """Unit eigenvector of the smallest eigenvalue of symmetric 3x3 matrices.
+
+    Closed form (trigonometric eigenvalues, then the largest cross product
+    of two rows of ``A - lambda I``), about twice as fast as batched
+    :func:`numpy.linalg.eigh`.  Arguments are the six distinct entries, each
+    of shape ``(n,)``; a matrix without a unique smallest direction gets
+    some unit vector orthogonal to its larger eigenvectors (or ``+z``).
+    The grid normals and :func:`~sklearn_scenecrf.pointcloud.estimate_up`'s
+    cloud normals use it (here, below the segmenter, which imports these).
+    """
+    q = (a00 + a11 + a22) / 3
+    b00, b11, b22 = a00 - q, a11 - q, a22 - q
+    p2 = (b00 * b00 + b11 * b11 + b22 * b22 + 2 * (a01 * a01 + a02 * a02 + a12 * a12)) / 6
+    p = np.sqrt(p2)
+    det = (b00 * (b11 * b22 - a12 * a12) - a01 * (a01 * b22 - a12 * a02)
+           + a02 * (a01 * a12 - b11 * a02))
+    r = det / (2 * np.where(p > 0, p * p2, 1.0))
+    lam = q + 2 * p * np.cos(np.arccos(np.clip(r, -1, 1)) / 3 + 2 * np.pi / 3)
+    m00, m11, m22 = a00 - lam, a11 - lam, a22 - lam
+    cross = np.stack([  # (candidate, coordinate, matrix)
+        np.stack([a01 * a12 - a02 * m11, a02 * a01 - m00 * a12, m00 * m11 - a01 * a01]),
+        np.stack([a01 * m22 - a02 * a12, a02 * a02 - m00 * m22, m00 * a12 - a01 * a02]),
+        np.stack([m11 * m22 - a12 * a12, a12 * a02 - a01 * m22, a01 * a12 - m11 * a02]),
+    ])
+    sq = np.einsum("cin,cin->cn", cross, cross)
+    best = np.argmax(sq, axis=0)
+    cols = np.arange(len(best))
+    v = cross[best, :, cols]
+    length = np.sqrt(sq[best, cols])
+    good = length > 0
+    v[good] /= length[good, None]
+    v[~good] = (0.0, 0.0, 1.0)
+    return v
+
+
 def _grid_geometry(points, window, radius, viewpoint):
     """Normals (towards ``viewpoint``), anchors and the mask of pixels that have them.
 
@@ -826,7 +887,7 @@ def segment_organised(frame, *, window=4, radius=0.02, angle_threshold=20.0,
                       distance_threshold=0.01, depth_threshold=0.02, core_steps=(2, 4),
                       core_fraction=0.8,
                       color_threshold=None, min_size=100, connectivity=8,
-                      viewpoint=(0.0, 0.0, 0.0), colors=None):
+                      viewpoint=(0.0, 0.0, 0.0), colors=None, return_normals=False):
     """Over-segment an organised frame into smooth, continuous surfaces on its grid.
 
     :class:`SceneSegmenter`'s criterion with pixel neighbourhoods instead of
@@ -897,11 +958,18 @@ def segment_organised(frame, *, window=4, radius=0.02, angle_threshold=20.0,
         The sensor's position, towards which normals point.
     colors : array-like of shape (height, width, 3), default=None
         The colours when ``frame`` is an array (a frame brings its own).
+    return_normals : bool, default=False
+        Also return the normals the segmentation used.
 
     Returns
     -------
     segments : ndarray of shape (height, width)
         ``int64`` segment ids, ``-1`` at holes and at pixels in no segment.
+    normals : ndarray of shape (height, width, 3)
+        With ``return_normals=True``: :func:`organised_normals` with the
+        same ``window``, ``radius`` and ``viewpoint`` (unit, towards the
+        viewpoint; NaN at holes and at pixels with fewer than 3 points in
+        their window).
 
     Raises
     ------
@@ -945,6 +1013,8 @@ def segment_organised(frame, *, window=4, radius=0.02, angle_threshold=20.0,
     if connectivity not in (4, 8) or isinstance(connectivity, bool):
         raise ValueError(f"connectivity must be 4 or 8, got {connectivity!r}")
     view = _viewpoint(viewpoint)
+    if not isinstance(return_normals, (bool, np.bool_)):
+        raise TypeError(f"return_normals must be True or False, got {return_normals!r}")
     if isinstance(frame, OrganisedFrame):
         if colors is not None:
             raise ValueError("colors are given with an array frame; an OrganisedFrame "
@@ -980,4 +1050,5 @@ def segment_organised(frame, *, window=4, radius=0.02, angle_threshold=20.0,
     anchor_of = np.where(seg.reshape(-1) >= 0, np.arange(height * width), -1)
     neighbours = _NEIGHBOURS8 if connectivity == 8 else _NEIGHBOURS4
     _attach_kernel(points, normals, anchors, valid, seg, anchor_of, rel, neighbours, dist)
-    return _by_size(seg, 1)
+    seg = _by_size(seg, 1)
+    return (seg, normals) if return_normals else seg

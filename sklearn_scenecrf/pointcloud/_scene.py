@@ -7,8 +7,11 @@ converts to and from Open3D with :meth:`Scene.from_open3d` and
 
 import dataclasses
 from dataclasses import dataclass, field, replace
+from numbers import Integral, Real
 
 import numpy as np
+
+from ..utils._checks import numeric_float_array
 
 __all__ = ["Scene", "NO_COLOR", "check_scenes", "class_colors", "UNLABELLED_COLOR"]
 
@@ -19,7 +22,7 @@ _EMPTY_OPEN3D = ("the Open3D cloud has no points (Open3D's readers return an emp
                  "for a file they cannot read; read_scene(path) says what is wrong)")
 _OPEN3D_INTS = ("camera_index", "segments", "labels")
 _PER_POINT = ("points", "colors", "normals", "camera_index", "pixels", "segments", "labels",
-              "attributes")
+              "attributes", "grid_index")
 
 
 def _numeric(name, value, dtype=float):
@@ -115,6 +118,25 @@ class Scene:
         The name of every column of ``attributes``, unique and non-empty
         (e.g. :data:`~sklearn_scenecrf.crf.ATTRIBUTES`); stored as a tuple.
         Given exactly when ``attributes`` is.
+    grid_shape : (int, int), default=None
+        ``(height, width)`` of the pixel grid of an organised frame (a
+        Kinect-style image of points) the points come from.  Given exactly
+        when ``grid_index`` is.  Set by
+        :func:`~sklearn_scenecrf.read_scene` for an organised PCD file
+        (``HEIGHT`` > 1) or a file :func:`~sklearn_scenecrf.write_scene`
+        wrote from a scene with a grid, by :meth:`from_rgbd` and by
+        ``OrganisedFrame.to_scene``; stored as a tuple of ints.
+    grid_index : array-like of shape (n_points,), int, default=None
+        The pixel of every point on that grid, flat: ``row * width +
+        column``; unique, in ``0 .. height * width - 1``.  Pixels no point
+        holds are the frame's holes (its NaN points).  Cut by
+        :meth:`subset` and :meth:`drop_nonfinite` like every per-point
+        field, so a subset keeps where each of its points was;
+        :meth:`to_grid` puts any per-point values back on the grid.  A
+        grid with no cameras means the points are in that camera's
+        coordinates (``x`` right, ``y`` down, ``z`` forward), as organised
+        files store them.  ``scene.replace(grid_shape=None,
+        grid_index=None)`` drops the grid.
 
     See Also
     --------
@@ -145,6 +167,9 @@ class Scene:
     # appended after the 0.2 fields: positional construction is unchanged
     attributes: np.ndarray = None
     attribute_names: tuple = None
+    # appended after the 0.3 fields
+    grid_shape: tuple = None
+    grid_index: np.ndarray = None
 
     def __post_init__(self):
         if self.points is None:
@@ -204,6 +229,7 @@ class Scene:
             raise TypeError(f"metadata must be a dict, got {type(self.metadata).__name__}")
         self.attributes, self.attribute_names = _check_attributes(
             self.attributes, self.attribute_names, n)
+        self.grid_shape, self.grid_index = _check_grid(self.grid_shape, self.grid_index, n)
 
     def _check_images(self, images):
         try:
@@ -282,7 +308,8 @@ class Scene:
         refuses non-finite values.  A point is dropped when any of its
         per-point fields (``points``, ``colors``, ``normals``, and
         ``camera_index``, ``pixels``, ``segments``, ``labels``,
-        ``attributes`` when given as floats) holds NaN or inf; every
+        ``attributes``, ``grid_index`` when given as floats) holds NaN or
+        inf; every
         per-point field, and the per-point
         arrays ``metadata["distance"]`` and ``metadata["extra_fields"]``, are
         cut consistently (as :func:`~sklearn_scenecrf.read_scene` with
@@ -366,7 +393,9 @@ class Scene:
         """The scene restricted to the points where ``mask`` is True.
 
         Every per-point field is cut, and so are the per-point arrays
-        ``metadata["distance"]`` and ``metadata["extra_fields"]``.
+        ``metadata["distance"]`` and ``metadata["extra_fields"]``.  A grid
+        is kept: ``grid_index`` is cut with the points, so the pixels of the
+        points left out become holes.
 
         Parameters
         ----------
@@ -376,6 +405,21 @@ class Scene:
         Returns
         -------
         scene : Scene
+
+        Raises
+        ------
+        ValueError
+            If ``mask`` has another length, or repeats a point of a scene
+            with a grid (two points cannot hold one pixel: drop the grid
+            first, ``scene.replace(grid_shape=None, grid_index=None)``).
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> from sklearn_scenecrf import Scene
+        >>> s = Scene(np.ones((4, 3)), grid_shape=(2, 3), grid_index=[0, 1, 4, 5])
+        >>> s.subset([True, False, True, True]).grid_index.tolist()
+        [0, 4, 5]
         """
         mask = np.asarray(mask)
         if mask.dtype == bool and mask.shape != (self.n_points,):
@@ -421,6 +465,161 @@ class Scene:
         if self.labels.dtype.kind in "US":
             return _class_list(self.labels, self.metadata.get("classes"))
         return np.unique(self.labels[self.labels >= 0]).tolist()
+
+    # -- organised frames --------------------------------------------------------
+    def to_grid(self, values="points", *, fill=None):
+        """Per-point values put back on the scene's pixel grid, ``fill`` at the holes.
+
+        Parameters
+        ----------
+        values : str or array-like of shape (n_points, ...), default="points"
+            The name of a per-point field (``"points"``, ``"colors"``,
+            ``"normals"``, ``"segments"``, ``"labels"``, ...) or an array
+            with one row a point.
+        fill : scalar, default=None
+            The value of the pixels no point holds: NaN for floats, ``-1``
+            for integers, ``""`` for strings and False for booleans by
+            default.  Integers filled with NaN become floats.
+
+        Returns
+        -------
+        grid : ndarray of shape (height, width, ...)
+            ``grid[r, c]`` is the value of the point whose ``grid_index`` is
+            ``r * width + c``.
+
+        Raises
+        ------
+        ValueError
+            If the scene has no grid, the field is absent or unknown, or
+            ``values`` has another number of rows than the scene's points.
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> from sklearn_scenecrf import Scene
+        >>> s = Scene(np.ones((3, 3)), segments=[4, 4, 7], grid_shape=(2, 2),
+        ...           grid_index=[0, 1, 3])
+        >>> s.to_grid("segments").tolist()
+        [[4, 4], [-1, 7]]
+        >>> bool(np.isnan(s.to_grid()[1, 0]).all())
+        True
+        """
+        if self.grid_shape is None:
+            raise ValueError("the scene has no grid (grid_shape and grid_index are None)")
+        if isinstance(values, str):
+            if values not in _PER_POINT:
+                raise ValueError(f"values must be a per-point field ({', '.join(_PER_POINT)}) "
+                                 f"or an array, got {values!r}")
+            if getattr(self, values) is None:
+                raise ValueError(f"the scene has no {values}")
+            v = np.asarray(getattr(self, values))
+        else:
+            v = np.asarray(values)
+            if v.ndim == 0 or len(v) != self.n_points:
+                raise ValueError(f"values must have one row a point ({self.n_points}), got "
+                                 f"shape {v.shape}")
+        kind = v.dtype.kind
+        if fill is None:
+            fill = "" if kind in "US" else False if kind == "b" else -1 if kind in "iu" \
+                else np.nan
+        dtype = v.dtype if kind in "US" else np.result_type(v.dtype, np.asarray(fill).dtype)
+        height, width = self.grid_shape
+        out = np.full((height * width,) + v.shape[1:], fill, dtype=dtype)
+        out[self.grid_index] = v
+        return out.reshape((height, width) + v.shape[1:])
+
+    @classmethod
+    def from_rgbd(cls, depth, color=None, intrinsics=None, *, depth_scale=1000.0,
+                  depth_trunc=None, camera_pose=None, labels=None, name=None):
+        """An organised scene from a depth image (and its registered colour image).
+
+        Pixel ``(row v, column u)`` with depth ``d`` is back-projected to the
+        point ``z = d / depth_scale``, ``x = (u - cx) z / fx``, ``y = (v -
+        cy) z / fy`` in the camera's coordinates (``x`` right, ``y`` down,
+        ``z`` forward; Open3D's and PCL's convention), then moved to the
+        world by ``camera_pose``.  A depth of 0, NaN or inf, or beyond
+        ``depth_trunc``, is a hole: no point, its pixel left out of
+        ``grid_index``.  :func:`~sklearn_scenecrf.pointcloud.frame_from_rgbd`
+        is the same back-projection, holes kept.
+
+        Parameters
+        ----------
+        depth : array-like of shape (height, width)
+            Depth image, e.g. ``uint16`` millimetres.
+        color : array-like of shape (height, width, 3), default=None
+            ``uint8`` or floats in ``[0, 1]``, registered to the depth image.
+            It gives the points' ``colors`` and is kept as the scene's one
+            image, with every point's ``pixels``, for the image features
+            (non-finite values at holes become 0 there).
+        intrinsics : array-like
+            A 3x3 camera matrix or ``(fx, fy, cx, cy)`` in pixels.
+        depth_scale : float, default=1000.0
+            Depth units per metre (1000 for millimetres, 1 for metres).
+        depth_trunc : float, default=None
+            Depths beyond this many metres become holes.
+        camera_pose : array-like of shape (4, 4), default=None
+            Camera-to-world pose (a rotation and a translation), as
+            :class:`Scene` ``cameras`` are; the identity by default, the
+            points then in the camera's coordinates.
+        labels : array-like of shape (height, width), default=None
+            Labels (ints or strings) of the pixels, carried to the points.
+        name : str, default=None
+
+        Returns
+        -------
+        scene : Scene
+            The valid pixels in row-major order, with ``grid_shape`` and
+            ``grid_index``, ``intrinsics`` (3x3), one camera
+            (``cameras[0]`` the pose, every ``camera_index`` 0), and with
+            ``color`` the ``colors``, ``images`` and ``pixels``.
+
+        Raises
+        ------
+        ValueError
+            For a depth image that is not 2-D or has no valid pixel,
+            negative depths, images of other shapes, bad intrinsics, scales
+            or pose.
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> from sklearn_scenecrf import Scene
+        >>> depth = np.full((3, 4), 2000, np.uint16)
+        >>> depth[0, 0] = 0
+        >>> s = Scene.from_rgbd(depth, intrinsics=(500, 500, 1.5, 1.0))
+        >>> s.n_points, s.grid_shape, s.grid_index[:3].tolist()
+        (11, (3, 4), [1, 2, 3])
+        >>> s.points[s.grid_index == 7].tolist()  # row 1, column 3
+        [[0.006, 0.0, 2.0]]
+        """
+        grid, K = _back_project(depth, intrinsics, depth_scale, depth_trunc)
+        height, width = grid.shape[:2]
+        index = np.flatnonzero(~np.isnan(grid[..., 0]))
+        if not len(index):
+            raise ValueError("depth has no valid pixel (every depth is 0, NaN, inf or beyond "
+                             "depth_trunc)")
+        pose = _camera_pose(camera_pose)
+        points = grid.reshape(-1, 3)[index] @ pose[:3, :3].T + pose[:3, 3]
+        fields = {}
+        if color is not None:
+            raw = np.asarray(color)
+            c = numeric_float_array("color", raw)
+            if c.shape != (height, width, 3):
+                raise ValueError(f"color must have shape {(height, width, 3)}, got {c.shape}")
+            if raw.dtype == np.uint8:
+                c = c / 255.0
+            fields["colors"] = c.reshape(-1, 3)[index]
+            with np.errstate(invalid="ignore"):
+                fields["images"] = np.where(np.isfinite(c), np.clip(c, 0, 1), 0.0)[None]
+            fields["pixels"] = np.column_stack([index % width, index // width])
+        if labels is not None:
+            lab = np.asarray(labels)
+            if lab.shape != (height, width):
+                raise ValueError(f"labels must have shape {(height, width)}, got {lab.shape}")
+            fields["labels"] = lab.reshape(-1)[index]
+        return cls(points, camera_index=np.zeros(len(index), np.int64), cameras=pose[None],
+                   intrinsics=K, name=name, grid_shape=(height, width), grid_index=index,
+                   **fields)
 
     # -- Open3D ------------------------------------------------------------------
     @classmethod
@@ -778,6 +977,101 @@ def _check_attributes(attributes, names, n):
         dup = sorted({a for a in names if names.count(a) > 1})
         raise ValueError(f"attribute_names repeat {dup}")
     return arr.astype(np.int8), names
+
+
+def _check_grid(shape, index, n):
+    """``(grid_shape as a tuple, grid_index as int64)``, both checked; ``(None, None)``."""
+    if shape is None and index is None:
+        return None, None
+    if shape is None:
+        raise ValueError("grid_index given without grid_shape")
+    if index is None:
+        raise ValueError("grid_shape given without grid_index")
+    if isinstance(shape, (str, bytes)) or not hasattr(shape, "__len__") or len(shape) != 2:
+        raise TypeError(f"grid_shape must be (height, width), two integers, got {shape!r}")
+    if not all(isinstance(v, Integral) and not isinstance(v, bool) for v in shape):
+        raise TypeError(f"grid_shape must be (height, width), two integers, got {shape!r}")
+    height, width = int(shape[0]), int(shape[1])
+    if height < 1 or width < 1:
+        raise ValueError(f"grid_shape must be two integers >= 1, got {shape!r}")
+    index = _int_array("grid_index", index, n)
+    if index.min() < 0 or index.max() >= height * width:
+        raise ValueError(f"grid_index must lie in 0..{height * width - 1} (the pixels of the "
+                         f"{height} x {width} grid), got {index.min()}..{index.max()}")
+    ordered = np.sort(index)
+    same = ordered[1:] == ordered[:-1]
+    if same.any():
+        pixel = int(ordered[1:][same][0])
+        raise ValueError(f"grid_index must be unique (one point a pixel): pixel {pixel} "
+                         f"holds {int(np.sum(index == pixel))} points, {int(same.sum())} "
+                         "repeats in all")
+    return (height, width), index
+
+
+def _pinhole(intrinsics):
+    """``(fx, fy, cx, cy)`` from a 3x3 camera matrix or a 4-sequence, checked."""
+    if intrinsics is None:
+        raise ValueError("intrinsics are required: a 3x3 camera matrix or (fx, fy, cx, cy)")
+    k = numeric_float_array("intrinsics", intrinsics)
+    if k.shape == (3, 3):
+        fx, fy, cx, cy = k[0, 0], k[1, 1], k[0, 2], k[1, 2]
+    elif k.shape == (4,):
+        fx, fy, cx, cy = k
+    else:
+        raise ValueError(f"intrinsics must be a 3x3 camera matrix or (fx, fy, cx, cy), "
+                         f"got shape {k.shape}")
+    if not np.all(np.isfinite([fx, fy, cx, cy])) or fx <= 0 or fy <= 0:
+        raise ValueError(f"intrinsics need finite focal lengths > 0 and a finite principal "
+                         f"point, got fx={fx}, fy={fy}, cx={cx}, cy={cy}")
+    return float(fx), float(fy), float(cx), float(cy)
+
+
+def _back_project(depth, intrinsics, depth_scale, depth_trunc):
+    """``(points of shape (height, width, 3), NaN at holes; the 3x3 camera matrix)``.
+
+    The one back-projection of a depth image (:meth:`Scene.from_rgbd` and
+    ``frame_from_rgbd`` call it): pixel ``(v, u)`` at depth ``z`` is ``((u - cx)
+    z / fx, (v - cy) z / fy, z)``.
+    """
+    d = numeric_float_array("depth", depth)
+    if d.ndim != 2 or d.size == 0:
+        raise ValueError(f"depth must be a non-empty (height, width) image, got shape "
+                         f"{d.shape}")
+    fx, fy, cx, cy = _pinhole(intrinsics)
+    if (isinstance(depth_scale, bool) or not isinstance(depth_scale, Real)
+            or not np.isfinite(depth_scale) or depth_scale <= 0):
+        raise ValueError(f"depth_scale must be a number > 0, got {depth_scale!r}")
+    if depth_trunc is not None and (isinstance(depth_trunc, bool)
+                                    or not isinstance(depth_trunc, Real)
+                                    or not depth_trunc > 0):
+        raise ValueError(f"depth_trunc must be a number > 0 or None, got {depth_trunc!r}")
+    with np.errstate(invalid="ignore"):
+        if np.any(d < 0):
+            raise ValueError(f"depth holds {int(np.sum(d < 0))} negative values")
+        z = d / float(depth_scale)
+        hole = ~np.isfinite(z) | (z <= 0)
+        if depth_trunc is not None:
+            hole |= z > depth_trunc
+    z = np.where(hole, np.nan, z)
+    v, u = np.indices(d.shape, dtype=float)
+    points = np.stack([(u - cx) * z / fx, (v - cy) * z / fy, z], axis=2)
+    K = np.array([[fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]])
+    return points, K
+
+
+def _camera_pose(pose, name="camera_pose"):
+    """A checked 4x4 rigid camera-to-world pose (the identity for None)."""
+    if pose is None:
+        return np.eye(4)
+    T = numeric_float_array(name, pose)
+    if T.shape != (4, 4) or not np.isfinite(T).all():
+        raise ValueError(f"{name} must be a finite 4x4 matrix, got shape {T.shape}")
+    R = T[:3, :3]
+    if (not np.allclose(T[3], [0, 0, 0, 1]) or not np.allclose(R.T @ R, np.eye(3), atol=1e-6)
+            or np.linalg.det(R) <= 0):
+        raise ValueError(f"{name} must be a rigid pose: a rotation (orthonormal, determinant "
+                         "+1) and a translation, last row (0, 0, 0, 1)")
+    return T
 
 
 def _subset_metadata(metadata, mask, n):

@@ -1,15 +1,27 @@
-"""The up direction from the dominant supporting plane (sklearn_scenecrf.pointcloud._gravity)."""
+"""The up direction from the dominant supporting plane, and the rotation that aligns a scene
+with it (sklearn_scenecrf.pointcloud._gravity)."""
 
+import importlib.util
+import warnings
 from pathlib import Path
 
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from sklearn_scenecrf.pointcloud._gravity import estimate_up
-from sklearn_scenecrf.pointcloud._organised import frame_from_rgbd, read_organised
+from sklearn_scenecrf.pointcloud import (
+    OrganisedFrame,
+    Scene,
+    align_to_gravity,
+    estimate_up,
+    frame_from_rgbd,
+    make_indoor_scenes,
+    read_organised,
+    read_scene,
+)
 
-MOSD = Path(__file__).resolve().parents[3] / "shared" / "data" / "mosd"
+ROOT = Path(__file__).resolve().parents[2]
+MOSD = ROOT.parent / "shared" / "data" / "mosd"
 
 
 def _angle(a, b):
@@ -71,13 +83,17 @@ def test_up_of_a_rotated_room_needs_a_rough_prior_when_walls_outweigh_the_floor(
     ])
     rot = Rotation.random(random_state=1).as_matrix()
     pts, truth = room @ rot.T, rot @ [0, 0, 1]
-    # without a prior the two 4 x 2.5 m walls, one axis (20 m2), outweigh the floor (12 m2)
-    assert _angle(np.abs(estimate_up(pts) @ rot), [0, 1, 0]) < 1.0
+    # without a prior the two 4 x 2.5 m walls, one axis (20 m2), outweigh the floor (12 m2),
+    # and a warning says that the answer is ambiguous
+    with pytest.warns(UserWarning, match="ambiguous.*75% of its votes"):
+        assert _angle(np.abs(estimate_up(pts) @ rot), [0, 1, 0]) < 1.0
     # a prior 20 degrees off (a roughly level scanner), in a random direction, is enough
     side = np.cross(truth, rng.normal(size=3))
     prior = np.cos(np.deg2rad(20)) * truth + np.sin(np.deg2rad(20)) * side / np.linalg.norm(side)
     assert abs(_angle(prior, truth) - 20) < 1e-6
-    assert _angle(estimate_up(pts, prior=prior), truth) < 1.0
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # with a prior, nothing is ambiguous
+        assert _angle(estimate_up(pts, prior=prior), truth) < 1.0
 
 
 def _camera_tabletop(rng, noise=0.0015):
@@ -144,3 +160,145 @@ def test_up_of_a_real_frame_is_the_table_normal():
     normal = np.linalg.svd(table - c, full_matrices=False)[2][2]
     normal = normal if normal @ -c > 0 else -normal  # the camera is above the table
     assert _angle(estimate_up(f), normal) < 2.0
+
+
+# ----------------------------------------------------------------------------
+# Scenes and align_to_gravity
+# ----------------------------------------------------------------------------
+def _rotated(scene, rot):
+    """The scene turned by ``rot``: points, normals and camera poses."""
+    r4 = np.eye(4)
+    r4[:3, :3] = rot
+    return scene.replace(points=scene.points @ rot.T,
+                         cameras=np.einsum("ij,vjk->vik", r4, scene.cameras))
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_align_to_gravity_undoes_a_random_rotation_of_a_simulated_scene(seed):
+    # issue 34: up back within 1 degree, heights above the floor within 1 cm
+    scene = make_indoor_scenes(1, n_views=4, image_size=(80, 60), random_state=seed)[0]
+    rot = Rotation.random(random_state=seed).as_matrix()
+    tilted = _rotated(scene, rot)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # the cameras give a prior: nothing is ambiguous
+        aligned = align_to_gravity(tilted)  # up="auto"
+    assert _angle(aligned.metadata["gravity_up"], rot @ [0, 0, 1]) < 1.0
+    assert _angle(estimate_up(tilted), rot @ [0, 0, 1]) < 1.0  # a Scene: the same priors
+    floor = scene.labels == "floor"
+
+    def heights(s):  # above the floor, as the height features measure them
+        return s.points[:, 2] - np.median(s.points[floor, 2])
+
+    assert np.abs(heights(aligned) - heights(scene)).max() < 0.01
+    # the cameras turned with the points: each still sees its points in front of it
+    for k, pose in enumerate(aligned.cameras):
+        local = (aligned.points[aligned.camera_index == k] - pose[:3, 3]) @ pose[:3, :3]
+        assert np.all(local[:, 2] > 0)
+    np.testing.assert_allclose(aligned.cameras[:, 2, 3] - np.median(aligned.points[floor, 2]),
+                               scene.cameras[:, 2, 3], atol=0.01)  # their heights, too
+    # and the way back
+    np.testing.assert_allclose(aligned.points @ aligned.metadata["gravity_rotation"],
+                               tilted.points, atol=1e-9)
+
+
+def test_align_to_gravity_with_an_axis_or_a_vector():
+    rng = np.random.default_rng(0)
+    s = Scene(rng.normal(size=(50, 3)), normals=rng.normal(size=(50, 3)))
+    same = align_to_gravity(s, "z", warn_angle=None)
+    assert same.points is s.points and same.normals is s.normals
+    np.testing.assert_array_equal(same.metadata["gravity_rotation"], np.eye(3))
+    for up, vector in (("-y", (0, -1, 0)), ("x", (1, 0, 0)), ("-z", (0, 0, -1)),
+                       ((1.0, 2.0, 2.0), (1 / 3, 2 / 3, 2 / 3))):
+        t = align_to_gravity(s, up, warn_angle=None)
+        R = t.metadata["gravity_rotation"]
+        np.testing.assert_allclose(R @ vector, [0, 0, 1], atol=1e-12)  # up becomes +z
+        np.testing.assert_allclose(R.T @ R, np.eye(3), atol=1e-12)
+        assert np.linalg.det(R) == pytest.approx(1.0)
+        np.testing.assert_allclose(t.points, s.points @ R.T)
+        np.testing.assert_allclose(t.normals, s.normals @ R.T)
+        np.testing.assert_allclose(t.metadata["gravity_up"], vector, atol=1e-12)
+    # twice: the rotation recorded is from the first coordinates
+    twice = align_to_gravity(align_to_gravity(s, "x", warn_angle=None), "y", warn_angle=None)
+    np.testing.assert_allclose(twice.points @ twice.metadata["gravity_rotation"], s.points,
+                               atol=1e-12)
+
+
+@pytest.mark.parametrize("kwargs, error, match", [
+    ({"up": "up"}, ValueError, "up must be one of"),
+    ({"up": (0, 0, 0)}, ValueError, "non-zero 3-vector"),
+    ({"up": (0, 0, np.nan)}, ValueError, "non-zero 3-vector"),
+    ({"up": "z", "warn_angle": -1}, ValueError, "warn_angle"),
+    ({"up": "auto", "bogus": 1}, ValueError, "unknown estimate_up parameters"),
+    ({"up": "auto", "prior": "up"}, ValueError, "prior must be one of"),
+])
+def test_align_to_gravity_refuses_bad_input(kwargs, error, match):
+    s = Scene(_tabletop(np.random.default_rng(0)))
+    with pytest.raises(error, match=match):
+        align_to_gravity(s, **kwargs)
+
+
+def test_align_to_gravity_refuses_a_non_scene():
+    with pytest.raises(TypeError, match="must be a Scene"):
+        align_to_gravity(np.zeros((3, 3)))
+
+
+def test_a_frame_in_camera_coordinates_warns_when_taken_as_z_up():
+    # issue 34: "a scan ... in camera coordinates gets wrong height features with no warning"
+    frame, truth = _camera_tabletop(np.random.default_rng(0))
+    scene = frame.to_scene()  # a grid and no cameras: camera coordinates
+    assert _angle(estimate_up(scene), truth) < 1.0  # prior (0, -1, 0), viewpoint 0
+    with pytest.warns(UserWarning, match=r"degrees from up='z'.*up='auto'"):
+        same = align_to_gravity(scene, "z")
+    assert same.points is scene.points and same.cameras is None  # "z": nothing turns
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        align_to_gravity(scene, "z", warn_angle=None)  # no check
+        aligned = align_to_gravity(scene)  # "auto": nothing to say
+        align_to_gravity(aligned, "z")  # and once aligned, +z is up
+    assert _angle(aligned.metadata["gravity_up"], truth) < 1.0
+    # the frame's camera is kept: its pose is the rotation, and the frame comes back
+    assert aligned.cameras.shape == (1, 4, 4) and np.all(aligned.camera_index == 0)
+    np.testing.assert_allclose(aligned.cameras[0, :3, :3], aligned.metadata["gravity_rotation"])
+    table = estimate_up(aligned)  # the camera's -y axis and centre as prior and viewpoint
+    assert _angle(table, [0, 0, 1]) < 1.0
+    np.testing.assert_allclose(OrganisedFrame.from_scene(aligned).points, frame.points,
+                               atol=1e-12, equal_nan=True)
+
+
+def test_estimate_up_of_a_scene_uses_its_normals():
+    rng = np.random.default_rng(3)
+    pts = _tabletop(rng)
+    s = Scene(pts, normals=np.tile([0.0, 0.0, -1.0], (len(pts), 1)))
+    np.testing.assert_allclose(np.abs(estimate_up(s)), [0, 0, 1], atol=0.02)
+    tilted = s.replace(normals=np.tile([1.0, 0.0, 0.0], (len(pts), 1)))
+    assert _angle(np.abs(estimate_up(tilted)), [1, 0, 0]) < 1.0  # its normals, not the PCA's
+
+
+def _benchmark():
+    """benchmarks/real_tabletop.py, whose table-plane fit is the truth here."""
+    spec = importlib.util.spec_from_file_location("real_tabletop",
+                                                  ROOT / "benchmarks" / "real_tabletop.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.mark.slow
+def test_up_of_every_real_frame_read_with_read_scene_is_its_table_normal():
+    # issue 34: on every shared frame, up within 2 degrees of the table's plane
+    paths = sorted(MOSD.glob("test*.pcd"))
+    if not paths:
+        pytest.skip(f"mOSD frames not found in {MOSD} (the shared data is not shipped)")
+    bench = _benchmark()
+    assert len(paths) == 10
+    for path in paths:
+        scene = read_scene(path)  # eight organised (a grid), two unorganised (none)
+        normal = bench.table_normal(scene.points, bench.instances(scene.labels))
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")  # not ambiguous, with or without a prior
+            up = estimate_up(scene)
+            aligned = align_to_gravity(scene)
+        assert bench.angle_deg(up, normal) < 2.0, path.stem
+        assert bench.angle_deg(aligned.metadata["gravity_up"], normal) < 2.0, path.stem
+        with pytest.warns(UserWarning, match="degrees from up='z'"):
+            align_to_gravity(scene, "z")  # camera coordinates: y down

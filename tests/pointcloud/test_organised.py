@@ -108,7 +108,9 @@ def test_read_organised_keeps_the_grid_and_its_holes(tmp_path, rng, compressed):
     hole = ~f.valid
     assert hole[1, 2] and hole[3, 0] and np.isnan(f.points[hole]).all()
     np.testing.assert_array_equal(f.points[~hole], pts[~hole])
-    np.testing.assert_array_equal(np.round(f.colors[..., 0] * 255), (rgb >> 16) & 255)
+    np.testing.assert_array_equal(np.round(f.colors[..., 0] * 255)[~hole],
+                                  ((rgb >> 16) & 255)[~hole])
+    assert np.all(f.colors[hole] == 0)  # the holes' colours are not read
     np.testing.assert_array_equal(f.labels, np.where(labels == 0, -1, labels.astype(int)))
     assert f.metadata["regridded"] is False
     assert f.metadata["format"] == ("pcd binary_compressed" if compressed else "pcd binary")
@@ -248,6 +250,11 @@ def test_segmentation_is_deterministic_and_the_reference_agrees(rng):
     a = segment_organised(f)
     np.testing.assert_array_equal(a, segment_organised(f))
     np.testing.assert_array_equal(a, segment_organised(np.asfortranarray(f.points)))
+    b, normals = segment_organised(f, return_normals=True)  # the normals it used
+    np.testing.assert_array_equal(b, a)
+    np.testing.assert_array_equal(normals, organised_normals(f))
+    with pytest.raises(TypeError, match="return_normals"):
+        segment_organised(f, return_normals=1)
     # the Python functions (what runs without numba) give the same segments
     sub = OrganisedFrame(f.points[50:80, 60:100])
     compiled = segment_organised(sub, window=3, min_size=20)
@@ -367,3 +374,28 @@ def test_benchmark_skips_without_data_and_runs_on_a_frame(tmp_path, capsys):
     assert res["targets"]["mean purity >= 0.985"]["met"]
     assert "grid / baseline median time <= 1/5" not in res["targets"]  # no baseline run
     assert "met" in capsys.readouterr().out
+
+
+def test_grid_segments_of_a_scene_are_those_of_its_frame(rng):
+    # what SceneSegmenter does with a scene that has a grid: the frame's segments and
+    # normals, back on the scene's points and in its (world) coordinates
+    f, up = _tabletop(rng, noise=0.001)
+    depth = f.points[..., 2]
+    angle = 0.6
+    pose = np.eye(4)
+    pose[:3, :3] = [[np.cos(angle), 0, np.sin(angle)], [0, 1, 0],
+                    [-np.sin(angle), 0, np.cos(angle)]]
+    pose[:3, 3] = [0.5, 1.0, 1.5]
+    scene = Scene.from_rgbd(depth, intrinsics=CROP, depth_scale=1.0, camera_pose=pose)
+    keep = rng.random(scene.n_points) < 0.9  # holes of its own: the grid keeps the pixels
+    scene = scene.subset(np.flatnonzero(keep)[::-1])  # and any order of the points
+    seg, normals = org._grid_segments(scene)
+    frame = OrganisedFrame.from_scene(scene)
+    expected, grid_normals = segment_organised(frame, return_normals=True)
+    np.testing.assert_array_equal(seg, expected.reshape(-1)[scene.grid_index])
+    np.testing.assert_allclose(np.linalg.norm(normals, axis=1), 1.0)
+    table = f.labels.reshape(-1)[scene.grid_index] == 1
+    world_up = pose[:3, :3] @ up  # the table's normal, towards the camera, in the world
+    assert np.median(normals[table] @ world_up) > 0.999
+    with pytest.raises(ValueError, match="no grid"):
+        org._grid_segments(scene.replace(grid_shape=None, grid_index=None))

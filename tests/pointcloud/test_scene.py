@@ -221,10 +221,11 @@ def test_attributes_kept_by_subset_replace_and_drop_nonfinite(rng):
         s.validate()
 
 
-def test_attributes_come_after_the_old_fields():
-    # positional construction is unchanged: attributes are the last two fields
+def test_attributes_and_the_grid_come_after_the_old_fields():
+    # positional construction is unchanged: attributes, then the grid, are the last fields
     names = [f.name for f in dataclasses.fields(Scene)]
-    assert names[-4:] == ["name", "metadata", "attributes", "attribute_names"]
+    assert names[-6:] == ["name", "metadata", "attributes", "attribute_names", "grid_shape",
+                          "grid_index"]
     s = Scene(np.zeros((1, 3)), None, None, None, None, None, None, None, [0], [1], "n", {"k": 1})
     assert s.segments.tolist() == [0] and s.labels.tolist() == [1] and s.name == "n"
     assert s.attributes is None and s.attribute_names is None
