@@ -59,8 +59,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sklearn_scenecrf.pointcloud import SceneSegmenter
-from sklearn_scenecrf.pointcloud._gravity import estimate_up
+from sklearn_scenecrf.pointcloud import SceneSegmenter, align_to_gravity, estimate_up
 from sklearn_scenecrf.pointcloud._organised import (
     OrganisedFrame,
     read_organised,
@@ -217,23 +216,12 @@ def run_frame(path, baseline=True, params=None, scenes=None):
     return row
 
 
-def rotation_to_z(up):
-    """The rotation taking the unit vector ``up`` to +z (Rodrigues)."""
-    up = np.asarray(up, float) / np.linalg.norm(up)
-    z = np.array([0.0, 0.0, 1.0])
-    v, c = np.cross(up, z), float(up @ z)
-    if np.linalg.norm(v) < 1e-12:
-        return np.eye(3) if c > 0 else np.diag([1.0, -1.0, -1.0])
-    K = np.array([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]])
-    return np.eye(3) + K + K @ K / (1 + c)
-
-
 def labelled_scene(frame, segments, up, name):
     """The segmented valid pixels as a Scene with z up and labels "table"/"object"."""
     scene = frame.to_scene(segments=segments)
     lab = scene.labels
     classes = np.where(lab >= 20, "object", np.where(lab >= 1, "table", ""))
-    return scene.replace(points=scene.points @ rotation_to_z(up).T, labels=classes, name=name)
+    return align_to_gravity(scene.replace(labels=classes, name=name), up, warn_angle=None)
 
 
 def fit_model(train, overrides, select_c):

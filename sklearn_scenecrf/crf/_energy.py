@@ -192,6 +192,67 @@ class Energy:
             merged = np.zeros((0,) + p.shape[1:])
         return Energy(unary, uniq, merged)
 
+    def condition(self, labels):
+        """The energy of the free segments, with the others fixed at given classes.
+
+        Constrained MAP inference (some segments clamped) is plain inference
+        on this energy: an edge from a fixed segment ``i`` (class ``l``) to
+        a free one ``j`` adds ``pairwise[e, l, :]`` to ``j``'s unary (and
+        ``pairwise[e, :, l]`` the other way round), an edge between fixed
+        segments adds its entry to a constant, and edges between free ones
+        are kept, renumbered.  Single-label labellings only.
+
+        Parameters
+        ----------
+        labels : array-like of int of shape (n_nodes,)
+            The class of every fixed segment, ``-1`` for a free one.
+
+        Returns
+        -------
+        free : Energy or None
+            Over the free segments in their order (``np.flatnonzero(labels
+            < 0)``); None when no segment is free.
+        constant : float
+            The score of the fixed segments and of the edges between them:
+            for every completion ``y`` of ``labels``,
+            ``self.score(y) == free.score(y[labels < 0]) + constant``.
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> from sklearn_scenecrf.crf import Energy
+        >>> e = Energy([[1.0, 0.0], [0.0, 0.0]], [[0, 1]], [[[0.0, 2.0], [0.0, 0.0]]])
+        >>> free, const = e.condition([0, -1])
+        >>> free.unary.tolist(), const
+        ([[0.0, 2.0]], 1.0)
+        """
+        y = np.asarray(labels)
+        n, K = self.n_nodes, self.n_classes
+        if y.shape != (n,):
+            raise ValueError(f"labels has shape {y.shape}, expected ({n},)")
+        if y.size and y.dtype.kind not in "iu":
+            raise TypeError(f"labels must be class indices (ints), got dtype {y.dtype}")
+        if n and (y.max() >= K or y.min() < -1):
+            raise ValueError(f"labels must lie in -1..{K - 1} (-1: free)")
+        y = y.astype(np.intp, copy=False)
+        free = y < 0
+        fixed = np.flatnonzero(~free)
+        const = float(self.unary[fixed, y[fixed]].sum())
+        a, b = self.edges[:, 0], self.edges[:, 1]
+        fa, fb = free[a], free[b]
+        both = ~fa & ~fb
+        const += float(self.pairwise[np.flatnonzero(both), y[a[both]], y[b[both]]].sum())
+        if not free.any():
+            return None, const
+        new = np.cumsum(free) - 1
+        unary = self.unary[free].copy()
+        e = np.flatnonzero(~fa & fb)  # fixed -> free: the row of the fixed class
+        np.add.at(unary, new[b[e]], self.pairwise[e, y[a[e]], :])
+        e = np.flatnonzero(fa & ~fb)  # free -> fixed: the column of the fixed class
+        np.add.at(unary, new[a[e]], self.pairwise[e, :, y[b[e]]])
+        keep = fa & fb
+        return Energy(unary, new[self.edges[keep]], self.pairwise[keep]), const
+
     def score(self, Y):
         """Value of the energy at a labelling.
 

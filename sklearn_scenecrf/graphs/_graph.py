@@ -196,6 +196,73 @@ class SceneGraph:
             self.attributes, self.scene_id, self.segment_ids, dict(self.metadata),
         )
 
+    def subgraph(self, nodes):
+        """The graph of some of the segments: those nodes and the edges between them.
+
+        Node rows (features, labels, attributes, segment ids) keep their
+        order; an edge is kept when both its ends are, with its features,
+        and renumbered.  ``scene_id`` and a copy of ``metadata`` are kept.
+
+        Parameters
+        ----------
+        nodes : array-like of bool of shape (n_nodes,) or of int
+            A mask of the nodes to keep, or their indices (each at most once,
+            in increasing order, so that the order stays the graph's).
+
+        Returns
+        -------
+        graph : SceneGraph
+
+        Raises
+        ------
+        ValueError
+            If ``nodes`` keeps no node, is a mask of another length, or holds
+            indices out of range, repeated or out of order.
+        TypeError
+            If ``nodes`` is neither a boolean mask nor integer indices.
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> from sklearn_scenecrf import SceneGraph
+        >>> g = SceneGraph(np.eye(3), edges=[[0, 1], [1, 2], [2, 0]],
+        ...                edge_features={"associative": np.arange(3.0)[:, None]},
+        ...                labels=["wall", "", "floor"])
+        >>> h = g.subgraph(g.labels != "")
+        >>> h.labels.tolist(), h.edges.tolist(), h.edge_features["associative"].ravel().tolist()
+        (['wall', 'floor'], [[1, 0]], [2.0])
+        """
+        n = self.n_nodes
+        nodes = np.asarray(nodes)
+        if nodes.dtype.kind == "b":
+            if nodes.shape != (n,):
+                raise ValueError(f"nodes is a mask of shape {nodes.shape}, expected ({n},)")
+            keep = nodes
+        elif nodes.dtype.kind in "iu" or nodes.size == 0:
+            idx = nodes.astype(np.intp).ravel()
+            if idx.size and (idx.min() < 0 or idx.max() >= n):
+                raise ValueError(f"nodes holds indices outside 0..{n - 1}")
+            if np.any(np.diff(idx) <= 0):
+                raise ValueError("nodes must hold increasing indices, each at most once")
+            keep = np.zeros(n, dtype=bool)
+            keep[idx] = True
+        else:
+            raise TypeError(f"nodes must be a boolean mask or integer indices, got dtype "
+                            f"{nodes.dtype}")
+        if not keep.any():
+            raise ValueError("nodes keeps no node (a SceneGraph needs at least one)")
+        new = np.cumsum(keep) - 1
+        on = keep[self.edges[:, 0]] & keep[self.edges[:, 1]]
+        return SceneGraph(
+            self.node_features[keep], new[self.edges[on]],
+            {t: f[on] for t, f in self.edge_features.items()},
+            None if self.labels is None else self.labels[keep],
+            None if self.attributes is None else self.attributes[keep],
+            self.scene_id,
+            None if self.segment_ids is None else self.segment_ids[keep],
+            dict(self.metadata),
+        )
+
     def __repr__(self):
         types = ", ".join(f"{t}: {f.shape[1]}" for t, f in self.edge_features.items())
         return (

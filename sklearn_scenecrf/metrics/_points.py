@@ -10,13 +10,9 @@ positive of none.
 import numpy as np
 from sklearn.metrics import confusion_matrix
 
+from ._scores import is_unlabelled
+
 __all__ = ["point_scores", "point_accuracy", "per_class_iou", "mean_iou"]
-
-# a scene's own "no label" markers (Scene.labels: "" or -1) and the segment
-# metrics' (UNLABELLED: "unlabelled" or -1)
-_NO_LABEL_STR = ("", "unlabelled")
-_NO_LABEL_INT = -1
-
 
 def _is_scene_list(y):
     return isinstance(y, (list, tuple)) and len(y) > 0 and all(np.ndim(v) == 1 for v in y)
@@ -36,14 +32,9 @@ def _stack(name, y):
 
 
 def _no_label(v):
-    if v.dtype.kind in "iu":
-        return v == _NO_LABEL_INT
-    if v.dtype.kind == "f":
-        return np.isnan(v) | (v == _NO_LABEL_INT)
-    if v.dtype.kind == "b":
-        return np.zeros(v.shape, bool)
-    s = v.astype(str)
-    return np.isin(s, _NO_LABEL_STR)
+    # one rule with the segment scores: -1, "" or "unlabelled" (a point in no
+    # segment, or in a segment left unlabelled, gets one of them)
+    return is_unlabelled(v, truth=True)
 
 
 def _check(y_true, y_pred):

@@ -5,12 +5,16 @@ recall the share of *all* segments that are right: they are equal when every
 segment gets one label, and a segment left unlabelled (as QPBO may leave it)
 lowers recall but not precision.  Macro precision and recall average the
 per-class values over the classes present in the ground truth (a class that
-is never predicted has precision 0).  The paper averages every figure over
+is never predicted has precision 0).  Segments without ground truth (true
+label ``-1``, ``""`` or ``"unlabelled"``: :func:`is_unlabelled` with
+``truth=True``) are left out of every figure; the classifier's ``score``, the
+scorers here and :func:`~sklearn_scenecrf.model.scene_scorer` all skip them
+by that one rule.  The paper averages every figure over
 the cross-validation folds: :func:`fold_average` does that, and
 :func:`bootstrap_intervals` says how far the test scenes' choice moves it.
 """
 
-from numbers import Real
+from numbers import Integral, Real
 
 import numpy as np
 from sklearn.utils import check_random_state
@@ -26,31 +30,88 @@ __all__ = [
 #: Marker of a segment left without a label, for integer and for string classes.
 UNLABELLED = {"int": -1, "str": "unlabelled"}
 
+#: True labels that mean "no ground truth" with ``marker="auto"``: what
+#: ``segment_labels`` gives a segment without a labelled point (``-1`` or ``""``),
+#: and the prediction marker, which is never a class.
+_NO_TRUTH = {"number": (-1,), "string": ("", UNLABELLED["str"])}
 
-def is_unlabelled(y):
-    """Boolean mask of unlabelled entries (``-1`` or ``"unlabelled"``).
+
+def is_unlabelled(y, *, truth=False, marker="auto"):
+    """Boolean mask of the segments without a label.
+
+    Predictions (``truth=False``) are unlabelled where a backend left a
+    segment without a single class: ``-1`` or ``"unlabelled"``
+    (:data:`UNLABELLED`); such a segment counts as wrong.  True labels
+    (``truth=True``) are unlabelled where there is no ground truth: the
+    segment takes part in the scene (as context, in the classifier's
+    ``fit``) but is left out of every score and adds no loss.
 
     Parameters
     ----------
     y : array-like
-        Predicted labels, ints or strings.
+        Labels, ints or strings.
+    truth : bool, default=False
+        Whether ``y`` holds true labels rather than predictions.
+    marker : "auto", int, str or None, default="auto"
+        With ``truth=True``, the true label that means "no ground truth":
+        ``"auto"`` is ``-1`` for numeric labels and ``""`` or
+        ``"unlabelled"`` for strings; an int or a str marks the labels equal
+        to it (of the same kind: a str never matches a number); None marks
+        none.  The classifier's ``unlabelled`` parameter is this marker.
 
     Returns
     -------
     mask : ndarray of bool
+        True where ``y`` is unlabelled.
+
+    Raises
+    ------
+    ValueError
+        If ``marker`` is given with ``truth=False``: predictions always use
+        :data:`UNLABELLED`.
+    TypeError
+        If ``marker`` is none of the above (a float, a bool, a list).
 
     Examples
     --------
     >>> from sklearn_scenecrf.metrics import is_unlabelled
     >>> is_unlabelled(["wall", "unlabelled"]).tolist(), is_unlabelled([3, -1]).tolist()
     ([False, True], [False, True])
+    >>> is_unlabelled(["wall", "", "unlabelled"], truth=True).tolist()
+    [False, True, True]
+    >>> is_unlabelled([0, 3, -1], truth=True, marker=0).tolist()
+    [True, False, False]
     """
     y = np.asarray(y)
-    if y.dtype.kind in "iu":
-        return y == UNLABELLED["int"]
-    if y.dtype.kind == "f":
-        return y == UNLABELLED["int"]
-    return y.astype(str) == UNLABELLED["str"]
+    if not truth:
+        if not (isinstance(marker, str) and marker == "auto"):
+            raise ValueError(f"marker={marker!r} is for true labels (truth=True); "
+                             "predictions are unlabelled where they are -1 or "
+                             "'unlabelled'")
+        if y.dtype.kind in "iuf":
+            return y == UNLABELLED["int"]
+        return y.astype(str) == UNLABELLED["str"]
+    if marker is None:
+        return np.zeros(y.shape, dtype=bool)
+    if isinstance(marker, str) and marker == "auto":
+        markers = _NO_TRUTH
+    elif isinstance(marker, (str, np.str_)):
+        markers = {"number": (), "string": (str(marker),)}
+    elif isinstance(marker, (Integral, np.integer)) and not isinstance(marker, (bool, np.bool_)):
+        markers = {"number": (int(marker),), "string": ()}
+    else:
+        raise TypeError(f"marker must be 'auto', an int, a str or None, got {marker!r}")
+    if y.dtype.kind == "b":  # True/False are classes, never -1
+        return np.zeros(y.shape, dtype=bool)
+    if y.dtype.kind in "iuf":
+        return np.isin(y, markers["number"])
+    if y.dtype.kind in "US":
+        return np.isin(y.astype(str), markers["string"])
+    # an object array: each entry by its own kind
+    flat = [(isinstance(v, (str, np.str_)) and str(v) in markers["string"])
+            or (isinstance(v, (Integral, Real, np.number)) and not isinstance(v, (bool, np.bool_))
+                and v in markers["number"]) for v in y.ravel().tolist()]
+    return np.asarray(flat, dtype=bool).reshape(y.shape)
 
 
 def _flatten(y_true, y_pred):
@@ -100,8 +161,15 @@ def _kind(y):
     return "mixed" if len(kinds) > 1 else ("string" if kinds == {True} else "number")
 
 
-def labelling_scores(y_true, y_pred, labels=None):
+def labelling_scores(y_true, y_pred, labels=None, *, unlabelled="auto"):
     """Micro precision and recall, macro precision and recall (fractions).
+
+    Only segments with a true label are scored: those whose true label is
+    ``unlabelled`` (by default ``-1``, ``""`` or ``"unlabelled"``; see
+    :func:`is_unlabelled`) are left out, whatever was predicted for them.  A
+    segment the prediction left unlabelled (``-1`` or ``"unlabelled"`` in
+    ``y_pred``, :data:`UNLABELLED`) counts as wrong: it lowers recall and
+    coverage, not precision.
 
     Parameters
     ----------
@@ -112,12 +180,16 @@ def labelling_scores(y_true, y_pred, labels=None):
     labels : array-like, default=None
         Classes to average over for the macro figures; default the classes
         present in ``y_true``.  Each must occur in ``y_true``.
+    unlabelled : "auto", int, str or None, default="auto"
+        The true label of segments without ground truth (``marker`` of
+        :func:`is_unlabelled`); None scores every segment.
 
     Raises
     ------
     ValueError
-        If the scene counts or shapes differ, there is nothing to score,
-        labels are NaN, or ``labels`` names a class absent from ``y_true``.
+        If the scene counts or shapes differ, there is nothing to score
+        (no segment, or none with a true label), labels are NaN, or
+        ``labels`` names a class absent from ``y_true``.
     TypeError
         If one side holds strings and the other numbers (they can never
         match).
@@ -146,8 +218,20 @@ def labelling_scores(y_true, y_pred, labels=None):
     (0.75, 0.6, 0.8)
     >>> round(s["macro_precision"], 3), round(s["macro_recall"], 3)
     (0.5, 0.556)
+
+    A segment without ground truth (``""``) is not scored:
+
+    >>> labelling_scores([["wall", ""]], [["wall", "floor"]])["micro_recall"]
+    1.0
     """
     yt, yp = _flatten(y_true, y_pred)
+    truth = ~is_unlabelled(yt, truth=True, marker=unlabelled)
+    if not truth.all():
+        if not truth.any():
+            raise ValueError(f"none of the {len(yt)} segments has a true label (all are "
+                             f"unlabelled={unlabelled!r}: -1, '' or 'unlabelled' by "
+                             "default): there is nothing to score")
+        yt, yp = yt[truth], yp[truth]
     labelled = ~is_unlabelled(yp)
     correct = (yt == yp) & labelled
     n_lab = labelled.sum()
@@ -421,7 +505,12 @@ def _true_labels(X, y):
 
 def _make_scorer(key):
     def scorer(estimator, X, y=None):
-        return labelling_scores(_true_labels(X, y), estimator.predict(X))[key]
+        # the classifier's own marker of segments without ground truth
+        marker = getattr(estimator, "unlabelled", "auto")
+        if not (marker is None or isinstance(marker, (str, Integral))):
+            marker = "auto"
+        return labelling_scores(_true_labels(X, y), estimator.predict(X),
+                                unlabelled=marker)[key]
 
     scorer.__name__ = f"{key}_scorer"
     scorer.__doc__ = f"``scoring=`` callable: {key.replace('_', ' ')} of ``estimator`` on X."

@@ -26,7 +26,7 @@ from ..inference import (
     InferenceFallbackWarning,
     get_inference,
 )
-from ..metrics import UNLABELLED
+from ..metrics import UNLABELLED, is_unlabelled
 from ..persistence import check_model_version
 from ..utils._checks import N_JOBS
 from ..utils._progress import log, map_items, progress
@@ -39,8 +39,10 @@ from ._inference_chain import (
     _report,
 )
 from ._training import (
+    _drop_context_free,
     _FailureLog,
     _fit_crammer_singer,
+    _fit_latent,
     _make_learner,
     _make_oracles,
     _TrainingSet,
@@ -181,7 +183,21 @@ default="auto"
     loss : {"micro", "macro"}, default="micro"
         Hamming loss over segments (``"micro"``) or with every segment
         weighted by the inverse frequency of its true class in the training
-        data (``"macro"``, favours rare classes).
+        data (``"macro"``, favours rare classes).  Either counts the
+        labelled segments only, as a share of the scene's labelled segments
+        (see ``unlabelled``).
+    unlabelled : "auto", int, str or None, default="auto"
+        The true label of segments without ground truth (a segment with no
+        labelled point, as ``segment_labels`` gives them): ``"auto"`` is
+        ``-1`` for numeric labels and ``""`` (or the reserved
+        ``"unlabelled"``) for strings; an int or a str of the labels' kind
+        marks that label; None marks none (every label is a class).  Such
+        segments never enter ``classes_``, add no loss and are not scored
+        by :meth:`score`, but take part in the scenes as context: their
+        features reach their neighbours through the edges, their classes
+        being latent (see Notes).  Every scene needs a labelled segment.
+        Single-label mode only (in multi-label mode every row is a target,
+        and only ``"auto"`` or None is accepted).
     multilabel : bool, default=False
         Attribute mode: targets are 0/1 matrices ``(n_nodes, n_attributes)``,
         there is no sum-to-one constraint, the loss is the Hamming loss over
@@ -191,6 +207,11 @@ default="auto"
         much (in units of the loss, a share of segments).
     max_iter : int, default=300
         Maximum number of rounds of loss-augmented inference.
+    max_latent_iter : int, default=5
+        With unlabelled segments that have labelled neighbours: at most
+        this many rounds of imputing their classes and learning again
+        (the outer loop of Notes); learning stops earlier once the
+        imputation no longer changes.
     stabilization : float in (0, 1], default=1.0
         Where the certifying oracle is asked: at ``(1 - stabilization)`` times
         the best weights found so far plus ``stabilization`` times the working
@@ -229,8 +250,9 @@ default="auto"
         0: silent.  1: a progress bar on stderr over the learner's rounds,
         showing the duality gap (or violation) and its target ``C * tol``,
         one over the scenes of :meth:`predict`, and a log line on the
-        ``sklearn_scenecrf`` logger when :meth:`fit` ends.  2: also a log
-        line per round.  See :ref:`progress`; nothing learned or predicted
+        ``sklearn_scenecrf`` logger when :meth:`fit` ends (and one per round
+        over latent classes, see ``unlabelled``).  2: also a log line per
+        round.  See :ref:`progress`; nothing learned or predicted
         depends on it.
     random_state : int, RandomState instance or None, default=None
         The order in which the BCFW and node-only learners visit scenes and
@@ -265,6 +287,17 @@ default="auto"
         Number of node features.
     edge_scale_ : float
         The factor applied to the edge features.
+    n_latent_iter_ : int
+        Rounds of the outer loop over imputed classes of unlabelled segments
+        (learning problems solved on the completed scenes); 0 when no
+        segment was latent.
+    latent_history_ : list of dict
+        Per learning problem solved with latent segments, the first on the
+        labelled segments alone (``round`` 0): ``round``, ``n_latent``
+        (latent segments), ``changed`` (how many of their imputed classes
+        the weights it learned changed; all of them in round 0),
+        ``n_iter``, ``converged`` and ``seconds``.  Empty when no segment
+        was latent.
     inference_failures_ : list of dict
         Every failure of loss-augmented inference while learning, in order:
         ``iteration`` (the round, as in ``training_history_``), ``scene``
@@ -288,6 +321,34 @@ default="auto"
     convergence (``converged_``) covers the scenes as the fallbacks solved
     them.
 
+    **Partial labels.**  Segments whose true label is ``unlabelled`` add no
+    loss: the loss of a scene is the (class-weighted, for ``loss="macro"``)
+    share of its *labelled* segments that are wrong, so loss-augmented
+    inference adds loss terms at labelled segments only, and the macro
+    class weights count labelled segments only.  Their classes in the joint
+    feature vector of the truth are latent, and the objective is that of
+    the latent structural SVM (Yu & Joachims 2009): the loss-augmented
+    maximum over all labellings minus the best score over completions of
+    the labelled segments' classes.  It is minimised by its concave-convex
+    procedure (CCCP): the weights are first learned on the labelled
+    sub-graphs (unlabelled segments and their edges dropped); then, in each
+    round, every scene's unlabelled segments get their best classes under
+    the current weights with the labelled ones clamped (constrained MAP by
+    the ``inference`` backend, ``"qpbo_complete"`` for ``"qpbo"``), and the
+    convex problem with those completed labels is solved again, until the
+    imputation no longer changes or ``max_latent_iter`` rounds; a fit that
+    stops with the imputation still changing warns and leaves
+    ``converged_`` False.  The objective never increases from round to
+    round (up to ``tol``) but its minimum is local.  Unlabelled segments
+    that cannot matter are dropped first, which leaves the objective as it
+    is: in node-only models (``potentials="node_only"`` or no edges) all of
+    them, so node-only learners (``"crammer_singer"`` included) simply fit
+    the labelled segments; otherwise those in connected parts of a scene
+    without a labelled segment.  Each round costs one imputation and one
+    learning problem, so a fit with latent segments costs up to
+    ``max_latent_iter + 1`` fits.  Scenes without unlabelled segments are
+    learned exactly as without this machinery.
+
     Examples
     --------
     >>> from sklearn_scenecrf import ParsimoniousMRFClassifier, make_scene_graphs
@@ -308,9 +369,11 @@ default="auto"
                     HasMethods(["fit"])],
         "edge_scale": [Interval(Real, 0, None, closed="neither"), StrOptions({"auto"})],
         "loss": [StrOptions({"micro", "macro"})],
+        "unlabelled": [str, Integral, None],
         "multilabel": ["boolean"],
         "tol": [Interval(Real, 0, None, closed="left")],
         "max_iter": [Interval(Integral, 1, None, closed="left")],
+        "max_latent_iter": [Interval(Integral, 1, None, closed="left")],
         "stabilization": [Interval(Real, 0, 1, closed="right")],
         "time_limit": [Interval(Real, 0, None, closed="neither"), None],
         "pairwise_scale": [Interval(Real, 0, None, closed="left")],
@@ -321,10 +384,10 @@ default="auto"
 
     def __init__(self, *, C=1.0, potentials="parsimonious", object_parts=None,
                  inference="mip", train_inference="auto", learner="auto", edge_scale="auto",
-                 loss="micro",
-                 multilabel=False, tol=1e-3, max_iter=300, stabilization=1.0,
-                 time_limit=None, pairwise_scale=1.0, n_jobs=None, verbose=0,
-                 random_state=None):
+                 loss="micro", unlabelled="auto",
+                 multilabel=False, tol=1e-3, max_iter=300, max_latent_iter=5,
+                 stabilization=1.0, time_limit=None, pairwise_scale=1.0, n_jobs=None,
+                 verbose=0, random_state=None):
         self.C = C
         self.potentials = potentials
         self.object_parts = object_parts
@@ -333,9 +396,11 @@ default="auto"
         self.learner = learner
         self.edge_scale = edge_scale
         self.loss = loss
+        self.unlabelled = unlabelled
         self.multilabel = multilabel
         self.tol = tol
         self.max_iter = max_iter
+        self.max_latent_iter = max_latent_iter
         self.stabilization = stabilization
         self.time_limit = time_limit
         self.pairwise_scale = pairwise_scale
@@ -358,6 +423,12 @@ default="auto"
         if version is not None:  # pickles from before 0.1.0 carry none
             check_model_version(version, what=f"this pickled {type(self).__name__}")
         state.setdefault("pairwise_scale", 1.0)  # models pickled before the parameter
+        # before partial labels "" was a class like any other: keep it one
+        classes = state.get("classes_")
+        had_empty = classes is not None and np.asarray(classes).dtype.kind in "US" \
+            and bool(np.any(np.asarray(classes) == ""))
+        state.setdefault("unlabelled", None if had_empty else "auto")
+        state.setdefault("max_latent_iter", 5)
         super().__setstate__(state)
 
     def __sklearn_tags__(self):
@@ -387,6 +458,13 @@ default="auto"
                 if len(list(obj)) == 0:
                     raise ValueError(f"object_parts[{k}] is empty; every object needs at "
                                      "least one part class")
+        if isinstance(self.unlabelled, (bool, np.bool_)):
+            raise TypeError(f"unlabelled must be 'auto', an int, a str or None, got "
+                            f"{self.unlabelled!r}")
+        if self.multilabel and self.unlabelled not in ("auto", None):
+            raise ValueError(f"unlabelled={self.unlabelled!r}: partial labels are for "
+                             "single-label targets; in multi-label mode every row of an "
+                             "attribute matrix is a target (use 'auto' or None)")
 
     @staticmethod
     def _label_kind(v, where):
@@ -446,8 +524,18 @@ default="auto"
                       f"{sorted(unknown)[:10]} ({n_unknown} of {n_all} segments); they count "
                       "as errors", UserWarning, stacklevel=3)
 
-    def _encode(self, y_list):
-        """Per-scene indicator matrices from labels (fit-time classes)."""
+    def _truth(self, v):
+        """Which segments of a label array have a true label (not ``unlabelled``)."""
+        if self.multilabel:
+            return np.ones(len(v), dtype=bool)
+        return ~is_unlabelled(v, truth=True, marker=self.unlabelled)
+
+    def _encode(self, y_list, known=None):
+        """Per-scene indicator matrices from labels (fit-time classes).
+
+        ``known``: per scene, the segments with a true label; the others get
+        rows of zeros.
+        """
         K = len(self.classes_)
         Ys = []
         for i, v in enumerate(y_list):
@@ -455,6 +543,11 @@ default="auto"
                 if v.shape[1] != K:
                     raise ValueError(f"y[{i}] has {v.shape[1]} attributes, expected {K}")
                 Ys.append(v.astype(float))
+                continue
+            if known is not None and not known[i].all():
+                Y = np.zeros((len(v), K))
+                Y[known[i]] = self._encode([v[known[i]]])[0]
+                Ys.append(Y)
                 continue
             idx = np.searchsorted(self.classes_, v)
             idx = np.clip(idx, 0, K - 1)
@@ -504,24 +597,47 @@ default="auto"
         """
         self._validate_params()
         self._check_structured_params()
-        graphs, Ys, types = self._validate_training_data(X, y)
+        graphs, Ys, types, known = self._validate_training_data(X, y)
+        # unlabelled segments that cannot change the objective: all of them without
+        # pairwise terms, else those in parts of a scene without a labelled one (left
+        # out before edge_scale="auto" is measured, so that they change nothing)
+        graphs, Ys, known = _drop_context_free(graphs, Ys, known, self._pairwise(types))
         jfm = self._fit_feature_map(graphs, types)
-        data = self._training_set(graphs, Ys)
+        latent = not all(k.all() for k in known)
+        data = self._training_set(graphs, Ys, known if latent else None)
         self._check_backends()
         learner = _make_learner(self, jfm)
         log = _FailureLog()
         t0 = time.perf_counter()
+        rounds = []
         # the products here are small: BLAS threads only fight over the cores
         # (one thread made the oracle's rounds up to 50 times faster on 2 cores)
         with threadpool_limits(limits=1, user_api="blas"):
             if learner == "crammer_singer":  # exact, and needs no oracle
                 oracles, result = [], _fit_crammer_singer(self, data)
+            elif latent:  # the outer loop over the latent segments' classes (Notes)
+                oracles, result, rounds = _fit_latent(self, learner, graphs, known, data,
+                                                      log)
             else:
                 oracles = _make_oracles(self, data, log)
                 result = learner.fit(data.psi_true, oracles, self.C)
         self._store_fit(learner, oracles, result, log, time.perf_counter() - t0, len(graphs))
+        self._store_latent(rounds)
         self._log_fit(len(graphs))
         return self
+
+    def _store_latent(self, rounds):
+        """``n_latent_iter_`` and ``latent_history_``; a warning if the imputation did not
+        settle within ``max_latent_iter`` rounds (then ``converged_`` is False)."""
+        self.latent_history_ = rounds
+        self.n_latent_iter_ = max(len(rounds) - 1, 0)
+        if rounds and rounds[-1]["changed"]:
+            self.converged_ = False
+            warnings.warn(
+                f"the imputed classes of the {rounds[-1]['n_latent']} unlabelled segments "
+                f"with labelled neighbours still changed ({rounds[-1]['changed']} of them) "
+                f"after max_latent_iter={self.max_latent_iter} rounds; increase "
+                "max_latent_iter (converged_ is False)", UserWarning, stacklevel=3)
 
     def _log_fit(self, n_scenes):
         """The log line of ``verbose >= 1`` at the end of :meth:`fit`."""
@@ -540,9 +656,12 @@ default="auto"
         -------
         graphs : list of SceneGraph
         Ys : list of ndarray
-            Per scene, the indicator matrix of its targets.
+            Per scene, the indicator matrix of its targets (rows of zeros for
+            unlabelled segments).
         types : dict
             Columns of every edge-feature type, the same in all scenes.
+        known : list of ndarray of bool
+            Per scene, the segments with a true label.
         """
         graphs = check_graphs(X)
         y_list = check_targets(graphs, y, self.multilabel)
@@ -566,14 +685,19 @@ default="auto"
             elif allv.dtype.kind == "f":
                 if not np.all(np.isfinite(allv)) or np.any(allv != np.round(allv)):
                     raise ValueError("y holds non-integer or NaN class labels")
-            self.classes_ = np.unique(allv)
+            known = self._known_segments(graphs, y_list, allv.dtype.kind in "US")
+            self.classes_ = np.unique(np.concatenate([v[k] for v, k in zip(y_list, known)]))
             marker = UNLABELLED["str"] if self.classes_.dtype.kind in "US" else UNLABELLED["int"]
             if np.isin(marker, self.classes_):
-                raise ValueError(f"{marker!r} is reserved for unlabelled segments "
-                                 "and cannot be a class")
+                raise ValueError(f"{marker!r} is reserved for segments that inference leaves "
+                                 f"unlabelled and cannot be a class (unlabelled="
+                                 f"{self.unlabelled!r} does not mark it as a segment without "
+                                 "a true label)")
             if len(self.classes_) < 2:
                 raise ValueError("need at least two classes in the training labels")
-        Ys = self._encode(y_list)
+        if self.multilabel:
+            known = [np.ones(g.n_nodes, dtype=bool) for g in graphs]
+        Ys = self._encode(y_list, known)
         types = {}
         for i, g in enumerate(graphs):
             sizes = {t: f.shape[1] for t, f in g.edge_features.items()}
@@ -588,7 +712,41 @@ default="auto"
                 raise ValueError(
                     f"X[{i}] has edge-feature types {sorted(g.edge_features)}, "
                     f"others have {sorted(types)}")
-        return graphs, Ys, types
+        return graphs, Ys, types, known
+
+    def _known_segments(self, graphs, y_list, strings):
+        """Per scene, the segments with a true label; every scene needs one."""
+        marker = self.unlabelled
+        if marker is not None and not (isinstance(marker, str) and marker == "auto") \
+                and isinstance(marker, str) != strings:
+            raise TypeError(
+                f"unlabelled={marker!r} is a {'string' if isinstance(marker, str) else 'number'}"
+                f" but the labels are {'strings' if strings else 'numbers'}; give the label "
+                "that marks segments without ground truth in the labels' own kind")
+        known = [self._truth(v) for v in y_list]
+        empty = [i for i, k in enumerate(known) if not k.any()]
+        what = "-1 for numbers, '' or 'unlabelled' for strings" \
+            if isinstance(marker, str) and marker == "auto" else repr(marker)
+        if len(empty) == len(known):
+            raise ValueError(f"none of the {len(known)} training scenes has a labelled "
+                             f"segment: every true label is unlabelled ({what}), so there "
+                             "is nothing to learn")
+        if empty:
+            i = empty[0]
+            raise ValueError(
+                f"X[{i}] (scene {graphs[i].scene_id!r}) has no labelled segment: all its "
+                f"{len(known[i])} segments are unlabelled ({what}); it would add no loss "
+                f"and nothing to learn ({len(empty)} such scenes: "
+                f"{empty[:5]}{' ...' if len(empty) > 5 else ''}); leave them out or "
+                "label some of their segments")
+        return known
+
+    def _pairwise(self, types):
+        """Whether the feature map of these edge-feature types has pairwise terms
+        (``bool(feature_map_.blocks)``, known before it is built)."""
+        if not types or (isinstance(self.potentials, str) and self.potentials == "node_only"):
+            return False
+        return not isinstance(self.potentials, dict) or bool(self.potentials)
 
     def _fit_feature_map(self, graphs, types):
         """Set ``feature_map_`` (and the sizes and scale it is made of) and return it."""
@@ -600,12 +758,17 @@ default="auto"
             self._object_parts_idx(), self.edge_scale_)
         return self.feature_map_
 
-    def _training_set(self, graphs, Ys):
-        """The scenes prepared by ``feature_map_``, their true features and losses."""
+    def _training_set(self, graphs, Ys, known=None):
+        """The scenes prepared by ``feature_map_``, their true features and losses.
+
+        ``known``: per scene, the segments with a true label (None: all); the
+        others add no loss, and their rows of ``Ys`` (and so ``psi_true``)
+        are to be completed.
+        """
         jfm = self.feature_map_
         preps = [self._prepare(g) for g in graphs]
         psi_true = np.array([jfm.psi(p, Y) for p, Y in zip(preps, Ys)])
-        return _TrainingSet(jfm, preps, Ys, psi_true, *self._loss_terms(Ys))
+        return _TrainingSet(jfm, preps, Ys, psi_true, *self._loss_terms(Ys, known))
 
     def _store_fit(self, learner, oracles, result, log, seconds, n_scenes):
         """Set the fitted attributes; warn if nothing is certified or inference failed.
@@ -689,22 +852,34 @@ default="auto"
         prep = self.feature_map_.prepare(graph)
         return prep
 
-    def _loss_terms(self, Ys):
-        """Linear loss ``Delta(Y, Yhat) = const + sum(unary * Yhat)`` per scene."""
+    def _loss_terms(self, Ys, known=None):
+        """Linear loss ``Delta(Y, Yhat) = const + sum(unary * Yhat)`` per scene.
+
+        The Hamming loss (class-weighted for ``loss="macro"``) over the
+        segments with a true label (``known``, default all), divided by their
+        number: an unlabelled segment's row of ``unary`` is 0, and it counts
+        neither in the class weights nor in ``const``, whatever its row of
+        ``Ys`` holds.
+        """
         K = len(self.classes_)
+        if known is None:
+            known = [None] * len(Ys)
         if self.loss == "macro" and not self.multilabel:
-            counts = np.sum([Y.sum(axis=0) for Y in Ys], axis=0)
+            counts = np.sum([(Y if k is None else Y[k]).sum(axis=0)
+                             for Y, k in zip(Ys, known)], axis=0)
             present = counts > 0
             cw = np.where(present, counts.sum() / (present.sum() * np.maximum(counts, 1)), 0.0)
         else:
             cw = np.ones(K)
         unary, const = [], []
-        for Y in Ys:
-            n = len(Y)
+        for Y, k in zip(Ys, known):
+            n = len(Y) if k is None else int(k.sum())
             if self.multilabel:
                 scale = np.full((n, 1), 1.0 / (n * K))
             else:
                 scale = (Y @ cw)[:, None] / (2.0 * n)
+                if k is not None:
+                    scale[~k] = 0.0
             unary.append(scale * (1.0 - 2.0 * Y))
             const.append(float(np.sum(scale * Y)))
         return unary, const
@@ -901,9 +1076,14 @@ default="auto"
         return w
 
     def score(self, X, y=None):
-        """Micro accuracy: the share of all segments labelled correctly.
+        """Micro accuracy: the share of the segments with a true label labelled correctly.
 
-        In multi-label mode, the share of correct attribute indicators.
+        Segments whose true label is ``unlabelled`` (``-1`` or ``""`` by
+        default) are left out, by the rule of
+        :func:`~sklearn_scenecrf.metrics.is_unlabelled` that the metrics and
+        :func:`~sklearn_scenecrf.model.scene_scorer` follow too; a segment the
+        backend left unlabelled counts as wrong.  In multi-label mode, the
+        share of correct attribute indicators.
 
         Parameters
         ----------
@@ -914,17 +1094,28 @@ default="auto"
         Returns
         -------
         score : float
+
+        Raises
+        ------
+        ValueError
+            If no segment has a true label, or none of the true labels is a
+            class the classifier knows.
         """
         check_is_fitted(self)
         graphs = check_graphs(X)
         y_list = check_targets(graphs, y, self.multilabel)
-        self._check_known(y_list)
+        truth = [self._truth(v) for v in y_list]
+        if not self.multilabel and not any(t.any() for t in truth):
+            raise ValueError(f"none of the {sum(len(t) for t in truth)} segments has a true "
+                             f"label (all are unlabelled={self.unlabelled!r}): there is "
+                             "nothing to score")
+        self._check_known([v[t] for v, t in zip(y_list, truth)])
         pred = self.predict(graphs)
         if self.multilabel:
             return float(np.mean(np.concatenate([np.ravel(a == b) for a, b in zip(
                 [v.astype(int) for v in y_list], pred)])))
-        yt = np.concatenate(y_list)
-        yp = np.concatenate(pred)
+        yt = np.concatenate([v[t] for v, t in zip(y_list, truth)])
+        yp = np.concatenate([p[t] for p, t in zip(pred, truth)])
         if yt.dtype.kind in "OUS":
             yt, yp = yt.astype(str), yp.astype(str)
         return float(np.mean(yt == yp))

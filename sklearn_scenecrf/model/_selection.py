@@ -23,7 +23,7 @@ from sklearn.pipeline import Pipeline
 from sklearn.utils.parallel import Parallel, delayed
 
 from ..graphs import SceneGraph
-from ..metrics import UNLABELLED, labelling_scores
+from ..metrics import is_unlabelled, labelling_scores
 from ..pointcloud import Scene
 
 __all__ = ["scene_scorer", "cross_val_predict_scenes"]
@@ -31,11 +31,6 @@ __all__ = ["scene_scorer", "cross_val_predict_scenes"]
 # the paper's figures, taken by name besides scikit-learn's: those of metrics.SCORERS, keys
 # of labelling_scores (a segment the backend left unlabelled lowers recall, not precision)
 _PAPER_SCORES = ("micro_precision", "micro_recall", "macro_precision", "macro_recall")
-
-# true labels of segments without ground truth: segment_labels gives "" or -1, and
-# "unlabelled" is reserved (the classifier refuses it as a class)
-_NO_TRUTH_STR = ("", UNLABELLED["str"])
-_NO_TRUTH_INT = UNLABELLED["int"]
 
 
 class _AskedForLabels(Exception):
@@ -106,9 +101,10 @@ def _label_kind(v):
     return "mixed"
 
 
-def _flatten(y_true, y_pred):
+def _flatten(y_true, y_pred, marker="auto"):
     """Per-scene targets and predictions as one array of segments (checked), with the
-    segments without ground truth left out."""
+    segments without ground truth (true label ``marker``, see
+    :func:`~sklearn_scenecrf.metrics.is_unlabelled`) left out."""
     y_true, y_pred = list(y_true), list(y_pred)
     if len(y_true) != len(y_pred):
         raise ValueError(f"y has {len(y_true)} scenes but the estimator predicted "
@@ -136,15 +132,20 @@ def _flatten(y_true, y_pred):
                         "both must be strings or both numbers")
     if kt == "string":
         yt, yp = yt.astype(str), yp.astype(str)
-        truth = ~np.isin(yt, _NO_TRUTH_STR)
-    else:
-        if yt.dtype.kind == "f" and np.isnan(yt).any():
-            raise ValueError("the true labels hold NaN")
-        truth = yt != _NO_TRUTH_INT
+    elif yt.dtype.kind == "f" and np.isnan(yt).any():
+        raise ValueError("the true labels hold NaN")
+    truth = ~is_unlabelled(yt, truth=True, marker=marker)
     if not truth.any():
         raise ValueError(f"none of the {len(yt)} segments of the test scenes has a true "
-                         "label (all are -1 or ''): there is nothing to score")
+                         f"label (all are unlabelled={marker!r}: -1, '' or 'unlabelled' by "
+                         "default): there is nothing to score")
     return yt[truth], yp[truth]
+
+
+def _marker(estimator):
+    """The estimator's marker of segments without ground truth (its ``unlabelled``)."""
+    marker = getattr(estimator, "unlabelled", "auto")
+    return marker if marker is None or isinstance(marker, (str, numbers.Integral)) else "auto"
 
 
 def _final_input(estimator, X):
@@ -199,14 +200,15 @@ class _SceneScorer:
         y_pred = list(final.predict(Xt))
         attributes = bool(y_pred) and np.ndim(y_pred[0]) == 2
         y_true = _true_targets(Xt, attributes) if y is None else y
-        yt, yp = _flatten(y_true, y_pred)
+        marker = _marker(final)
+        yt, yp = _flatten(y_true, y_pred, marker)
         scores = {}
         for name, (kind, what, sign, kwargs) in self._metrics.items():
             if kind == "paper":
                 if yt.ndim != 1:
                     raise ValueError(f"{name!r} scores single labels; the estimator "
                                      "predicted attribute matrices")
-                value = labelling_scores(yt, yp)[what]
+                value = labelling_scores(yt, yp, unlabelled=marker)[what]
             elif kind == "sklearn":
                 value = what(_Predicted(yp), np.arange(len(yp))[:, None], yt)
             else:
@@ -250,7 +252,9 @@ def scene_scorer(scoring, *, greater_is_better=True, **kwargs):
     :func:`~sklearn_scenecrf.make_scene_pipeline` pipeline, the majority point label
     of every segment, which the front end puts on the graphs), flattens the segments
     of all test scenes into one array and scores it.  Segments without ground truth
-    (true label ``-1``, ``""`` or ``"unlabelled"``) are left out; segments the
+    (true label ``-1``, ``""`` or ``"unlabelled"``, or the estimator's own
+    ``unlabelled`` marker; the rule of
+    :func:`~sklearn_scenecrf.metrics.is_unlabelled`) are left out; segments the
     inference backend left unlabelled are predictions (``-1`` or ``"unlabelled"``),
     so they count as wrong.  A pipeline is run step by step as
     :meth:`~sklearn.pipeline.Pipeline.predict` runs it, so the front end runs once.

@@ -6,13 +6,20 @@ backend (any other backend, or a callable, by :func:`_default_oracles`).
 Every builder has the signature ``build(clf, method, data, log) -> list of
 oracles``, cheap first and the certifying one last.  A scene on which every
 backend fails is answered by its ground truth; the failures of one fit are
-kept in a :class:`_FailureLog`.
+kept in a :class:`_FailureLog`.  Scenes with unlabelled segments are learned
+by :func:`_fit_latent`, the concave-convex procedure of the latent
+structural SVM, after :func:`_drop_context_free` has dropped the unlabelled
+segments that cannot matter.
 """
 
+import logging
+import time
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.sparse as sp
 from joblib import effective_n_jobs
+from scipy.sparse.csgraph import connected_components
 from sklearn.utils.parallel import Parallel, delayed
 
 from ..inference import InferenceTimeLimitWarning, WarmStartLP
@@ -26,8 +33,10 @@ from ..learning import (
     MultiPlaneLearner,
     OneSlackLearner,
 )
+from ..utils._progress import log as _log
 from ._inference_chain import (
     GROUND_TRUTH,
+    UNARY_ARGMAX,
     _captured,
     _chunks,
     _failure_key,
@@ -35,6 +44,8 @@ from ._inference_chain import (
     _reissue,
     _report,
 )
+
+_logger = logging.getLogger(__name__)
 
 #: Seconds of MIP per scene when certifying after MPLP, unless ``time_limit`` is set.
 _CERTIFY_TIME_LIMIT = 2.0
@@ -433,3 +444,166 @@ def _make_oracles(clf, data, log):
     build = _ORACLE_BUILDERS.get(method, _default_oracles) if isinstance(method, str) \
         else _default_oracles
     return build(clf, method, data, log)
+
+
+# -- partial labels: the latent structural SVM ------------------------------------------
+def _drop_context_free(graphs, Ys, known, pairwise):
+    """Leave out the unlabelled segments that cannot change the learning objective.
+
+    Without pairwise terms (``pairwise`` False) every unlabelled segment's
+    best class is chosen alone, the same in the loss-augmented maximum
+    (where it adds no loss) and in the best completion of the truth, so its
+    terms cancel: all of them go.  With pairwise terms the same holds for a
+    connected part of a scene without a labelled segment.  Scenes without
+    unlabelled segments are returned as they are (the same objects).
+
+    Returns
+    -------
+    graphs, Ys, known : list
+        As given, with those segments (and their edges) removed.
+    """
+    out_g, out_Y, out_k = [], [], []
+    for g, Y, k in zip(graphs, Ys, known):
+        if not k.all():
+            keep = k
+            if pairwise and g.n_edges:
+                n = g.n_nodes
+                adj = sp.csr_array((np.ones(g.n_edges), (g.edges[:, 0], g.edges[:, 1])),
+                                   shape=(n, n))
+                n_parts, part = connected_components(adj, directed=False)
+                labelled = np.bincount(part, weights=k, minlength=n_parts) > 0
+                keep = labelled[part]
+            if not keep.all():
+                g, Y, k = g.subgraph(keep), Y[keep], k[keep]
+        out_g.append(g)
+        out_Y.append(Y)
+        out_k.append(k)
+    return out_g, out_Y, out_k
+
+
+def _imputation_method(clf):
+    """The backend that imputes latent classes: ``inference``, complete (not ``"qpbo"``)."""
+    method = clf.inference
+    return "qpbo_complete" if isinstance(method, str) and method == "qpbo" else method
+
+
+def _impute(clf, data, fixed, w, log):
+    """Constrained MAP: every scene's best labelling under ``w`` with the labelled segments
+    clamped.
+
+    Parameters
+    ----------
+    clf : ParsimoniousMRFClassifier
+    data : _TrainingSet
+    fixed : list of ndarray of int
+        Per scene, the class index of every labelled segment, -1 for a latent one.
+    w : ndarray
+        The weights (``pairwise_scale`` is not applied: this is learning).
+    log : _FailureLog
+        Failures of the backend are kept there (with the current round) and warned of.
+
+    Returns
+    -------
+    labels : list of ndarray of int
+        Per scene, ``fixed`` completed: the latent segments' best classes given
+        the labelled ones (by the ``inference`` backend on the energy of the
+        latent segments, :meth:`~sklearn_scenecrf.crf.Energy.condition`; a
+        segment the backend leaves without a class, or a scene on which every
+        backend failed, gets its best class on that energy's unary scores).
+    """
+    method = _imputation_method(clf)
+    out = []
+    for i, (prep, fx) in enumerate(zip(data.preps, fixed)):
+        energy = data.jfm.energy(prep, w, canonical=True)
+        free, _ = energy.condition(fx)
+        lab = fx.copy()
+        if free is not None:
+            res, failed = _infer_scene(method, free, False, clf.time_limit, i, UNARY_ARGMAX)
+            for f in failed:
+                f["iteration"] = log.round
+            new = [f for f in failed if _failure_key(f) not in log.reported]
+            log.reported.update(_failure_key(f) for f in new)
+            log.failures.extend(failed)
+            _report(new, "learning")
+            best = np.argmax(free.unary, axis=1)
+            got = best if res is None else np.asarray(res.labels, dtype=np.intp)
+            lab[fx < 0] = np.where(got >= 0, got, best)
+        out.append(lab)
+    return out
+
+
+def _complete(data, labels, known):
+    """Put the imputed classes into the truth: the rows of ``data.Ys`` of the latent
+    segments, and ``data.psi_true`` (in place: the oracles answer failed scenes with it)."""
+    jfm = data.jfm
+    for i, (lab, k) in enumerate(zip(labels, known)):
+        Y = data.Ys[i]
+        Y[~k] = 0.0
+        Y[np.flatnonzero(~k), lab[~k]] = 1.0
+        data.psi_true[i] = jfm.psi(data.preps[i], Y)
+
+
+def _fit_latent(clf, learner, graphs, known, data, log):
+    """The latent structural SVM (Yu & Joachims 2009) by its concave-convex procedure.
+
+    The objective is ``1/2 ||w||^2 + C/n sum_i [max_y (Delta_i(y) + w . Psi(x_i, y))
+    - max_h w . Psi(x_i, (y_i, h))]``, where ``Delta_i`` counts the labelled
+    segments only and ``h`` are the classes of the latent (unlabelled)
+    segments.  Start: the weights learned on the labelled sub-graphs (latent
+    segments and their edges dropped).  Each round imputes ``h`` by
+    constrained MAP under the current weights (:func:`_impute`), which makes
+    the concave part linear, and solves the convex structural SVM with the
+    completed truth; it stops when the imputation no longer changes, or after
+    ``clf.max_latent_iter`` rounds.
+
+    Parameters
+    ----------
+    clf : ParsimoniousMRFClassifier
+    learner : object
+        With ``fit(psi_true, oracles, C)``; used for every problem.
+    graphs : list of SceneGraph
+        The training scenes (after :func:`_drop_context_free`).
+    known : list of ndarray of bool
+        Per scene, the segments with a true label.
+    data : _TrainingSet
+        The scenes with the loss of the labelled segments only; ``Ys`` and
+        ``psi_true`` are completed here, round by round.
+    log : _FailureLog
+
+    Returns
+    -------
+    oracles : list of Oracle
+        Those of the last problem (kept from round to round: warm starts).
+    result : LearnerResult
+        The last problem's, whose weights are the model's.
+    rounds : list of dict
+        Per problem solved: ``round`` (0: the labelled sub-graphs), ``n_latent``,
+        ``changed`` (latent classes its weights changed; all in round 0),
+        ``n_iter``, ``converged``, ``seconds``.
+    """
+    fixed = [np.where(k, np.argmax(Y, axis=1), -1) for Y, k in zip(data.Ys, known)]
+    n_latent = int(sum((~k).sum() for k in known))
+    t = time.perf_counter()
+    start = clf._training_set([g.subgraph(k) for g, k in zip(graphs, known)],
+                              [Y[k] for Y, k in zip(data.Ys, known)])
+    result = learner.fit(start.psi_true, _make_oracles(clf, start, log), clf.C)
+    labels = _impute(clf, data, fixed, result.w, log)
+    rounds = [{"round": 0, "n_latent": n_latent, "changed": n_latent,
+               "n_iter": int(result.n_iter), "converged": bool(result.converged),
+               "seconds": time.perf_counter() - t}]
+    oracles = _make_oracles(clf, data, log)
+    for r in range(1, clf.max_latent_iter + 1):
+        t = time.perf_counter()
+        _complete(data, labels, known)
+        result = learner.fit(data.psi_true, oracles, clf.C)
+        new = _impute(clf, data, fixed, result.w, log)
+        changed = int(sum(np.sum(a != b) for a, b in zip(new, labels)))
+        rounds.append({"round": r, "n_latent": n_latent, "changed": changed,
+                       "n_iter": int(result.n_iter), "converged": bool(result.converged),
+                       "seconds": time.perf_counter() - t})
+        _log(_logger, clf.verbose, 1, "latent round %d: %d rounds of the learner, %d of the "
+             "%d imputed classes changed", r, result.n_iter, changed, n_latent)
+        labels = new
+        if not changed:
+            break
+    return oracles, result, rounds

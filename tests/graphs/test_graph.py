@@ -61,3 +61,37 @@ def test_check_graphs():
         check_graphs([small_graph(), np.eye(3)])
     with pytest.raises(ValueError, match="node feature sizes"):
         check_graphs([small_graph(), SceneGraph(np.ones((2, 5)))])
+
+
+def test_subgraph_keeps_the_nodes_and_the_edges_between_them():
+    rng = np.random.default_rng(0)
+    edges = np.array([[0, 1], [1, 0], [1, 2], [2, 3], [3, 0], [3, 1]])
+    g = SceneGraph(rng.normal(size=(4, 3)), edges,
+                   {"a": rng.normal(size=(6, 2)), "b": rng.normal(size=(6, 1))},
+                   labels=["x", "", "y", "z"], attributes=np.eye(4)[:, :2],
+                   scene_id="s", segment_ids=[10, 11, 12, 13], metadata={"k": 1})
+    for nodes in ([True, False, True, True], [0, 2, 3]):
+        h = g.subgraph(nodes)
+        np.testing.assert_array_equal(h.node_features, g.node_features[[0, 2, 3]])
+        assert h.labels.tolist() == ["x", "y", "z"]
+        assert h.segment_ids.tolist() == [10, 12, 13]
+        np.testing.assert_array_equal(h.attributes, g.attributes[[0, 2, 3]])
+        # edges (2, 3) and (3, 0) survive, renumbered, with their features
+        assert h.edges.tolist() == [[1, 2], [2, 0]]
+        for t in ("a", "b"):
+            np.testing.assert_array_equal(h.edge_features[t], g.edge_features[t][[3, 4]])
+        assert h.scene_id == "s" and h.metadata == {"k": 1}
+        assert h.metadata is not g.metadata
+    # a node without its edges: no edge left, the types stay
+    lone = g.subgraph([1])
+    assert lone.n_edges == 0 and lone.edge_features["a"].shape == (0, 2)
+    with pytest.raises(ValueError, match="keeps no node"):
+        g.subgraph(np.zeros(4, bool))
+    with pytest.raises(ValueError, match="shape"):
+        g.subgraph([True, False])
+    with pytest.raises(ValueError, match="outside"):
+        g.subgraph([0, 4])
+    with pytest.raises(ValueError, match="increasing"):
+        g.subgraph([2, 0])
+    with pytest.raises(TypeError, match="mask or integer"):
+        g.subgraph([0.5])

@@ -238,3 +238,40 @@ def test_certifying_oracle_first_tightens_the_loose_scenes_by_triangles(graphs):
         pytest.skip("every bound was tight: nothing to tighten")
     # the triangles leave the exact oracle fewer scenes than the plain relaxation
     assert set(asked.get(True, [])) < set(asked[False])
+
+
+def _latent_primal(clf, graphs, w):
+    """The latent SVM's objective at ``w``, exactly (the MIP): ``1/2 |w|^2 + C mean_i
+    [max_y (Delta_i(y) + w.Psi(y)) - max_h w.Psi(y_i, h)]``, unlabelled segments ("")
+    adding no loss and taking their best classes in the second maximum."""
+    from sklearn_scenecrf.inference import get_inference
+
+    jfm, mip = clf.feature_map_, get_inference("mip")
+    known = [g.labels != "" for g in graphs]
+    Ys = clf._encode([g.labels for g in graphs], known)
+    lu, lc = clf._loss_terms(Ys, known)
+    hinge = []
+    for g, Y, k, u, c in zip(graphs, Ys, known, lu, lc):
+        prep = jfm.prepare(g)
+        augmented = mip(jfm.energy(prep, w, unary_extra=u)).objective + c
+        free, const = jfm.energy(prep, w).condition(np.where(k, Y.argmax(axis=1), -1))
+        hinge.append(augmented - const - (mip(free).objective if free is not None else 0.0))
+    return 0.5 * w @ w + clf.C * np.mean(hinge), np.array(hinge)
+
+
+def test_the_latent_objective_descends_from_its_start(graphs):
+    """CCCP starts from the fit on the labelled sub-graphs and never goes uphill."""
+    rng = np.random.default_rng(0)
+    part = []
+    for g in graphs[:6]:
+        hide = rng.random(g.n_nodes) < 0.3
+        hide[0] = False
+        part.append(g.with_labels(np.where(hide, "", g.labels)))
+    kw = dict(C=1.0, tol=1e-4, edge_scale=1.0)  # the exact oracle: the objective above
+    clf = ParsimoniousMRFClassifier(**kw).fit(part)
+    start = ParsimoniousMRFClassifier(**kw).fit([g.subgraph(g.labels != "") for g in part])
+    assert clf.n_latent_iter_ >= 1 and clf.latent_history_[-1]["changed"] == 0
+    end, hinge = _latent_primal(clf, part, clf.coef_)
+    begin, _ = _latent_primal(clf, part, start.coef_)
+    assert np.all(hinge >= -1e-9)  # the truth's best completion is one labelling
+    assert end < begin - 1e-3  # learning from the context lowered it, clearly

@@ -103,3 +103,60 @@ def test_bootstrap_intervals_refuse_bad_input():
         bootstrap_intervals([[]], [[]])
     with pytest.raises(ValueError):  # a scene whose sizes differ: labelling_scores says which
         bootstrap_intervals(t, [[np.array([0, 1, 1])]])
+
+
+# -- segments without ground truth ----------------------------------------------------------
+
+def test_true_labels_without_ground_truth():
+    # predictions: only the backend's markers; true labels: "" too (segment_labels' own)
+    assert is_unlabelled(["a", "", "unlabelled"]).tolist() == [False, False, True]
+    assert is_unlabelled(["a", "", "unlabelled"], truth=True).tolist() == [False, True, True]
+    assert is_unlabelled(np.array([2, -1, 0]), truth=True).tolist() == [False, True, False]
+    assert is_unlabelled(np.array([2.0, -1.0]), truth=True).tolist() == [False, True]
+    assert is_unlabelled(np.array([True, False]), truth=True).tolist() == [False, False]
+    assert is_unlabelled(np.array(["a", "", 3, -1], dtype=object), truth=True).tolist() == \
+        [False, True, False, True]
+    # another marker, of the labels' own kind only
+    assert is_unlabelled([0, 3, -1], truth=True, marker=0).tolist() == [True, False, False]
+    assert is_unlabelled(["void", ""], truth=True, marker="void").tolist() == [True, False]
+    assert is_unlabelled([0, 3], truth=True, marker="0").tolist() == [False, False]
+    assert is_unlabelled(["-1"], truth=True, marker=-1).tolist() == [False]
+    assert is_unlabelled(["", -1], truth=True, marker=None).tolist() == [False, False]
+    with pytest.raises(ValueError, match="truth=True"):
+        is_unlabelled([1], marker=0)
+    with pytest.raises(TypeError, match="marker"):
+        is_unlabelled([1], truth=True, marker=1.5)
+
+
+@pytest.mark.parametrize("kind", ["str", "int"])
+def test_segments_without_ground_truth_are_not_scored(kind):
+    yt = [np.array([0, 0, 1, 2, -1]), np.array([-1, 1])]
+    yp = [np.array([0, -1, 1, 0, 2]), np.array([0, 1])]
+    kept_t, kept_p = [np.array([0, 0, 1, 2]), np.array([1])], [np.array([0, -1, 1, 0]),
+                                                               np.array([1])]
+    if kind == "str":
+        names = np.array(["a", "b", "c"])
+        none = lambda v, blank: np.where(v < 0, blank, names[v.clip(0)])  # noqa: E731
+        yt = [none(yt[0], ""), none(yt[1], "unlabelled")]
+        yp, kept_t, kept_p = ([none(v, "unlabelled") for v in yp],
+                              [none(v, "") for v in kept_t],
+                              [none(v, "unlabelled") for v in kept_p])
+    s = labelling_scores(yt, yp)
+    assert s == labelling_scores(kept_t, kept_p)
+    # the predicted-unlabelled segment still counts against recall, not precision
+    assert s["micro_recall"] == pytest.approx(3 / 5)
+    assert s["micro_precision"] == pytest.approx(3 / 4)
+    assert s["coverage"] == pytest.approx(4 / 5)
+    # macro over the classes with a true label only (no class "-1" or "")
+    assert s["macro_recall"] == pytest.approx(np.mean([1 / 2, 1, 0]))
+    # the marker can be chosen, or switched off
+    off = labelling_scores(yt, yp, unlabelled=None)
+    assert off["micro_recall"] == pytest.approx(3 / 7)
+    with pytest.raises(ValueError, match="none of the 2 segments has a true label"):
+        labelling_scores([yt[1][:1]] * 2, [yp[1][:1]] * 2)
+
+
+def test_a_chosen_marker_of_no_ground_truth():
+    yt, yp = [np.array([5, 0, 1, 5])], [np.array([0, 0, 1, 1])]
+    assert labelling_scores(yt, yp, unlabelled=5)["micro_recall"] == 1.0
+    assert labelling_scores(yt, yp)["micro_recall"] == 0.5

@@ -209,8 +209,12 @@ def test_error_cases(context_graphs):
     with pytest.warns(UserWarning, match="not in the training labels.*'nope'"):
         ParsimoniousMRFClassifier(object_parts=[["nope", "obj0_top"]],
                                   max_iter=2).fit(graphs[:3])
-    with pytest.raises(ValueError, match="reserved"):
+    # "unlabelled" is the marker of predictions: as a true label, no ground truth
+    with pytest.raises(ValueError, match="none of the 1 training scenes has a labelled"):
         clf.fit([graphs[0].with_labels(np.array(["unlabelled"] * graphs[0].n_nodes))])
+    with pytest.raises(ValueError, match="reserved"):  # unless another marker is chosen
+        ParsimoniousMRFClassifier(unlabelled="void").fit(
+            [graphs[0].with_labels(np.array(["unlabelled"] * graphs[0].n_nodes))])
     with pytest.raises(ValueError):
         ParsimoniousMRFClassifier(C=-1).fit(graphs[:2])
     with pytest.raises(ValueError):
@@ -239,6 +243,9 @@ _BAD_PARAMS = [
     ("learner", "magic"), ("learner", None), ("learner", 3),
     ("edge_scale", 0), ("edge_scale", -1.0), ("edge_scale", "big"), ("edge_scale", np.inf),
     ("loss", "hamming"), ("loss", None),
+    # 3: a number while the labels are strings
+    ("unlabelled", 1.5), ("unlabelled", True), ("unlabelled", [-1]), ("unlabelled", 3),
+    ("max_latent_iter", 0), ("max_latent_iter", 1.5), ("max_latent_iter", None),
     ("multilabel", "yes"), ("multilabel", 2),
     ("tol", -1.0), ("tol", np.inf), ("tol", "x"),
     ("max_iter", 0), ("max_iter", 1.5), ("max_iter", "10"),
