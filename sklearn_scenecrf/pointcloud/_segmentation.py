@@ -11,7 +11,6 @@ segments agree with ground-truth point labels.
 """
 
 import logging
-import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
 from numbers import Integral, Real
@@ -25,7 +24,6 @@ from sklearn.base import BaseEstimator, TransformerMixin
 from sklearn.utils._param_validation import Interval
 
 from ..utils._checks import N_JOBS
-from ..utils._numba import import_numba
 from ..utils._progress import VerboseDefaultMixin, log, map_items, progress
 from ..utils._voxels import voxel_keys
 from ._scene import Scene, check_scenes
@@ -87,44 +85,26 @@ def _smallest_eigenvector(a00, a01, a02, a11, a12, a22):
     return v
 
 
-def _pca_normals(points, tree, k, radius, workers, grid=None):
+def _pca_normals(points, tree, k, radius, workers):
     """Normals by PCA over the ``k`` nearest neighbours within ``radius``.
 
     Returns the unit normals (unoriented) and the centroids of the
     neighbourhoods (the points the tangent planes pass through), both of
-    shape ``(n, 3)``.  The neighbours come from ``grid`` (:func:`_grid` of
-    the points with cells of ``radius``, made here when the compiled kernels
-    are available and none is given), else from ``tree`` (a k-d tree of the
-    points, or ``None`` to build one); both find the same neighbours in the
-    same order (nearest first), so the normals are the same.
+    shape ``(n, 3)``.
     """
     n = len(points)
     k = int(min(k, n))
-    if grid is None and _compiled():
-        grid = _grid(points, radius)
-    if grid is None and tree is None:
-        tree = cKDTree(points)
     p32 = points.astype(np.float32)
     normals = np.empty((n, 3))
     centroids = np.empty((n, 3))
 
-    def neighbours(start, stop):
-        """Indices ``(stop - start, k)``, the point itself where fewer are found."""
-        if grid is not None:
-            idx = np.empty((stop - start, k), np.int64)
-            found = np.empty((stop - start, k), bool)
-            _knn_kernel(start, stop, grid.pos, grid.cell, grid.start, grid.nbr, grid.perm,
-                        grid.points, radius * radius, idx, found)
-            return idx, found
-        dist, idx = tree.query(points[start:stop], k=k, distance_upper_bound=radius)
-        found = np.isfinite(dist)
-        return np.where(found, idx, np.arange(start, stop)[:, None]), found
-
     def chunk(start):
         stop = min(start + _CHUNK, n)
-        # a missing neighbour is the point itself with weight 0; offsets from
-        # the query point keep float32 precise
-        idx, found = neighbours(start, stop)
+        dist, idx = tree.query(points[start:stop], k=k, distance_upper_bound=radius)
+        # a missing neighbour (index n) is replaced by the point itself and
+        # given weight 0; offsets from the query point keep float32 precise
+        found = np.isfinite(dist)
+        idx = np.where(found, idx, np.arange(start, stop)[:, None])
         h = np.empty((stop - start, k, 4), np.float32)
         h[..., :3] = np.take(p32, idx, axis=0) - p32[start:stop, None, :]
         h[..., 3] = found
@@ -136,8 +116,7 @@ def _pca_normals(points, tree, k, radius, workers, grid=None):
             cov[:, 0, 0], cov[:, 0, 1], cov[:, 0, 2], cov[:, 1, 1], cov[:, 1, 2], cov[:, 2, 2])
         centroids[start:stop] = points[start:stop] + mean
 
-    # chunks in threads (the queries, the kernels and numpy release the GIL),
-    # each its own rows
+    # chunks in threads (the queries and numpy release the GIL), each its own rows
     starts = range(0, n, _CHUNK)
     if workers > 1 and n > _CHUNK:
         with ThreadPoolExecutor(workers) as pool:
@@ -174,16 +153,6 @@ def _orient(normals, view):
     return normals
 
 
-def _dot3(a, b):
-    """Row-wise dot products of the first 3 columns, summed left to right.
-
-    Written out rather than through :func:`numpy.einsum`, whose order of
-    summation depends on the platform, so that the compiled kernels, which
-    sum in this order, give the same bits.
-    """
-    return a[:, 0] * b[:, 0] + a[:, 1] * b[:, 1] + a[:, 2] * b[:, 2]
-
-
 def _unit(v):
     norm = np.linalg.norm(v, axis=1, keepdims=True)
     return v / np.where(norm > 0, norm, 1.0)
@@ -216,11 +185,10 @@ def _link_test(feat, pairs, cos_threshold, distance_threshold):
         a = np.take(feat, chunk[:, 0], axis=0)
         b = np.take(feat, chunk[:, 1], axis=0)
         d = b[:, 3:] - a[:, 3:]
-        # float32 throughout: the thresholds are compared as float32 too
         ok[start:start + _PAIR_CHUNK] = (
-            (np.abs(_dot3(a, b)) >= np.float32(cos_threshold))
-            & (np.abs(_dot3(a, d)) <= np.float32(distance_threshold))
-            & (np.abs(_dot3(b, d)) <= np.float32(distance_threshold)))
+            (np.abs(np.einsum("ij,ij->i", a[:, :3], b[:, :3])) >= cos_threshold)
+            & (np.abs(np.einsum("ij,ij->i", a[:, :3], d)) <= distance_threshold)
+            & (np.abs(np.einsum("ij,ij->i", b[:, :3], d)) <= distance_threshold))
     return ok
 
 
@@ -363,7 +331,7 @@ def _components(points, normals, anchors, tree, radius, cos_threshold,
         mixed, first_is_core = pairs[cross], ci[cross]
         q = np.where(first_is_core, mixed[:, 0], mixed[:, 1]).astype(np.int64)
         p = np.where(first_is_core, mixed[:, 1], mixed[:, 0]).astype(np.int64)
-        off = np.abs(_dot3(normals[q], points[p] - anchors[q]))
+        off = np.abs(np.einsum("ij,ij->i", normals[q], points[p] - anchors[q]))
         near = off <= distance_threshold
         _improve(best_off, best_q, p[near], q[near], off[near])
         nonlocal n_rest, rest_limit
@@ -378,7 +346,7 @@ def _components(points, normals, anchors, tree, radius, cos_threshold,
         if colors is None:
             return pairs
         d = colors[pairs[:, 0]] - colors[pairs[:, 1]]
-        return pairs[_dot3(d, d) <= np.float32(color_threshold ** 2)]
+        return pairs[np.einsum("ij,ij->i", d, d) <= color_threshold ** 2]
 
     def pairs_of(a):
         """Block a's pairs (own, then with each later block within reach), tested."""
