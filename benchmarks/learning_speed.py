@@ -64,7 +64,6 @@ file is an error (exit status 1, one line on stderr).
 import argparse
 import io
 import json
-import logging
 import os
 import signal
 import sys
@@ -324,21 +323,13 @@ def expansion_oracle_ms(clf, train, repeat=5, kind="expansion"):
 # ----------------------------------------------------------------------------------------
 # section 1: the shared problem
 # ----------------------------------------------------------------------------------------
-@contextmanager
 def captured_log(stream):
     """Copy the package's INFO log records to ``stream`` (nothing when None)."""
-    if stream is None:
-        yield
-        return
-    logger = logging.getLogger("sklearn_scenecrf")
-    handler, level = logging.StreamHandler(stream), logger.level
-    logger.addHandler(handler)
-    logger.setLevel(logging.INFO)
-    try:
-        yield
-    finally:
-        logger.removeHandler(handler)
-        logger.setLevel(level)
+    from contextlib import nullcontext
+
+    from sklearn_scenecrf.utils._progress import log_records_to
+
+    return nullcontext() if stream is None else log_records_to(stream)
 
 
 def fit_structured(train, test, C, tol, learner, max_iter=None, fit_timeout=None,

@@ -42,7 +42,6 @@ import contextlib
 import csv
 import hashlib
 import json
-import logging
 import os
 import sys
 import time
@@ -765,22 +764,12 @@ def _with_attributes(scenes, kind):
     return out, list(names)
 
 
-@contextlib.contextmanager
 def _package_log(verbose):
     """The package's log records on stderr while learning, at ``-vv``."""
-    if verbose < 2:
-        yield
-        return
-    logger = logging.getLogger("sklearn_scenecrf")
-    handler, level = logging.StreamHandler(sys.stderr), logger.level
-    handler.setFormatter(logging.Formatter("scenecrf: %(message)s"))
-    logger.addHandler(handler)
-    logger.setLevel(logging.INFO)
-    try:
-        yield
-    finally:
-        logger.removeHandler(handler)
-        logger.setLevel(level)
+    from ..utils._progress import log_records_to
+
+    return log_records_to(sys.stderr, fmt="scenecrf: %(message)s") if verbose >= 2 \
+        else contextlib.nullcontext()
 
 
 def _learning_state(clf):

@@ -26,6 +26,7 @@ from sklearn.utils._param_validation import Interval
 from ..utils._checks import N_JOBS
 from ..utils._progress import VerboseDefaultMixin, log, map_items, progress
 from ..utils._voxels import voxel_keys
+from ._organised import _smallest_eigenvector  # one closed form for both segmenters
 from ._scene import Scene, check_scenes
 
 __all__ = ["SceneSegmenter", "segment_labels", "segment_purity"]
@@ -51,40 +52,6 @@ _logger = logging.getLogger(__name__)
 # ----------------------------------------------------------------------------
 # geometry helpers
 # ----------------------------------------------------------------------------
-def _smallest_eigenvector(a00, a01, a02, a11, a12, a22):
-    """Unit eigenvector of the smallest eigenvalue of symmetric 3x3 matrices.
-
-    Closed form (trigonometric eigenvalues, then the largest cross product
-    of two rows of ``A - lambda I``), about twice as fast as batched
-    :func:`numpy.linalg.eigh`.  Arguments are the six distinct entries, each
-    of shape ``(n,)``; a matrix without a unique smallest direction gets
-    some unit vector orthogonal to its larger eigenvectors (or ``+z``).
-    """
-    q = (a00 + a11 + a22) / 3
-    b00, b11, b22 = a00 - q, a11 - q, a22 - q
-    p2 = (b00 * b00 + b11 * b11 + b22 * b22 + 2 * (a01 * a01 + a02 * a02 + a12 * a12)) / 6
-    p = np.sqrt(p2)
-    det = (b00 * (b11 * b22 - a12 * a12) - a01 * (a01 * b22 - a12 * a02)
-           + a02 * (a01 * a12 - b11 * a02))
-    r = det / (2 * np.where(p > 0, p * p2, 1.0))
-    lam = q + 2 * p * np.cos(np.arccos(np.clip(r, -1, 1)) / 3 + 2 * np.pi / 3)
-    m00, m11, m22 = a00 - lam, a11 - lam, a22 - lam
-    cross = np.stack([  # (candidate, coordinate, matrix)
-        np.stack([a01 * a12 - a02 * m11, a02 * a01 - m00 * a12, m00 * m11 - a01 * a01]),
-        np.stack([a01 * m22 - a02 * a12, a02 * a02 - m00 * m22, m00 * a12 - a01 * a02]),
-        np.stack([m11 * m22 - a12 * a12, a12 * a02 - a01 * m22, a01 * a12 - m11 * a02]),
-    ])
-    sq = np.einsum("cin,cin->cn", cross, cross)
-    best = np.argmax(sq, axis=0)
-    cols = np.arange(len(best))
-    v = cross[best, :, cols]
-    length = np.sqrt(sq[best, cols])
-    good = length > 0
-    v[good] /= length[good, None]
-    v[~good] = (0.0, 0.0, 1.0)
-    return v
-
-
 def _pca_normals(points, tree, k, radius, workers):
     """Normals by PCA over the ``k`` nearest neighbours within ``radius``.
 

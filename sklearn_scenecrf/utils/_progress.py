@@ -17,6 +17,8 @@ The log lines go to loggers under ``logging.getLogger("sklearn_scenecrf")``
 ``logging.basicConfig(level=logging.INFO)``.
 """
 
+import contextlib
+import logging
 import sys
 
 from sklearn.utils.parallel import Parallel, delayed
@@ -104,6 +106,22 @@ def advance(bar, n=1, **values):
     """Show ``values`` (numbers, to 3 significant digits, in this order) and advance by ``n``."""
     bar.set_postfix({k: f"{v:.3g}" for k, v in values.items()}, refresh=False)
     bar.update(n)
+
+
+@contextlib.contextmanager
+def log_records_to(stream, *, fmt=None):
+    """The package's INFO log records (and above) also written to ``stream`` meanwhile."""
+    logger = logging.getLogger("sklearn_scenecrf")
+    handler, level = logging.StreamHandler(stream), logger.level
+    if fmt is not None:
+        handler.setFormatter(logging.Formatter(fmt))
+    logger.addHandler(handler)
+    logger.setLevel(logging.INFO)
+    try:
+        yield
+    finally:
+        logger.removeHandler(handler)
+        logger.setLevel(level)
 
 
 def log(logger, verbose, level, message, *args):
