@@ -21,6 +21,7 @@ import sys
 import traceback
 from pathlib import Path
 
+from ..utils._arguments import nonnegative_int, positive_float, positive_int
 from ..utils._atomic import same_file
 
 __all__ = ["add_view_command"]
@@ -35,30 +36,6 @@ class _ViewError(Exception):
     def __init__(self, message, code=2):
         super().__init__(message)
         self.code = code
-
-
-def _int_at_least(low):
-    """argparse type: an integer >= ``low``."""
-    def parse(text):
-        try:
-            value = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
-        if value < low:
-            raise argparse.ArgumentTypeError(f"must be an integer >= {low}, got {text}")
-        return value
-
-    return parse
-
-
-def _positive_float(text):
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not value > 0 or value == float("inf"):
-        raise argparse.ArgumentTypeError(f"must be a positive number, got {text}")
-    return value
 
 
 def add_view_command(add):
@@ -95,13 +72,13 @@ def add_view_command(add):
                    help="ground truth to draw beside the labels: a labelled .ply/.pcd scan "
                         "of the same points (e.g. the scan given to `scenecrf label`), or "
                         "the name of an integer field of LABELLED")
-    v.add_argument("--max-points", type=_int_at_least(1), default=200_000, metavar="N",
+    v.add_argument("--max-points", type=positive_int, default=200_000, metavar="N",
                    help="draw at most N points (a random subset, the same in both scenes)")
-    v.add_argument("--point-size", type=_positive_float, default=2.0, metavar="PIXELS",
+    v.add_argument("--point-size", type=positive_float, default=2.0, metavar="PIXELS",
                    help="size of a point")
     v.add_argument("--title", default=None,
                    help="title of the page (default: the file's name)")
-    v.add_argument("--random-state", type=_int_at_least(0), default=0,
+    v.add_argument("--random-state", type=nonnegative_int, default=0,
                    help="seed of the subset of points drawn")
     v.add_argument("-q", "--quiet", action="store_true", help="print nothing on success")
     v.set_defaults(func=lambda args, parser: _run(args, v))
