@@ -17,9 +17,13 @@ Per frame, in one run (so that the ratio is honest):
 * ``grid_s``: :func:`segment_organised` with its defaults (normals included),
   or with the ``--param NAME=VALUE`` settings (a number, ``none``, or
   comma-separated integers for ``core_steps``);
-* ``baseline_s``: ``SceneSegmenter(radius=0.02, distance_threshold=0.01,
-  angle_threshold=20, min_size=100)`` on the frame's valid points (unless
-  ``--no-baseline``), the settings issue 34 measured;
+* ``segmenter_s``: ``SceneSegmenter(radius=0.02, distance_threshold=0.01,
+  angle_threshold=20, min_size=100, up="auto")`` on the frame as a Scene (its
+  grid kept): it segments on the grid, with these settings those of
+  :func:`segment_organised`'s defaults, and ``segmenter_same`` says whether
+  its segments are ``grid``'s (without ``--param``);
+* ``baseline_s``: the same with ``grid=False``, on the frame's valid points
+  as a cloud (unless ``--no-baseline``), what issue 34 measured;
 * for each: ``purity`` (the share of the segmented valid points that carry
   their segment's majority instance: the point-weighted mean purity),
   ``covered`` (share of the valid points in some segment), ``pure_share``
@@ -198,10 +202,14 @@ def run_frame(path, baseline=True, params=None, scenes=None):
     seg = segment_organised(frame, **(params or {}))
     row["grid_s"] = time.perf_counter() - t
     row.update({f"grid_{k}": v for k, v in frame_metrics(seg[valid], truth).items()})
+    scene = frame.to_scene()
+    t = time.perf_counter()
+    (out,) = SceneSegmenter(**BASELINE, up="auto").fit_transform([scene])
+    row["segmenter_s"] = time.perf_counter() - t
+    row["segmenter_same"] = bool(np.array_equal(out.segments, seg[valid]))
     if baseline:
-        scene = frame.to_scene()
         t = time.perf_counter()
-        (out,) = SceneSegmenter(**BASELINE).fit_transform([scene])
+        (out,) = SceneSegmenter(**BASELINE, up="auto", grid=False).fit_transform([scene])
         row["baseline_s"] = time.perf_counter() - t
         row.update({f"baseline_{k}": v for k, v in frame_metrics(out.segments, truth).items()})
     normal = table_normal(frame.points[valid], truth)
@@ -282,11 +290,13 @@ def labelling(scenes, select_c=None):
 def summarise(rows):
     """Medians of the times, means (and worst frames) of the figures, the targets."""
     s = {}
-    for k in ("read_s", "grid_s", "baseline_s", "up_s"):
+    for k in ("read_s", "grid_s", "segmenter_s", "baseline_s", "up_s"):
         if all(k in r for r in rows):
             s[f"{k}_median"] = float(np.median([r[k] for r in rows]))
     if "baseline_s_median" in s:
         s["time_ratio"] = s["grid_s_median"] / s["baseline_s_median"]
+        s["segmenter_time_ratio"] = s["segmenter_s_median"] / s["baseline_s_median"]
+    s["segmenter_same_all"] = all(r["segmenter_same"] for r in rows)
     for who in ("grid", "baseline"):
         for k in ("purity", "covered", "pure_share", "per_object", "per_instance"):
             key = f"{who}_{k}"
@@ -309,7 +319,8 @@ def summarise(rows):
 
 def print_table(rows, summary, targets):
     cols = [("frame", "frame", "{:>8s}"), ("read_s", "read s", "{:8.2f}"),
-            ("grid_s", "grid s", "{:8.2f}"), ("baseline_s", "base s", "{:8.2f}"),
+            ("grid_s", "grid s", "{:8.2f}"), ("segmenter_s", "segm s", "{:8.2f}"),
+            ("baseline_s", "base s", "{:8.2f}"),
             ("grid_purity", "purity", "{:8.4f}"), ("baseline_purity", "b purity", "{:8.4f}"),
             ("grid_covered", "covered", "{:8.4f}"), ("grid_pure_share", "pure>=.9", "{:8.4f}"),
             ("baseline_pure_share", "b pure", "{:8.4f}"), ("grid_per_object", "per obj",

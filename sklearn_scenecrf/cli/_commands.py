@@ -62,7 +62,13 @@ from ..persistence import (
     read_model,
 )
 from ..persistence import save_model as _save_model
-from ..utils._arguments import nonnegative_float, nonnegative_int, positive_float, positive_int
+from ..utils._arguments import (
+    nonnegative_float,
+    nonnegative_int,
+    positive_float,
+    positive_int,
+    up_direction,
+)
 from ..utils._atomic import atomic_open, atomic_path, atomic_write_text, same_file
 
 __all__ = ["main", "build_parser", "save_model", "load_model", "Progress", "CLIError",
@@ -678,6 +684,7 @@ def cmd_train(args, parser):
                                "with --attributes use qpbo, lp or mip")
             args.inference = "qpbo"
     pipe = _pipeline(args, args.potentials, parts, context_range)
+    pipe.set_params(segment__up=args.up)
     if args.attributes:
         pipe.set_params(mrf__multilabel=True)
     # the stages below report the per-scene work; verbose adds the learner's own bar
@@ -815,6 +822,8 @@ def cmd_label(args, parser):
         scan = _read(scan_path)
         st.note = f"{scan.n_points} points"
     trained_on = _warn_if_trained_on(record, scan, scan_path, progress)
+    if args.up is not None:
+        record["pipeline"].set_params(segment__up=args.up)
     if record.get("attribute_names"):
         return _label_attributes(record, scan, scan_path, ply, table, progress, args.inference)
     pred, seconds = _predict(record, scan, progress, args.inference)
@@ -826,14 +835,15 @@ def cmd_label(args, parser):
         per_point = pred.point_labels(
             unsegmented="nearest" if args.label_unsegmented else "mark")
         with _writing("labelled cloud", ply), atomic_path(ply) as tmp:
-            write_labelled_scene(pred.scene, tmp, per_point, classes=classes)
+            write_labelled_scene(_in_scan_coordinates(pred.scene, scan), tmp, per_point,
+                                 classes=classes)
         with _writing("segment table", table), \
                 atomic_open(table, "w", newline="", encoding="utf-8") as fh:
             w = csv.writer(fh)
             w.writerow(["segment_id", "label", "n_points", "centroid_x", "centroid_y",
                         "centroid_z", "score"])
             for sid, lab, n, c, s in zip(pred.segment_ids, pred.labels, pred.n_points,
-                                         pred.centroids, pred.scores):
+                                         _to_scan(pred.centroids, pred.scene), pred.scores):
                 w.writerow([int(sid), _py(lab), int(n), f"{c[0]:.4f}", f"{c[1]:.4f}",
                             f"{c[2]:.4f}", "" if not np.isfinite(s) else f"{s:.6g}"])
         import matplotlib.pyplot as plt
@@ -866,6 +876,20 @@ def cmd_label(args, parser):
     return 0
 
 
+def _to_scan(xyz, segmented):
+    """Coordinates of the segmented (gravity-aligned) scene back in the scan's own."""
+    R = segmented.metadata.get("gravity_rotation")
+    return xyz if R is None else np.asarray(xyz) @ np.asarray(R)
+
+
+def _in_scan_coordinates(segmented, scan):
+    """The segmented scene in the scan's own coordinates (``up`` rotated it)."""
+    if segmented.normals is None:
+        return scan.replace(segments=segmented.segments)
+    return scan.replace(segments=segmented.segments,
+                        normals=_to_scan(segmented.normals, segmented))
+
+
 def _label_attributes(record, scan, scan_path, ply, table, progress, inference=None):
     """``label`` with an attribute model: every segment's attributes (no picture)."""
     from ..pointcloud import write_scene
@@ -890,9 +914,10 @@ def _label_attributes(record, scan, scan_path, ply, table, progress, inference=N
     point_words = np.array(words + [""], dtype=object)[rows].astype(str)
     with progress.stage("writing") as st:
         with _writing("labelled cloud", ply), atomic_path(ply) as tmp:
-            write_scene(scene.replace(labels=point_words, attributes=per_point,
-                                      attribute_names=names), tmp)
+            write_scene(_in_scan_coordinates(scene, scan).replace(
+                labels=point_words, attributes=per_point, attribute_names=names), tmp)
         centroids = graph.metadata.get("centroids")
+        centroids = None if centroids is None else _to_scan(centroids, scene)
         with _writing("segment table", table), \
                 atomic_open(table, "w", newline="", encoding="utf-8") as fh:
             w = csv.writer(fh)
@@ -1182,6 +1207,10 @@ def build_parser():
                    help="seed of the simulation (a stream of it that `scenecrf simulate` "
                         "never uses, so its scans are never training scans)")
     t.add_argument("--out", default="model.skops", help="model file to write")
+    t.add_argument("--up", type=up_direction, default="z", metavar="UP",
+                   help="the scans' up direction: auto (estimated from each scan's "
+                        "geometry), an axis (z, -y, ...) or a vector X,Y,Z; z warns when a "
+                        "scan looks tilted")
     t.add_argument("--attributes", action="store_true",
                    help="learn attributes (multi-label: each segment gets any number of them) "
                         "instead of classes: the scans' attr_<name> fields, or, for scans "
@@ -1223,6 +1252,10 @@ def build_parser():
                           "one (default: they stay unlabelled)")
     lab.add_argument("--inference", type=_inference_name, default=None,
                      help="override the model's inference backend (e.g. mip)")
+    lab.add_argument("--up", type=up_direction, default=None, metavar="UP",
+                     help="the scan's up direction (default: the model's, from train --up): "
+                          "auto, an axis (z, -y, ...) or a vector X,Y,Z; the outputs stay "
+                          "in the scan's coordinates")
     _trusted_option(lab)
     lab.add_argument("-q", "--quiet", action="store_true", help="no progress on stderr")
     lab.set_defaults(func=cmd_label)

@@ -45,6 +45,8 @@ EDGE_FEATURE_NAMES = {
 _DEFAULT_VIEW_HEIGHT = 1.5
 _PARALLEL_COS = np.cos(np.deg2rad(10.0))
 _COPLANAR_SCALE = 0.05  # m: plane offset at which coplanarity falls to 1/e
+#: Every how many points of a segment are searched first (see _closest_distances).
+_PROBE_STEP = 32
 _MAX_BOX_PAIRS = 1 << 22  # candidate segment pairs tested at once
 
 _logger = logging.getLogger(__name__)
@@ -413,9 +415,12 @@ class NodeFeaturizer(VerboseDefaultMixin, TransformerMixin, BaseEstimator,
 def _closest_distances(points, offsets, lo, hi, pairs, radius):
     """Closest-point distance of every candidate segment pair (inf if > radius).
 
-    One KD-tree per segment; the partner's points are first cut to the
-    segment's bounding box (``lo``, ``hi``) grown by ``radius``, which is
-    where any point closer than ``radius`` must lie.
+    One KD-tree per segment, queried with the points of its smaller partners
+    that lie in its bounding box (``lo``, ``hi``) grown by ``radius`` (where
+    any point closer than ``radius`` must be).  Every ``_PROBE_STEP``-th of
+    them goes first: the nearest of those bounds the search for the rest,
+    which makes the queries of touching segments cheap; the minimum is the
+    same as with one search of all points.
     """
     S = len(offsets) - 1
     dist = np.full(len(pairs), np.inf)
@@ -428,19 +433,23 @@ def _closest_distances(points, offsets, lo, hi, pairs, radius):
     order = np.argsort(big, kind="stable")
     bounds = np.searchsorted(big[order], np.arange(S + 1))
     for a in np.unique(big):
-        idx = order[bounds[a]:bounds[a + 1]]
-        partners = small[idx]
-        chunks = [points[offsets[b]:offsets[b + 1]] for b in partners]
-        owner = np.repeat(np.arange(len(partners)), [len(c) for c in chunks])
-        Q = np.concatenate(chunks)
-        inside = np.all((Q >= lo[a] - radius) & (Q <= hi[a] + radius), axis=1)
-        if not inside.any():
-            continue
-        tree = cKDTree(points[offsets[a]:offsets[a + 1]])
-        d, _ = tree.query(Q[inside], k=1, distance_upper_bound=radius)
-        best = np.full(len(partners), np.inf)
-        np.minimum.at(best, owner[inside], d)
-        dist[idx] = best
+        tree = None
+        for i in order[bounds[a]:bounds[a + 1]]:
+            b = small[i]
+            Q = points[offsets[b]:offsets[b + 1]]
+            Q = Q[np.all((Q >= lo[a] - radius) & (Q <= hi[a] + radius), axis=1)]
+            if not len(Q):
+                continue
+            if tree is None:
+                # compact nodes make the queries into flat segments (walls,
+                # floors) an order of magnitude slower; the answers are equal
+                tree = cKDTree(points[offsets[a]:offsets[a + 1]], balanced_tree=False,
+                               compact_nodes=False)
+            best = tree.query(Q[::_PROBE_STEP], k=1, distance_upper_bound=radius)[0].min()
+            if best > 0:
+                bound = best if np.isfinite(best) else radius
+                best = min(best, tree.query(Q, k=1, distance_upper_bound=bound)[0].min())
+            dist[i] = best
     return dist
 
 

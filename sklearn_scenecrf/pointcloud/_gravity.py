@@ -47,6 +47,9 @@ AMBIGUOUS_SHARE = 0.5
 #: plane seen through noisy normals.
 RIVAL_ANGLE = 30.0
 
+#: Points (with normals) of the quick estimate that checks an explicit ``up``.
+_CHECK_POINTS = 100_000
+
 #: The axes ``up`` and ``prior`` may name.
 AXES = {"x": (1.0, 0.0, 0.0), "-x": (-1.0, 0.0, 0.0), "y": (0.0, 1.0, 0.0),
         "-y": (0.0, -1.0, 0.0), "z": (0.0, 0.0, 1.0), "-z": (0.0, 0.0, -1.0)}
@@ -199,7 +202,7 @@ def estimate_up(points, normals=None, *, prior="auto", max_angle=60.0, tolerance
     >>> round(float(up @ [0, 0, 1]), 4)  # the floor's normal, towards the box
     1.0
     """
-    up, _ = _estimate(points, normals, prior=prior, max_angle=max_angle, tolerance=tolerance,
+    up, _, _ = _estimate(points, normals, prior=prior, max_angle=max_angle, tolerance=tolerance,
                       plane_distance=plane_distance, viewpoint=viewpoint,
                       voxel_size=voxel_size)
     return up
@@ -222,8 +225,12 @@ def _scene_priors(scene):
 
 
 def _estimate(points, normals=None, *, prior="auto", max_angle=60.0, tolerance=10.0,
-              plane_distance=0.02, viewpoint="auto", voxel_size=0.02, warn=True):
-    """:func:`estimate_up` and ``ambiguity``: the best rival axis's share of the votes."""
+              plane_distance=0.02, viewpoint="auto", voxel_size=0.02, warn=True, against=None,
+              max_points=None):
+    """:func:`estimate_up`, ``ambiguity`` (the best rival axis's share of the votes) and
+    ``against``'s share of them (the normals within ``tolerance`` of that axis; None
+    without it).  ``max_points``: a regular subsample of at most that many points
+    (with normals) does all the work (a quick check)."""
     auto_prior = auto_view = None
     if isinstance(points, Scene):
         scene = points
@@ -271,6 +278,9 @@ def _estimate(points, normals=None, *, prior="auto", max_angle=60.0, tolerance=1
             raise ValueError(f"normals must have the shape of points {pts.shape}, got "
                              f"{n.shape}")
         p, n = pts.reshape(-1, 3), n.reshape(-1, 3)
+    if max_points is not None and len(p) > max_points:
+        step = -(-len(p) // max_points)
+        p, n = p[::step], n[::step]
     with np.errstate(invalid="ignore"):
         length = np.linalg.norm(n, axis=1)
     keep = np.isfinite(p).all(axis=1) & np.isfinite(n).all(axis=1) & (length > 0)
@@ -291,6 +301,8 @@ def _estimate(points, normals=None, *, prior="auto", max_angle=60.0, tolerance=1
         raise ValueError("no normal lies within the tolerance of a candidate direction"
                          + (" within max_angle of the prior" if prior is not None else ""))
     best = int(np.argmax(votes))  # ties: the first candidate
+    support = None if against is None else float(
+        np.sum(np.abs(voters @ against) >= cos_tol) / votes[best])
     axis = axes[best]
     rivals = np.abs(axes @ axis) < np.cos(np.deg2rad(RIVAL_ANGLE))
     ambiguity = float(votes[rivals].max() / votes[best]) if rivals.any() else 0.0
@@ -334,7 +346,7 @@ def _estimate(points, normals=None, *, prior="auto", max_angle=60.0, tolerance=1
                       "against a floor?); give a rough prior (e.g. prior='z' for a roughly "
                       "level scan, '-y' for a frame in camera coordinates), up= an axis, "
                       "or a scene with its cameras", UserWarning, stacklevel=3)
-    return up, ambiguity
+    return up, ambiguity, support
 
 
 def _rotation_to_z(up):
@@ -380,9 +392,11 @@ def align_to_gravity(scene, up="auto", *, warn_angle=30.0, **estimate_params):
         With an explicit ``up``, the up estimated as ``"auto"`` does is
         compared with it, and a UserWarning says when they are more than
         this many degrees apart (``up="z"`` on a tilted scan, or on a frame
-        in camera coordinates; nothing is said when the geometry gives no
-        estimate).  None: no check, and no estimate (no time).  Not used
-        with ``"auto"``.
+        in camera coordinates) and fewer than :data:`AMBIGUOUS_SHARE` as
+        many normals as the estimate's lie within ``tolerance`` of ``up``
+        (so not for a room whose long walls outvote its floor); nothing is
+        said when the geometry gives no estimate.  None: no check, and no
+        estimate (no time).  Not used with ``"auto"``.
     **estimate_params
         Passed to :func:`estimate_up` (``prior``, ``viewpoint``,
         ``tolerance``, ``max_angle``, ``plane_distance``, ``voxel_size``,
@@ -425,6 +439,14 @@ def align_to_gravity(scene, up="auto", *, warn_angle=30.0, **estimate_params):
     >>> bool(np.allclose(back, s.points))
     True
     """
+    return _align(scene, up, warn_angle=warn_angle, stacklevel=3,
+                  advice="pass up='auto' (or the right axis) to align it, or warn_angle=None "
+                         "to silence this", **estimate_params)
+
+
+def _align(scene, up, *, warn_angle, advice, stacklevel, **estimate_params):
+    """:func:`align_to_gravity`; its warning ends with ``advice`` and points
+    ``stacklevel`` frames up."""
     if not isinstance(scene, Scene):
         raise TypeError(f"scene must be a Scene, got {type(scene).__name__}")
     known = {"normals", "prior", "max_angle", "tolerance", "plane_distance", "viewpoint",
@@ -438,22 +460,25 @@ def align_to_gravity(scene, up="auto", *, warn_angle=30.0, **estimate_params):
         raise ValueError(f"warn_angle must be an angle in [0, 180] degrees or None, got "
                          f"{warn_angle!r}")
     if isinstance(up, str) and up == "auto":
-        vector, _ = _estimate(scene, **estimate_params)
+        vector, _, _ = _estimate(scene, **estimate_params)
     else:
         vector = _unit_vector("up", up)
         if warn_angle is not None:
             try:
-                found, _ = _estimate(scene, warn=False, **estimate_params)
+                found, _, support = _estimate(scene, warn=False, against=vector,
+                                              max_points=_CHECK_POINTS, **estimate_params)
             except ValueError:  # no estimate, nothing to compare
                 found = None
-            if found is not None and _angle_between(found, vector) > warn_angle:
+            # not when planes across ``up`` are common too (a floor beside long walls)
+            if (found is not None and _angle_between(found, vector) > warn_angle
+                    and support < AMBIGUOUS_SHARE):
                 warnings.warn(
                     f"scene {scene.name!r}: its up direction, estimated from its geometry, is "
                     f"{np.round(found, 3).tolist()}, {_angle_between(found, vector):.0f} "
                     f"degrees from up={up if isinstance(up, str) else vector.tolist()!r}: "
                     "the package takes that as up (height features), so it is probably "
-                    "tilted or in camera coordinates; pass up='auto' (or the right axis) to "
-                    "align it, or warn_angle=None to silence this", UserWarning, stacklevel=2)
+                    f"tilted or in camera coordinates; {advice}", UserWarning,
+                    stacklevel=stacklevel)
     R = _rotation_to_z(vector)
     R4 = np.eye(4)
     R4[:3, :3] = R

@@ -39,3 +39,22 @@ def int_at_least(low):
 
 positive_int = int_at_least(1)
 nonnegative_int = int_at_least(0)
+
+
+#: Axis names an up direction may take (as ``pointcloud.align_to_gravity``).
+UP_AXES = ("x", "-x", "y", "-y", "z", "-z")
+
+
+def up_direction(text):
+    """argparse type: ``auto``, an axis name (``z``, ``-y``, ...) or a vector ``X,Y,Z``."""
+    if text in ("auto", *UP_AXES):
+        return text
+    try:
+        v = tuple(float(t) for t in text.split(","))
+    except ValueError:
+        v = ()
+    if len(v) != 3 or not np.all(np.isfinite(v)) or not any(v):
+        raise argparse.ArgumentTypeError(
+            f"must be auto, an axis ({', '.join(UP_AXES)}) or a non-zero vector X,Y,Z, got "
+            f"{text!r}")
+    return v

@@ -131,6 +131,37 @@ def test_label_writes_a_coloured_cloud_and_a_consistent_segment_table(work):
     assert len(np.unique(out.colors[wall], axis=0)) == 1
 
 
+def test_label_up_keeps_the_outputs_in_the_scan_coordinates(work):
+    # a scan turned on its side, labelled with --up: the same labels as the upright scan
+    from scipy.spatial.transform import Rotation
+
+    from sklearn_scenecrf.pointcloud import write_scene
+
+    scan = read_scene(work / "test_office_000.ply")
+    R = Rotation.from_euler("xz", [90, 20], degrees=True).as_matrix()
+    assert scan.cameras is None  # (a PLY keeps no poses: normals face a point above)
+    write_scene(scan.replace(points=scan.points @ R.T), work / "side.ply")
+    up = ",".join(f"{v:.12f}" for v in R[:, 2])  # where +z went
+    res = run("label", "office.skops", "side.ply", "--out-dir", "side", "--up", up, cwd=work)
+    assert res.returncode == 0, res.stderr
+    out = read_scene(work / "side" / "side_labelled.ply")
+    side = read_scene(work / "side.ply")
+    np.testing.assert_array_equal(out.points, side.points)  # the scan's own coordinates
+    upright = read_scene(work / "test_office_000_labelled.ply")  # (the test above)
+    assert np.mean(out.labels == upright.labels) > 0.95
+    with open(work / "side" / "side_segments.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    for r in rows:
+        mine = out.segments == int(r["segment_id"])
+        np.testing.assert_allclose(out.points[mine].mean(axis=0),
+                                   [float(r[f"centroid_{a}"]) for a in "xyz"], atol=1e-3)
+    res = run("label", "office.skops", "side.ply", "--out-dir", "side2", cwd=work)
+    assert res.returncode == 0 and "probably tilted" in res.stderr
+    res = run("label", "office.skops", "side.ply", "--out-dir", "side3", "--up", "0,0,0",
+              cwd=work)
+    assert_clean_error(res, 2, "--up")
+
+
 def test_find_reports_the_objects_and_agrees_with_label(work):
     res = run("find", "office.skops", "test_office_000.ply", "wall", "--json", "walls.json",
               "--png", "walls.png", "-q", cwd=work)

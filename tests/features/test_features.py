@@ -181,3 +181,30 @@ def test_graph_binner_fits_on_training_graphs_only(table_scene):
     assert set(np.unique(out.node_features)) <= {0, 1}
     assert out.edge_features["associative"].shape == (len(out.edges), 5 * 4)
     assert out.labels.tolist() == g.labels.tolist()
+
+
+@pytest.mark.parametrize("radius", [0.05, 0.3, 1.0])
+def test_close_segment_pairs_are_the_brute_force_closest_distances(radius):
+    # flat segments (where the k-d trees differ most), touching and duplicated points
+    from sklearn_scenecrf.features import close_segment_pairs
+
+    rng = np.random.default_rng(3)
+    segs = []
+    for s in range(12):
+        n = int(rng.integers(5, 400))
+        p = rng.uniform(0, 0.5, (n, 3)) + rng.uniform(0, 1.5, 3)
+        if s % 3 == 0:
+            p[:, s % 3] = p[0, s % 3]  # a plane
+        segs.append(p)
+    segs[5][:3] = segs[4][:3]  # shared points: distance 0
+    points = np.concatenate(segs)
+    offsets = np.r_[0, np.cumsum([len(p) for p in segs])]
+    pairs, dist = close_segment_pairs(points, offsets, radius)
+    want = {}
+    for i in range(len(segs)):
+        for j in range(i + 1, len(segs)):
+            d = cdist(segs[i], segs[j]).min()
+            if d < radius:
+                want[i, j] = d
+    assert {tuple(p) for p in pairs.tolist()} == set(want)
+    np.testing.assert_allclose(dist, [want[tuple(p)] for p in pairs.tolist()], rtol=1e-12)

@@ -370,3 +370,208 @@ def test_progress_counts_every_scene_and_changes_nothing(corner, capfd, n_jobs):
     assert states[0].startswith("segmenting scenes:   0%") and " 2/2 " in states[-1]
     for a, b in zip(got, ref):
         np.testing.assert_array_equal(a.segments, b.segments)
+
+
+# -- the compiled kernels against their numpy references ----------------------------
+def _partition(ids):
+    """Canonical ids: the same for two arrays that split the points alike."""
+    _, first, inverse = np.unique(ids, return_index=True, return_inverse=True)
+    return np.argsort(np.argsort(first))[inverse.reshape(-1)]
+
+
+def test_sort_below_is_a_stable_sort_of_the_smallest(rng):
+    from sklearn_scenecrf.pointcloud._segmentation import _compiled, _sort_below
+
+    assert _compiled()
+    for trial in range(300):
+        m, k = int(rng.integers(0, 120)), int(rng.integers(1, 40))
+        top = float(rng.choice([1.0, 0.3]))
+        d = (rng.integers(0, 12, m) / 12.0 * top if trial % 2 else rng.random(m) * top)
+        ix = rng.permutation(m).astype(np.int64)
+        od, oi = np.empty(m + 1), np.empty(m + 1, np.int64)
+        got = _sort_below(d, ix, m, k, top, od, oi, np.empty(2 * m + 2, np.int64))
+        want = np.argsort(d, kind="stable")[:k]
+        assert got >= min(k, m)
+        assert np.array_equal(oi[:len(want)], ix[want]) and np.array_equal(od[:len(want)], d[want])
+
+
+@pytest.mark.parametrize("k, radius", [(30, 0.06), (10, 0.02), (50, 0.2)])
+def test_grid_normals_are_the_k_d_tree_normals(rng, monkeypatch, k, radius):
+    # a dense plane, a sparse slab and a few lone points: some points have
+    # fewer than k neighbours, some need the outer cells of the grid
+    from scipy.spatial import cKDTree
+
+    from sklearn_scenecrf.pointcloud import _segmentation
+
+    pts = np.r_[np.c_[rng.random((6000, 2)), 0.002 * rng.standard_normal(6000)],
+                np.c_[rng.random((300, 2)) + [2, 0], rng.random(300) * 0.3],
+                rng.random((20, 3)) * 5]
+    by_grid = _segmentation._pca_normals(pts, None, k, radius, 2)  # the compiled kNN
+    monkeypatch.setattr(_segmentation, "_USE_COMPILED", False)
+    by_tree = _segmentation._pca_normals(pts, cKDTree(pts), k, radius, 1)
+    for a, b in zip(by_grid, by_tree):
+        assert np.array_equal(a, b)
+
+
+def test_pair_sweep_counts_the_pairs_of_the_k_d_tree(rng):
+    from scipy.spatial import cKDTree
+
+    from sklearn_scenecrf.pointcloud._segmentation import (
+        _INNER,
+        _compiled,
+        _grid,
+        _link_test,
+        _pairs_kernel,
+    )
+
+    assert _compiled() and len(_INNER) == 9
+    pts = np.r_[rng.random((4000, 3)) * [1.0, 0.6, 0.05], rng.random((500, 3)) * 3]
+    for radius in (0.03, 0.1):
+        grid = _grid(pts, radius)
+        n = len(pts)
+        nrm = rng.standard_normal((n, 3))
+        feat = np.hstack([nrm / np.linalg.norm(nrm, axis=1, keepdims=True),
+                          grid.points - grid.points[0]]).astype(np.float32)
+        n_all, n_ok, nnb = (np.zeros(n, np.int32) for _ in range(3))
+        out = np.empty(n * n, np.int32)
+        k, reached = _pairs_kernel(0, len(grid.keys), grid.keys, grid.start, grid.offs,
+                                   grid.points, feat, np.zeros((1, 3), np.float32), False,
+                                   radius ** 2, np.float32(0), np.float32(0.9),
+                                   np.float32(0.01), grid.most, n_all, n_ok, nnb, out)
+        assert reached == len(grid.keys)
+        pairs = cKDTree(grid.points).query_pairs(radius, output_type="ndarray")
+        assert k == len(pairs) and nnb.sum() == k
+        want = np.bincount(pairs.ravel(), minlength=n)
+        assert np.array_equal(n_all, want)
+        ok = _link_test(feat, pairs, 0.9, 0.01)
+        assert np.array_equal(n_ok, np.bincount(pairs[ok].ravel(), minlength=n))
+        # the pairs kept: each once, from its first position, linked ones marked
+        first = np.repeat(np.arange(n), nnb)
+        kept = out[:k]
+        second = np.where(kept < 0, -kept - 1, kept)
+        assert np.all(first < second)
+        got = np.sort(first * n + second)
+        assert np.array_equal(got, np.sort(pairs[:, 0] * n + pairs[:, 1]))
+        linked = np.sort((first * n + second)[kept < 0])
+        assert np.array_equal(linked, np.sort(pairs[ok, 0] * n + pairs[ok, 1]))
+
+
+def test_view_sums_are_the_view_vectors_summed_per_voxel(corner, rng):
+    from sklearn_scenecrf.pointcloud._segmentation import (
+        _per_voxel_sum,
+        _view_sums,
+        _view_vectors,
+        _voxelize,
+    )
+
+    cams = np.tile(np.eye(4), (3, 1, 1))
+    cams[:, :3, 3] = [[0.5, 2.0, 1.5], [-1, 0.5, 2], [2, 2, 0.2]]
+    idx = rng.integers(-1, 3, corner.n_points)  # -1: no camera, the point above
+    for scene in (corner, corner.replace(cameras=cams, camera_index=idx)):
+        inverse, vox, _, _ = _voxelize(scene.points, 0.02)
+        view = _view_vectors(scene)
+        assert np.array_equal(_view_sums(scene, None, scene.n_points), view)
+        assert np.array_equal(_view_sums(scene, inverse, len(vox)),
+                              _per_voxel_sum(inverse, view, len(vox)))
+
+
+def test_spread_kernel_is_the_scipy_dijkstra(rng):
+    # random links; some points already in segments: each other point joins
+    # the nearest one along links, the rest make components of their own
+    from scipy.spatial import cKDTree
+
+    from sklearn_scenecrf.pointcloud._segmentation import _attach_rest, _spread
+
+    for trial in range(20):
+        n = int(rng.integers(50, 600))
+        pts = rng.random((n, 3)) * [1, 1, 0.1]
+        pairs = cKDTree(pts).query_pairs(0.08, output_type="ndarray")
+        pairs = pairs[rng.random(len(pairs)) < 0.7]  # some not linked
+        seg = np.where(rng.random(n) < 0.05, rng.integers(0, 4, n), -1)
+        ref = _attach_rest(pts, seg.copy(), pairs)
+        done = seg >= 0
+        both = pairs[~done[pairs[:, 0]] & ~done[pairs[:, 1]]]
+        both = both[np.lexsort((both[:, 1], both[:, 0]))]
+        init_d, init_u = np.full(n, np.inf), np.full(n, -1, np.int64)
+        for a, b in pairs[done[pairs[:, 0]] != done[pairs[:, 1]]]:
+            u, v = (a, b) if done[a] else (b, a)
+            w = max(np.sqrt(np.sum((pts[v] - pts[u]) ** 2)), 1e-12)
+            if (w, u) < (init_d[v], init_u[v] if init_u[v] >= 0 else n):
+                init_d[v], init_u[v] = w, u
+        got = _spread(seg, np.ascontiguousarray(both[:, 1]),
+                      np.bincount(both[:, 0], minlength=n), pts, init_d, init_u,
+                      1 + trial % 3)  # the components in 1 to 3 threads
+        assert np.array_equal(_partition(got), _partition(ref))
+        assert np.array_equal(got[ref < n], ref[ref < n])  # the segments reached
+
+
+def test_label_codes_are_those_of_numpy_unique(rng, monkeypatch):
+    from sklearn_scenecrf.pointcloud import _segmentation
+
+    words = np.array(["", "a", "wall", "floor", "tableTop", "x" * 20, "é", "ab", "ba"]
+                     + [f"c{i}" for i in range(40)])
+    cases = [words[rng.integers(0, len(words), int(rng.integers(1, 3000)))]
+             for _ in range(30)]
+    cases += [np.sort(cases[0]), np.array([f"l{i}" for i in range(5000)] * 2)]  # > 4096
+    for labels in cases:
+        classes, code = _segmentation._label_codes(labels)
+        want = np.unique(labels, return_inverse=True)
+        assert np.array_equal(classes, want[0]) and np.array_equal(code, want[1].ravel())
+
+
+# ----------------------------------------------------------------------------
+# frames with a pixel grid, and the up direction (issue 34)
+# ----------------------------------------------------------------------------
+def _view_scene(seed=0, camera=True):
+    """One simulated view as Scene.from_rgbd gives it (a grid; its camera, or none)."""
+    from sklearn_scenecrf import make_indoor_scenes
+
+    sim = make_indoor_scenes(1, n_views=1, image_size=(160, 120), random_state=seed)[0]
+    pose = sim.cameras[0]
+    u, v = sim.pixels.T
+    depth = np.zeros(sim.images.shape[1:3])
+    depth[v, u] = ((sim.points - pose[:3, 3]) @ pose[:3, :3])[:, 2]
+    return Scene.from_rgbd(depth, sim.images[0], sim.intrinsics, depth_scale=1.0,
+                           camera_pose=pose if camera else None, name="view")
+
+
+def test_a_scene_with_a_grid_is_segmented_on_its_grid():
+    from sklearn_scenecrf.pointcloud import segment_organised
+    from sklearn_scenecrf.pointcloud._organised import OrganisedFrame
+
+    scene = _view_scene()
+    params = dict(radius=0.05, angle_threshold=20, distance_threshold=0.01, min_size=30)
+    (out,) = SceneSegmenter(**params).fit_transform([scene])
+    want = segment_organised(OrganisedFrame.from_scene(scene), **params)
+    np.testing.assert_array_equal(out.segments, want.reshape(-1)[scene.grid_index])
+    assert out.normals is not None and np.allclose(np.linalg.norm(out.normals, axis=1), 1)
+    # the normals face the camera
+    towards = scene.cameras[0, :3, 3] - out.points
+    assert np.mean(np.einsum("ij,ij->i", out.normals, towards) > 0) > 0.99
+    (cloud,) = SceneSegmenter(grid=False, **params).fit_transform([scene])
+    assert not np.array_equal(cloud.segments, out.segments)  # the other path ran
+    # the same surfaces either way
+    assert segment_purity(cloud.replace(labels=out.segments.astype(str))) > 0.9
+
+
+def test_up_rotates_the_segmented_scene():
+    scene = _view_scene(camera=False)  # camera coordinates: y down, z forward
+    with pytest.warns(UserWarning, match="probably tilted"):
+        (plain,) = SceneSegmenter().fit_transform([scene])
+    np.testing.assert_array_equal(plain.points, scene.points)
+    (auto,) = SceneSegmenter(up="auto").fit_transform([scene])
+    (axis,) = SceneSegmenter(up="-y").fit_transform([scene])
+    (vector,) = SceneSegmenter(up=[0, -2, 0]).fit_transform([scene])
+    for out in (auto, axis, vector):
+        np.testing.assert_array_equal(out.segments, plain.segments)
+        R = out.metadata["gravity_rotation"]
+        np.testing.assert_allclose(out.points, scene.points @ R.T)
+        np.testing.assert_allclose(out.normals, plain.normals @ R.T, atol=1e-12)
+    np.testing.assert_allclose(axis.metadata["gravity_up"], [0, -1, 0], atol=1e-12)
+    np.testing.assert_array_equal(axis.points, vector.points)
+    # the estimate is the image's up (-y), tilted by the camera's pitch
+    assert np.degrees(np.arccos(auto.metadata["gravity_up"] @ [0, -1, 0])) < 45
+    with pytest.raises(ValueError, match="up"):
+        SceneSegmenter(up="w").fit_transform([scene])
+    with pytest.raises(ValueError, match="up"):
+        SceneSegmenter(up=[0, 0, 0]).fit_transform([scene])
