@@ -13,7 +13,8 @@ dropped); they are put back on their grid through PCL's Kinect intrinsics
 
 Per frame, in one run (so that the ratio is honest):
 
-* ``read_s``: :func:`read_organised` (the pure-Python LZF decoding included);
+* ``read_s``: :func:`read_organised` (the LZF decoding included: compiled, or pure
+  Python without numba);
 * ``grid_s``: :func:`segment_organised` with its defaults (normals included),
   or with the ``--param NAME=VALUE`` settings (a number, ``none``, or
   comma-separated integers for ``core_steps``);

@@ -13,8 +13,8 @@ only 6-10 digits in ASCII files, and accepts truncated ASCII PCD files or
 returns an empty cloud with only a printed warning for broken ones.  Its
 ``binary_compressed`` reader trusts the header's counts: a ``POINTS`` line
 that disagrees with the compressed data gives garbage points or a crash.  So
-``DATA binary_compressed`` (LZF) is decoded here too, in pure Python (about
-30 MB of output a second).
+``DATA binary_compressed`` (LZF) is decoded here too, by a bounds-checked
+numba kernel (pure Python, about 30 MB of output a second, without numba).
 
 A bad file gives a ValueError naming it, never garbage: every count is
 checked against the bytes there before anything is allocated.
@@ -123,6 +123,7 @@ from urllib.parse import quote, unquote
 import numpy as np
 
 from ..utils._atomic import atomic_open
+from ..utils._numba import import_numba
 from ._formats import (
     TEXT_EXTENSIONS,
     _check_columns,
@@ -848,6 +849,68 @@ def _read_compressed_pcd(path, raw, offset, n, names, dtypes, counts):
 
 
 def _lzf_decompress(path, src, start, length, size):
+    """:func:`_lzf_decompress_python`'s bytes, by a numba kernel where numba imports.
+
+    The kernel checks every read and copy too; on a corrupt block it stops, and the
+    Python decoder runs to say what is wrong, and where, in the same words.
+    """
+    kernel = _lzf_kernel()
+    if kernel is not None:
+        out = np.empty(size, np.uint8)
+        ok = kernel(np.frombuffer(src, np.uint8, count=length, offset=start), out)
+        if ok:
+            return out.tobytes()
+    return _lzf_decompress_python(path, src, start, length, size)
+
+
+_LZF_KERNEL = None
+
+
+def _lzf_kernel():
+    """The compiled LZF decoder (``(src, out) -> bool``: whether ``src`` decodes to
+    exactly ``len(out)`` bytes), or None without numba."""
+    global _LZF_KERNEL
+    if _LZF_KERNEL is None:
+        numba = import_numba()
+        _LZF_KERNEL = False if numba is None else numba.njit(cache=True, nogil=True)(
+            _lzf_decode)
+    return _LZF_KERNEL or None
+
+
+def _lzf_decode(src, out):
+    ip, op, end, size = 0, 0, len(src), len(out)
+    while ip < end:
+        ctrl = np.int64(src[ip])
+        ip += 1
+        if ctrl < 32:
+            k = ctrl + 1
+            if ip + k > end or op + k > size:
+                return False
+            for t in range(k):
+                out[op + t] = src[ip + t]
+            ip += k
+            op += k
+        else:
+            k = ctrl >> 5
+            if k == 7:
+                if ip >= end:
+                    return False
+                k += np.int64(src[ip])
+                ip += 1
+            if ip >= end:
+                return False
+            back = ((ctrl & 31) << 8) + np.int64(src[ip]) + 1
+            ip += 1
+            k += 2
+            if back > op or op + k > size:
+                return False
+            for t in range(k):  # byte by byte: an overlapping copy repeats
+                out[op + t] = out[op - back + t]
+            op += k
+    return op == size
+
+
+def _lzf_decompress_python(path, src, start, length, size):
     """Decompress the LZF block ``src[start:start + length]``, which must give ``size`` bytes.
 
     liblzf's format: a control byte below 32 starts a run of ``ctrl + 1``

@@ -376,6 +376,48 @@ def test_binary_compressed_decoded_exactly(tmp_path):
     np.testing.assert_array_equal(read_scene(p).points, np.zeros((4, 3)))
 
 
+def test_the_compiled_lzf_decoder_is_the_python_one(tmp_path):
+    # Open3D's LZF blocks, then every one-byte change and truncation of one: the same
+    # bytes, or both refuse it (the Python decoder then says why)
+    o3d = pytest.importorskip("open3d")
+    from sklearn_scenecrf.pointcloud import _io
+
+    if _io._lzf_kernel() is None:
+        pytest.skip("numba does not import: only the Python decoder exists")
+    rng = np.random.default_rng(1)
+    pc = o3d.t.geometry.PointCloud()
+    pc.point.positions = o3d.core.Tensor(np.round(rng.random((400, 3)), 2).astype(np.float32))
+    path = tmp_path / "c.pcd"
+    o3d.t.io.write_point_cloud(str(path), pc, compressed=True)
+    raw = path.read_bytes()
+    start = raw.index(b"binary_compressed\n") + len(b"binary_compressed\n")
+    length, size = struct.unpack_from("<II", raw, start)
+    block = bytearray(raw[start + 8:start + 8 + length])
+
+    def both(data, n_out):
+        out = np.empty(n_out, np.uint8)
+        ok = _io._lzf_kernel()(np.frombuffer(bytes(data), np.uint8), out)
+        try:
+            want = _io._lzf_decompress_python("f", bytes(data), 0, len(data), n_out)
+        except ValueError:
+            want = None
+        return (out.tobytes() if ok else None), want
+
+    got, want = both(block, size)
+    assert want is not None and got == want
+    changed = 0
+    for i in rng.choice(len(block), 300, replace=False):
+        bad = block.copy()
+        bad[i] = (bad[i] + int(rng.integers(1, 256))) % 256
+        got, want = both(bad, size)
+        assert got == want
+        changed += want is None
+    for cut in (1, 2, 7, len(block) // 2):
+        assert both(block[:-cut], size) == (None, None)
+    assert both(block, size - 1) == (None, None) and both(block, size + 1) == (None, None)
+    assert changed > 0  # some changes are refused: the comparison covers both outcomes
+
+
 @pytest.mark.parametrize("sizes, block, match", [
     ((10_000, 36), None, r"compressed block declares 10000 bytes, the file holds \d+"),
     ((4, 2_000_000), None, "declares 3 points of 12 bytes"),
