@@ -35,7 +35,7 @@ from ..utils._numba import import_numba
 from ..utils._progress import VerboseDefaultMixin, log, map_items, progress
 from ..utils._voxels import voxel_keys
 from ._gravity import AXES, _align
-from ._organised import _grid_segments, _smallest_eigenvector  # one closed form for both
+from ._organised import _find, _grid_segments, _smallest_eigenvector  # shared with it
 from ._scene import Scene, check_scenes
 
 __all__ = ["SceneSegmenter", "segment_labels", "segment_purity"]
@@ -613,8 +613,9 @@ def _compiled():
                 numba = import_numba()
                 if numba is not None:
                     g = globals()
-                    for name in _KERNEL_NAMES:
-                        g[name] = numba.njit(cache=True, nogil=True)(g[name])
+                    for name in _KERNEL_NAMES:  # (_find may be _organised's, compiled)
+                        f = getattr(g[name], "py_func", g[name])
+                        g[name] = numba.njit(cache=True, nogil=True)(f)
                 _loaded = True
     return _USE_COMPILED and import_numba() is not None
 
@@ -729,17 +730,6 @@ def _columns(c, keys, start, offs, ptr, bound):
             p += 1
         ptr[j] = p
         bound[j] = start[p]
-
-
-def _find(parent, x):
-    root = x
-    while parent[root] != root:
-        root = parent[root]
-    while parent[x] != root:  # path compression
-        nxt = parent[x]
-        parent[x] = root
-        x = nxt
-    return root
 
 
 def _union(parent, a, b):
