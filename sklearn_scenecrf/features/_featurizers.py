@@ -20,6 +20,7 @@ from sklearn.utils.validation import check_is_fitted
 from ..graphs import SceneGraph, check_graphs
 from ..pointcloud import check_scenes, segment_labels
 from ..utils._checks import N_JOBS
+from ..utils._numba import import_numba
 from ..utils._progress import VerboseDefaultMixin, log, map_items, progress
 from ..utils._voxels import voxel_keys
 from ._hog import N_HOG, felzenszwalb_hog
@@ -74,6 +75,11 @@ def _rgb_to_hsv(colors):
     before it is rounded to float32.
     """
     rgb = np.asarray(colors, dtype=np.float32).reshape(-1, 3)
+    kernel = _hsv_kernel()
+    if kernel is not None and np.isfinite(rgb).all():
+        out = np.empty_like(rgb)
+        kernel(np.ascontiguousarray(rgb), out)
+        return out
     r, g, b = rgb.T
     v = rgb.max(axis=1)
     diff = v - rgb.min(axis=1)
@@ -86,6 +92,38 @@ def _rgb_to_hsv(colors):
     h = (n.astype(np.float64) * k + offset).astype(np.float32)
     h = np.where(h < 0, h + np.float32(360.0), h)
     return np.stack([h, s, v], axis=1)
+
+
+_HSV_KERNEL = None
+
+
+def _hsv_kernel():
+    """:func:`_rgb_to_hsv` compiled (the same float32 steps, one pass), or None."""
+    global _HSV_KERNEL
+    if _HSV_KERNEL is None:
+        numba = import_numba()
+        _HSV_KERNEL = False if numba is None else numba.njit(cache=True, nogil=True)(
+            _rgb_to_hsv_rows)
+    return _HSV_KERNEL or None
+
+
+def _rgb_to_hsv_rows(rgb, out):
+    eps = np.float32(np.finfo(np.float32).eps)
+    for i in range(rgb.shape[0]):
+        r, g, b = rgb[i, 0], rgb[i, 1], rgb[i, 2]
+        v = max(r, max(g, b))
+        diff = v - min(r, min(g, b))
+        k = np.float32(60.0) / (diff + eps)
+        if v == r:
+            n, offset = g - b, 0.0
+        elif v == g:
+            n, offset = b - r, 120.0
+        else:
+            n, offset = r - g, 240.0
+        h = np.float32(np.float64(n) * np.float64(k) + offset)
+        out[i, 0] = h + np.float32(360.0) if h < 0 else h
+        out[i, 1] = diff / (abs(v) + eps)
+        out[i, 2] = v
 
 
 def _hsv(colors):
@@ -115,7 +153,13 @@ def _segment_hog(scene, inv, valid, n_seg, cell_size):
     cx = np.clip(uv[:, 0] // cs, 0, cw - 1)
     cell = (cam * ch + cy) * cw + cx
     # every image block a segment spans counts once, however many points hit it
-    code = np.unique(inv[ok].astype(np.int64) * (V * ch * cw) + cell[ok])
+    code = inv[ok].astype(np.int64) * (V * ch * cw) + cell[ok]
+    if n_seg * V * ch * cw <= 4 * len(code) + 1024:  # a dense table is cheaper than a sort
+        hit = np.zeros(n_seg * V * ch * cw, bool)
+        hit[code] = True
+        code = np.flatnonzero(hit)
+    else:
+        code = np.unique(code)
     seg = code // (V * ch * cw)
     vec = hogs.reshape(-1, N_HOG)[code % (V * ch * cw)]
     np.add.at(out, seg, vec)
