@@ -20,7 +20,7 @@ from sklearn.utils.validation import check_is_fitted
 from ..graphs import SceneGraph, check_graphs
 from ..pointcloud import check_scenes, segment_labels
 from ..utils._checks import N_JOBS
-from ..utils._numba import import_numba
+from ..utils._numba import kernel
 from ..utils._progress import VerboseDefaultMixin, log, map_items, progress
 from ..utils._voxels import voxel_keys
 from ._hog import N_HOG, felzenszwalb_hog
@@ -75,10 +75,10 @@ def _rgb_to_hsv(colors):
     before it is rounded to float32.
     """
     rgb = np.asarray(colors, dtype=np.float32).reshape(-1, 3)
-    kernel = _hsv_kernel()
-    if kernel is not None and np.isfinite(rgb).all():
+    compiled = _hsv_kernel()
+    if compiled is not None and np.isfinite(rgb).all():
         out = np.empty_like(rgb)
-        kernel(np.ascontiguousarray(rgb), out)
+        compiled(np.ascontiguousarray(rgb), out)
         return out
     r, g, b = rgb.T
     v = rgb.max(axis=1)
@@ -94,17 +94,9 @@ def _rgb_to_hsv(colors):
     return np.stack([h, s, v], axis=1)
 
 
-_HSV_KERNEL = None
-
-
 def _hsv_kernel():
     """:func:`_rgb_to_hsv` compiled (the same float32 steps, one pass), or None."""
-    global _HSV_KERNEL
-    if _HSV_KERNEL is None:
-        numba = import_numba()
-        _HSV_KERNEL = False if numba is None else numba.njit(cache=True, nogil=True)(
-            _rgb_to_hsv_rows)
-    return _HSV_KERNEL or None
+    return kernel(_rgb_to_hsv_rows)
 
 
 def _rgb_to_hsv_rows(rgb, out):

@@ -123,7 +123,7 @@ from urllib.parse import quote, unquote
 import numpy as np
 
 from ..utils._atomic import atomic_open
-from ..utils._numba import import_numba
+from ..utils._numba import kernel
 from ._formats import (
     TEXT_EXTENSIONS,
     _check_columns,
@@ -854,27 +854,19 @@ def _lzf_decompress(path, src, start, length, size):
     The kernel checks every read and copy too; on a corrupt block it stops, and the
     Python decoder runs to say what is wrong, and where, in the same words.
     """
-    kernel = _lzf_kernel()
-    if kernel is not None:
+    compiled = _lzf_kernel()
+    if compiled is not None:
         out = np.empty(size, np.uint8)
-        ok = kernel(np.frombuffer(src, np.uint8, count=length, offset=start), out)
+        ok = compiled(np.frombuffer(src, np.uint8, count=length, offset=start), out)
         if ok:
             return out.tobytes()
     return _lzf_decompress_python(path, src, start, length, size)
 
 
-_LZF_KERNEL = None
-
-
 def _lzf_kernel():
     """The compiled LZF decoder (``(src, out) -> bool``: whether ``src`` decodes to
     exactly ``len(out)`` bytes), or None without numba."""
-    global _LZF_KERNEL
-    if _LZF_KERNEL is None:
-        numba = import_numba()
-        _LZF_KERNEL = False if numba is None else numba.njit(cache=True, nogil=True)(
-            _lzf_decode)
-    return _LZF_KERNEL or None
+    return kernel(_lzf_decode)
 
 
 def _lzf_decode(src, out):

@@ -29,7 +29,7 @@ from numbers import Integral, Real
 import numpy as np
 
 from ..utils._checks import numeric_float_array
-from ..utils._numba import import_numba
+from ..utils._numba import compile_kernels
 from ._io import read_scene
 from ._scene import Scene, _back_project, _label_codes, _pinhole
 
@@ -708,11 +708,7 @@ def _load():
         return
     with _lock:
         if not _loaded:
-            numba = import_numba()
-            if numba is not None:
-                g = globals()
-                for name in _KERNEL_NAMES:
-                    g[name] = numba.njit(cache=True, nogil=True)(g[name])
+            compile_kernels(globals(), _KERNEL_NAMES)
             _loaded = True
 
 

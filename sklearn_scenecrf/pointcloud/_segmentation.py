@@ -31,7 +31,7 @@ from sklearn.base import BaseEstimator, TransformerMixin
 from sklearn.utils._param_validation import Interval, StrOptions
 
 from ..utils._checks import N_JOBS
-from ..utils._numba import import_numba
+from ..utils._numba import compile_kernels, import_numba
 from ..utils._progress import VerboseDefaultMixin, log, map_items, progress
 from ..utils._voxels import voxel_keys
 from ._gravity import AXES, _align
@@ -610,12 +610,7 @@ def _compiled():
     if not _loaded:
         with _lock:
             if not _loaded:
-                numba = import_numba()
-                if numba is not None:
-                    g = globals()
-                    for name in _KERNEL_NAMES:  # (_find may be _organised's, compiled)
-                        f = getattr(g[name], "py_func", g[name])
-                        g[name] = numba.njit(cache=True, nogil=True)(f)
+                compile_kernels(globals(), _KERNEL_NAMES)  # (_find is _organised's)
                 _loaded = True
     return _USE_COMPILED and import_numba() is not None
 

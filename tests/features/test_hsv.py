@@ -50,17 +50,14 @@ def test_matches_opencv():
     assert diff[:, 0].max() <= np.spacing(np.float32(360))
 
 
-def test_the_compiled_conversion_is_the_numpy_one():
+def test_the_compiled_conversion_is_the_numpy_one(monkeypatch):
     from sklearn_scenecrf.features import _featurizers
 
     if _featurizers._hsv_kernel() is None:
         pytest.skip("numba does not import: only the numpy conversion exists")
     colours = _colours(np.random.default_rng(1), 50_000).astype(np.float32)
     compiled = _rgb_to_hsv(colours)
-    kernel, _featurizers._HSV_KERNEL = _featurizers._HSV_KERNEL, False
-    try:
-        reference = _rgb_to_hsv(colours)
-    finally:
-        _featurizers._HSV_KERNEL = kernel
+    monkeypatch.setattr(_featurizers, "_hsv_kernel", lambda: None)
+    reference = _rgb_to_hsv(colours)
     assert compiled.dtype == reference.dtype == np.float32
     np.testing.assert_array_equal(compiled.view(np.uint32), reference.view(np.uint32))
