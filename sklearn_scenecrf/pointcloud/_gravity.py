@@ -16,7 +16,7 @@ from numbers import Real
 import numpy as np
 from scipy.spatial import cKDTree
 
-from ..utils._checks import numeric_float_array
+from ..utils._checks import AXES, numeric_float_array
 from ..utils._voxels import voxel_keys
 from ._organised import OrganisedFrame, _smallest_eigenvector, organised_normals
 from ._scene import Scene
@@ -49,11 +49,6 @@ RIVAL_ANGLE = 30.0
 
 #: Points (with normals) of the quick estimate that checks an explicit ``up``.
 _CHECK_POINTS = 100_000
-
-#: The axes ``up`` and ``prior`` may name.
-AXES = {"x": (1.0, 0.0, 0.0), "-x": (-1.0, 0.0, 0.0), "y": (0.0, 1.0, 0.0),
-        "-y": (0.0, -1.0, 0.0), "z": (0.0, 0.0, 1.0), "-z": (0.0, 0.0, -1.0)}
-
 
 def _hemisphere(n):
     """``n`` nearly uniform unit vectors with ``z >= 0`` (antipodes are the same axis)."""

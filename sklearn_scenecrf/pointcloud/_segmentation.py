@@ -30,11 +30,11 @@ from scipy.spatial import cKDTree
 from sklearn.base import BaseEstimator, TransformerMixin
 from sklearn.utils._param_validation import Interval, StrOptions
 
-from ..utils._checks import N_JOBS
+from ..utils._checks import AXES, N_JOBS
 from ..utils._numba import compile_kernels, import_numba
 from ..utils._progress import VerboseDefaultMixin, log, map_items, progress
 from ..utils._voxels import voxel_keys
-from ._gravity import AXES, _align
+from ._gravity import _align
 from ._organised import _find, _grid_segments, _smallest_eigenvector  # shared with it
 from ._scene import Scene, check_scenes
 

@@ -4,6 +4,8 @@ import argparse
 
 import numpy as np
 
+from ._checks import AXES
+
 
 def float_above(low, strict, wording):
     """argparse type: a finite float above ``low`` (or at least ``low``)."""
@@ -41,13 +43,9 @@ positive_int = int_at_least(1)
 nonnegative_int = int_at_least(0)
 
 
-#: Axis names an up direction may take (as ``pointcloud.align_to_gravity``).
-UP_AXES = ("x", "-x", "y", "-y", "z", "-z")
-
-
 def up_direction(text):
     """argparse type: ``auto``, an axis name (``z``, ``-y``, ...) or a vector ``X,Y,Z``."""
-    if text in ("auto", *UP_AXES):
+    if text == "auto" or text in AXES:
         return text
     try:
         v = tuple(float(t) for t in text.split(","))
@@ -55,6 +53,6 @@ def up_direction(text):
         v = ()
     if len(v) != 3 or not np.all(np.isfinite(v)) or not any(v):
         raise argparse.ArgumentTypeError(
-            f"must be auto, an axis ({', '.join(UP_AXES)}) or a non-zero vector X,Y,Z, got "
+            f"must be auto, an axis ({', '.join(AXES)}) or a non-zero vector X,Y,Z, got "
             f"{text!r}")
     return v

@@ -31,6 +31,11 @@ def numeric_float_array(name, value):
     return arr.astype(float, copy=False)
 
 
+#: Axis names a direction may take (``up``, ``prior``; the command line's ``--up``).
+AXES = {"x": (1.0, 0.0, 0.0), "-x": (-1.0, 0.0, 0.0), "y": (0.0, 1.0, 0.0),
+        "-y": (0.0, -1.0, 0.0), "z": (0.0, 0.0, 1.0), "-z": (0.0, 0.0, -1.0)}
+
+
 #: ``_parameter_constraints`` of ``n_jobs``: joblib gives 0 no meaning (scikit-learn
 #: refuses it too); -1 is all cores, -2 all but one, ...
 N_JOBS = [Interval(Integral, None, -1, closed="right"), Interval(Integral, 1, None, closed="left"),
