@@ -5,7 +5,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.sparse as sp
 
-from ..utils._checks import numeric_float_array
+from ..utils._checks import check_metadata, check_name, numeric_float_array
 
 __all__ = ["SceneGraph", "check_graphs", "check_targets"]
 
@@ -122,12 +122,8 @@ class SceneGraph:
                     f"segment_ids has shape {seg.shape}, expected ({n},)"
                 )
             self.segment_ids = seg
-        if self.scene_id is not None and not isinstance(self.scene_id, str):
-            raise TypeError(f"scene_id must be a str or None, got {type(self.scene_id).__name__}")
-        if self.metadata is None:
-            self.metadata = {}
-        if not isinstance(self.metadata, dict):
-            raise TypeError(f"metadata must be a dict, got {type(self.metadata).__name__}")
+        self.scene_id = check_name("scene_id", self.scene_id)
+        self.metadata = check_metadata(self.metadata)
 
     @staticmethod
     def _check_edges(edges, n):

@@ -28,7 +28,7 @@ from numbers import Integral, Real
 
 import numpy as np
 
-from ..utils._checks import numeric_float_array
+from ..utils._checks import check_metadata, check_name, numeric_float_array
 from ..utils._numba import compile_kernels
 from ._io import read_scene
 from ._scene import Scene, _back_project, _label_codes, _pinhole
@@ -132,12 +132,8 @@ class OrganisedFrame:
             if lab.dtype.kind not in "iu" or lab.dtype.kind == "b":
                 raise ValueError(f"labels must be integers, got dtype {lab.dtype}")
             self.labels = lab.astype(np.int64)
-        if self.name is not None and not isinstance(self.name, str):
-            raise TypeError(f"name must be a str or None, got {type(self.name).__name__}")
-        if self.metadata is None:
-            self.metadata = {}
-        if not isinstance(self.metadata, dict):
-            raise TypeError(f"metadata must be a dict, got {type(self.metadata).__name__}")
+        self.name = check_name("name", self.name)
+        self.metadata = check_metadata(self.metadata)
 
     @property
     def shape(self):

@@ -11,7 +11,7 @@ from numbers import Integral, Real
 
 import numpy as np
 
-from ..utils._checks import numeric_float_array
+from ..utils._checks import check_metadata, check_name, numeric_float_array
 
 __all__ = ["Scene", "NO_COLOR", "check_scenes", "class_colors", "UNLABELLED_COLOR"]
 
@@ -221,12 +221,8 @@ class Scene:
                              f"{self.segments.min()}")
         if self.labels is not None:
             self.labels = self._check_labels(self.labels, n)
-        if self.name is not None and not isinstance(self.name, str):
-            raise TypeError(f"name must be a str or None, got {type(self.name).__name__}")
-        if self.metadata is None:
-            self.metadata = {}
-        if not isinstance(self.metadata, dict):
-            raise TypeError(f"metadata must be a dict, got {type(self.metadata).__name__}")
+        self.name = check_name("name", self.name)
+        self.metadata = check_metadata(self.metadata)
         self.attributes, self.attribute_names = _check_attributes(
             self.attributes, self.attribute_names, n)
         self.grid_shape, self.grid_index = _check_grid(self.grid_shape, self.grid_index, n)

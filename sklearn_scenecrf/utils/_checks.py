@@ -31,6 +31,22 @@ def numeric_float_array(name, value):
     return arr.astype(float, copy=False)
 
 
+def check_name(name, value):
+    """``value``, a str or None; TypeError otherwise (``name`` names the field)."""
+    if value is not None and not isinstance(value, str):
+        raise TypeError(f"{name} must be a str or None, got {type(value).__name__}")
+    return value
+
+
+def check_metadata(metadata):
+    """``metadata`` as a dict (``{}`` for None); TypeError for anything else."""
+    if metadata is None:
+        return {}
+    if not isinstance(metadata, dict):
+        raise TypeError(f"metadata must be a dict, got {type(metadata).__name__}")
+    return metadata
+
+
 #: Axis names a direction may take (``up``, ``prior``; the command line's ``--up``).
 AXES = {"x": (1.0, 0.0, 0.0), "-x": (-1.0, 0.0, 0.0), "y": (0.0, 1.0, 0.0),
         "-y": (0.0, -1.0, 0.0), "z": (0.0, 0.0, 1.0), "-z": (0.0, 0.0, -1.0)}
