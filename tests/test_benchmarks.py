@@ -42,21 +42,12 @@ def test_inference_speed_benchmark_refuses_bad_options(tmp_path):
     assert res.returncode == 2 and "--pairwise-scale" in res.stderr
 
 
-def _load_benchmark(name):
-    import importlib.util
-
-    spec = importlib.util.spec_from_file_location(name, ROOT / "benchmarks" / f"{name}.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
-def test_pystruct_comparison_exports_the_same_graphs(tmp_path):
+def test_pystruct_comparison_exports_the_same_graphs(tmp_path, benchmark_module):
     import numpy as np
 
     from sklearn_scenecrf import make_scene_graphs
 
-    bench = _load_benchmark("pystruct_comparison")
+    bench = benchmark_module("pystruct_comparison")
     graphs = make_scene_graphs(n_scenes=3, random_state=0)
     names = sorted({str(c) for g in graphs for c in g.labels})
     bench._export(tmp_path / "g.npz", graphs[:2], graphs[2:], names)
@@ -101,11 +92,11 @@ def _stand_in_pystruct(tmp_path, check=""):
     return fake
 
 
-def test_pystruct_comparison_converts_C_and_tol():
+def test_pystruct_comparison_converts_C_and_tol(benchmark_module):
     import numpy as np
     import pytest
 
-    bench = _load_benchmark("pystruct_comparison")
+    bench = benchmark_module("pystruct_comparison")
     # the frozen graphs: 30 training scenes of 47.9 segments on average
     C, tol = bench.pystruct_to_ours(0.1, 0.01, 30, 47.9)
     assert C == pytest.approx(0.1 * 30 / 47.9) and round(C, 4) == 0.0626
@@ -122,7 +113,7 @@ def test_pystruct_comparison_converts_C_and_tol():
     assert theirs == pytest.approx(N ** 2 * ours)
 
 
-def test_pystruct_comparison_runs_with_a_stand_in_interpreter(tmp_path):
+def test_pystruct_comparison_runs_with_a_stand_in_interpreter(tmp_path, benchmark_module):
     # C and tol given in pystruct's units by default (0.1, 0.01): ours gets C n / N, tol / N
     fake = _stand_in_pystruct(
         tmp_path, "assert int(d['train_n']) == 30\n"
@@ -133,7 +124,7 @@ def test_pystruct_comparison_runs_with_a_stand_in_interpreter(tmp_path):
     (row,) = json.loads((tmp_path / "cmp.json").read_text())["rows"]
     assert row["split"] == "synthetic" and row["pystruct"]["qpbo"]["fit_seconds"] == 100.0
     assert (row["pystruct_C"], row["pystruct_tol"]) == (0.1, 0.01)
-    bench = _load_benchmark("pystruct_comparison")
+    bench = benchmark_module("pystruct_comparison")
     from sklearn_scenecrf import make_scene_graphs
 
     N = sum(g.n_nodes for g in make_scene_graphs(n_scenes=40, random_state=0)[:30]) / 30

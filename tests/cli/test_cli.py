@@ -222,7 +222,7 @@ def test_find_unknown_class(work):
 
 
 # -- honest defaults ------------------------------------------------------------------
-def test_version_imports_nothing_heavy(tmp_path):
+def test_version_imports_nothing_heavy(tmp_path, python_code):
     res = run("--version", cwd=tmp_path)
     assert res.returncode == 0 and res.stdout.startswith("sklearn-scenecrf "), res.stderr
     from sklearn_scenecrf import __version__
@@ -233,9 +233,7 @@ def test_version_imports_nothing_heavy(tmp_path):
             "assert main(['--debug', '--version']) == 0\n"
             "print(sorted(m for m in ('numpy', 'sklearn', 'scipy', 'open3d', 'numba') "
             "if m in sys.modules))\n")
-    env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
-    res = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=env,
-                         capture_output=True, text=True, timeout=60)
+    res = python_code(code, tmp_path, timeout=60)
     assert res.returncode == 0, res.stderr
     assert res.stdout.splitlines() == [f"sklearn-scenecrf {__version__}", "[]"]
 

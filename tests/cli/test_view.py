@@ -4,9 +4,6 @@ import base64
 import json
 import os
 import re
-import subprocess
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -17,7 +14,6 @@ from sklearn_scenecrf.pointcloud import read_scene, write_labelled_scene, write_
 
 pytest.importorskip("plotly")
 
-ROOT = Path(__file__).resolve().parents[2]
 MODEL_CLASSES = ["chair", "floor", "table", "wall"]
 
 
@@ -180,39 +176,26 @@ def test_bad_options_are_argument_errors(capsys, files, option):
     assert len(err.splitlines()) == 1 and err.startswith("scenecrf view: error: "), err
 
 
-def test_the_parser_does_not_import_plotly(tmp_path):
+def test_the_parser_does_not_import_plotly(tmp_path, python_code):
     code = ("import sys\n"
             "from sklearn_scenecrf.cli import build_parser\n"
             "args = build_parser().parse_args(['view', 'x.ply'])\n"
             "print(args.command, 'plotly' in sys.modules)\n")
-    env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
-    res = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=env,
-                         capture_output=True, text=True, timeout=120)
+    res = python_code(code, tmp_path)
     assert res.returncode == 0, res.stderr
     assert res.stdout.split() == ["view", "False"]
 
 
 # -- `scenecrf label` then `scenecrf view`: one colour a class in the PLY, PNG and HTML
 @pytest.fixture(scope="module")
-def model_and_scan(tmp_path_factory):
-    import warnings
-
-    from sklearn_scenecrf import make_indoor_scenes, make_scene_pipeline, save_model
-
+def model_and_scan(tmp_path_factory, small_office_model):
+    model, scenes = small_office_model
     folder = tmp_path_factory.mktemp("label_view")
-    scenes = make_indoor_scenes(3, kind="office", image_size=(80, 60), n_views=3,
-                                random_state=0)
-    pipe = make_scene_pipeline(segment__min_size=50, edges__context_range=0.3,
-                               mrf__potentials="node_only")
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        pipe.fit(scenes[:2])
-    save_model(folder / "m.skops", pipe)
     test = scenes[2].replace(images=None, pixels=None, cameras=None, intrinsics=None)
     # the scan's own class list runs the other way from the model's (sorted) classes
     order = sorted(set(test.labels.tolist()) - {""}, reverse=True)
     write_scene(test.replace(metadata={"classes": order}), folder / "scan.ply")
-    return folder / "m.skops", folder / "scan.ply"
+    return model, folder / "scan.ply"
 
 
 def test_label_then_view_colour_a_class_alike(capsys, tmp_path, model_and_scan, monkeypatch):

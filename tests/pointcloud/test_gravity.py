@@ -1,9 +1,7 @@
 """The up direction from the dominant supporting plane, and the rotation that aligns a scene
 with it (sklearn_scenecrf.pointcloud._gravity)."""
 
-import importlib.util
 import warnings
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -19,9 +17,6 @@ from sklearn_scenecrf.pointcloud import (
     read_organised,
     read_scene,
 )
-
-ROOT = Path(__file__).resolve().parents[2]
-MOSD = ROOT.parent / "shared" / "data" / "mosd"
 
 
 def _angle(a, b):
@@ -150,10 +145,8 @@ def test_estimate_up_refuses_too_few_points():
         estimate_up(np.ones((4, 2)))
 
 
-def test_up_of_a_real_frame_is_the_table_normal():
-    path = MOSD / "test55.pcd"
-    if not path.is_file():
-        pytest.skip(f"mOSD frames not found in {MOSD} (the shared data is not shipped)")
+def test_up_of_a_real_frame_is_the_table_normal(mosd_path):
+    path = mosd_path("test55")
     f = read_organised(path)
     table = f.points[(f.labels >= 1) & (f.labels <= 9)]
     c = table.mean(axis=0)
@@ -274,22 +267,14 @@ def test_estimate_up_of_a_scene_uses_its_normals():
     assert _angle(np.abs(estimate_up(tilted)), [1, 0, 0]) < 1.0  # its normals, not the PCA's
 
 
-def _benchmark():
-    """benchmarks/real_tabletop.py, whose table-plane fit is the truth here."""
-    spec = importlib.util.spec_from_file_location("real_tabletop",
-                                                  ROOT / "benchmarks" / "real_tabletop.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
 
 
 @pytest.mark.slow
-def test_up_of_every_real_frame_read_with_read_scene_is_its_table_normal():
+def test_up_of_every_real_frame_read_with_read_scene_is_its_table_normal(mosd_path,
+                                                                        benchmark_module):
     # issue 34: on every shared frame, up within 2 degrees of the table's plane
-    paths = sorted(MOSD.glob("test*.pcd"))
-    if not paths:
-        pytest.skip(f"mOSD frames not found in {MOSD} (the shared data is not shipped)")
-    bench = _benchmark()
+    paths = sorted(mosd_path().glob("test*.pcd"))
+    bench = benchmark_module("real_tabletop")  # its table-plane fit is the truth here
     assert len(paths) == 10
     for path in paths:
         scene = read_scene(path)  # eight organised (a grid), two unorganised (none)

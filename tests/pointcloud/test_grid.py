@@ -2,7 +2,6 @@
 files, and OrganisedFrame.from_scene (sklearn_scenecrf.pointcloud._scene, _io, _organised)."""
 
 import warnings
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -18,7 +17,6 @@ from sklearn_scenecrf.pointcloud import (
 )
 
 INTRINSICS = (50.0, 50.0, 3.5, 2.5)  # an 8 x 6 camera
-MOSD = Path(__file__).resolve().parents[3] / "shared" / "data" / "mosd"
 
 
 @pytest.fixture
@@ -332,10 +330,8 @@ def test_from_scene_regrids_a_scene_without_a_grid(rng):
         OrganisedFrame.from_scene(cloud, shape=(6, 8.0))
 
 
-def test_a_real_frame_keeps_its_grid_through_read_scene():
-    path = MOSD / "test55.pcd"
-    if not path.is_file():
-        pytest.skip(f"mOSD frames not found in {MOSD} (the shared data is not shipped)")
+def test_a_real_frame_keeps_its_grid_through_read_scene(mosd_path):
+    path = mosd_path("test55")
     s = read_scene(path, remove_nonfinite=True)
     assert s.grid_shape == (480, 640) and s.n_points == 175178
     f = read_organised(path)

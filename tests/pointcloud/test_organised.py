@@ -2,10 +2,8 @@
 segmentation (sklearn_scenecrf.pointcloud._organised), and the real-tabletop benchmark's
 metrics."""
 
-import importlib.util
 import json
 import struct
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -20,8 +18,6 @@ from sklearn_scenecrf.pointcloud._organised import (
     segment_organised,
 )
 
-ROOT = Path(__file__).resolve().parents[2]
-MOSD = ROOT.parent / "shared" / "data" / "mosd"
 KINECT = (525.0, 525.0, 319.5, 239.5)
 # a 160 x 120 camera with the Kinect's field of view: small frames, fast tests
 SMALL = (131.25, 131.25, 79.5, 59.5)
@@ -304,16 +300,12 @@ def test_segment_organised_refuses_bad_points():
 # ----------------------------------------------------------------------------
 # the benchmark's metrics, and the real frames
 # ----------------------------------------------------------------------------
-def _benchmark():
-    spec = importlib.util.spec_from_file_location(
-        "real_tabletop", ROOT / "benchmarks" / "real_tabletop.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+@pytest.fixture(scope="module")
+def bench(benchmark_module):
+    return benchmark_module("real_tabletop")
 
 
-def test_benchmark_metrics_on_a_hand_made_frame():
-    bench = _benchmark()
+def test_benchmark_metrics_on_a_hand_made_frame(bench):
     # 12 valid points: the table (1) and two objects (2, 3); one point unlabelled
     truth = np.array([1, 1, 1, 1, 1, 1, 2, 2, 2, 3, 3, -1])
     seg = np.array([0, 0, 0, 0, 1, 1, 1, 2, 2, 3, -1, 3])
@@ -333,15 +325,11 @@ def test_benchmark_metrics_on_a_hand_made_frame():
 
 
 @pytest.fixture(scope="module")
-def mosd_frame():
-    path = MOSD / "test55.pcd"
-    if not path.is_file():
-        pytest.skip(f"mOSD frames not found in {MOSD} (the shared data is not shipped)")
-    return read_organised(path)
+def mosd_frame(mosd_path):
+    return read_organised(mosd_path("test55"))
 
 
-def test_a_real_frame_reads_and_segments(mosd_frame):
-    bench = _benchmark()
+def test_a_real_frame_reads_and_segments(mosd_frame, bench):
     f = mosd_frame
     assert f.shape == (480, 640) and 0.5 < f.n_valid / f.labels.size < 0.65
     assert np.all(f.labels[~f.valid] == -1) and np.all(f.labels[f.valid] > 0)
@@ -350,22 +338,18 @@ def test_a_real_frame_reads_and_segments(mosd_frame):
     assert m["purity"] > 0.98 and m["covered"] > 0.98 and m["per_object"] <= 3
 
 
-def test_an_unorganised_real_frame_regrids_exactly():
-    path = MOSD / "test56.pcd"
-    if not path.is_file():
-        pytest.skip(f"mOSD frames not found in {MOSD} (the shared data is not shipped)")
+def test_an_unorganised_real_frame_regrids_exactly(mosd_path):
+    path = mosd_path("test56")
     f = read_organised(path, intrinsics=KINECT)
     assert f.shape == (480, 640) and f.metadata["regridded"] and f.n_valid == 165114
 
 
-def test_benchmark_skips_without_data_and_runs_on_a_frame(tmp_path, capsys):
-    bench = _benchmark()
+def test_benchmark_skips_without_data_and_runs_on_a_frame(tmp_path, capsys, mosd_path, bench):
     assert bench.main(["--data", str(tmp_path / "absent")]) == 0
     assert "skipped: no mOSD data" in capsys.readouterr().err
-    if not (MOSD / "test55.pcd").is_file():
-        pytest.skip(f"mOSD frames not found in {MOSD} (the shared data is not shipped)")
+    data = mosd_path("test55").parent
     out = tmp_path / "r.json"
-    assert bench.main(["--data", str(MOSD), "--frames", "test55", "--no-baseline",
+    assert bench.main(["--data", str(data), "--frames", "test55", "--no-baseline",
                        "--param", "min_size=100", "--json", str(out)]) == 0
     res = json.loads(out.read_text())
     (row,) = res["frames"]

@@ -117,23 +117,14 @@ def test_a_writer_killed_part_way_leaves_the_old_file(tmp_path, case):
 
 
 @pytest.fixture(scope="module")
-def model_and_scan(tmp_path_factory):
+def model_and_scan(tmp_path_factory, small_office_model):
     """A small trained model and a scan, written before any write is held."""
-    from sklearn_scenecrf import make_indoor_scenes, make_scene_pipeline, save_model, write_scene
+    from sklearn_scenecrf import write_scene
 
+    model, scenes = small_office_model
     folder = tmp_path_factory.mktemp("inputs")
-    scenes = make_indoor_scenes(3, kind="office", image_size=(80, 60), n_views=3,
-                                random_state=0)
-    pipe = make_scene_pipeline(segment__min_size=50, edges__context_range=0.3,
-                               mrf__potentials="node_only")
-    import warnings
-
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        pipe.fit(scenes[:2])
-    save_model(folder / "m.skops", pipe)
     write_scene(scenes[2], folder / "scan.ply")
-    return folder / "m.skops", folder / "scan.ply"
+    return model, folder / "scan.ply"
 
 
 @pytest.mark.parametrize("case, name, args", [
