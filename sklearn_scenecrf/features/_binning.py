@@ -8,6 +8,7 @@ from sklearn.utils._param_validation import Interval
 from sklearn.utils.validation import check_is_fitted, validate_data
 
 from ..graphs import SceneGraph, check_graphs
+from ..utils._tags import scene_tags
 
 __all__ = ["QuantileStumpBinner", "SceneGraphBinner"]
 
@@ -214,9 +215,4 @@ class SceneGraphBinner(TransformerMixin, BaseEstimator, auto_wrap_output_keys=No
         return out
 
     def __sklearn_tags__(self):
-        tags = super().__sklearn_tags__()
-        tags.input_tags.two_d_array = False  # X is a list of SceneGraph
-        tags.input_tags.sparse = False
-        tags.target_tags.required = False
-        tags.transformer_tags.preserves_dtype = []  # graphs out, not arrays
-        return tags
+        return scene_tags(super().__sklearn_tags__())

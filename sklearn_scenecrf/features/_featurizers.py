@@ -22,6 +22,7 @@ from ..pointcloud import check_scenes, segment_labels
 from ..utils._checks import N_JOBS
 from ..utils._numba import kernel
 from ..utils._progress import VerboseDefaultMixin, log, map_items, progress
+from ..utils._tags import scene_tags
 from ..utils._voxels import voxel_keys
 from ._hog import N_HOG, felzenszwalb_hog
 
@@ -51,15 +52,6 @@ _PROBE_STEP = 32
 _MAX_BOX_PAIRS = 1 << 22  # candidate segment pairs tested at once
 
 _logger = logging.getLogger(__name__)
-
-
-def _scene_tags(tags):
-    """Tags of a step whose X is a list of scenes or scene graphs, and so is its output."""
-    tags.input_tags.two_d_array = False
-    tags.input_tags.sparse = False
-    tags.target_tags.required = False
-    tags.transformer_tags.preserves_dtype = []  # the output holds no array of X's dtype
-    return tags
 
 
 def _rgb_to_hsv(colors):
@@ -378,7 +370,7 @@ class NodeFeaturizer(VerboseDefaultMixin, TransformerMixin, BaseEstimator,
         self.verbose = verbose
 
     def __sklearn_tags__(self):
-        return _scene_tags(super().__sklearn_tags__())
+        return scene_tags(super().__sklearn_tags__())
 
     def fit(self, X, y=None):
         """Check the parameters (the featurizer learns nothing).
@@ -688,7 +680,7 @@ class EdgeGraphBuilder(VerboseDefaultMixin, TransformerMixin, BaseEstimator,
         self.verbose = verbose
 
     def __sklearn_tags__(self):
-        return _scene_tags(super().__sklearn_tags__())
+        return scene_tags(super().__sklearn_tags__())
 
     def fit(self, X, y=None):
         """Check the parameters (nothing is learned).

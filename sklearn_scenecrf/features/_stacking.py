@@ -24,6 +24,7 @@ from sklearn.utils.validation import check_is_fitted
 
 from ..graphs import check_graphs, check_targets
 from ..utils._checks import N_JOBS
+from ..utils._tags import scene_tags
 
 __all__ = ["SceneGraphStacker"]
 
@@ -209,10 +210,5 @@ class SceneGraphStacker(TransformerMixin, BaseEstimator, auto_wrap_output_keys=N
         return [self._with(g, self._proba(self.estimator_, g.node_features)) for g in graphs]
 
     def __sklearn_tags__(self):
-        tags = super().__sklearn_tags__()
-        tags.input_tags.two_d_array = False  # X is a list of SceneGraph
-        tags.input_tags.sparse = False
         # supervised, but y may stay None: the graphs' own labels are used
-        tags.target_tags.required = False
-        tags.transformer_tags.preserves_dtype = []  # graphs out, not arrays
-        return tags
+        return scene_tags(super().__sklearn_tags__())

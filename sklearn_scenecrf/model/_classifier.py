@@ -30,6 +30,7 @@ from ..metrics import UNLABELLED, is_unlabelled
 from ..persistence import check_model_version
 from ..utils._checks import N_JOBS
 from ..utils._progress import log, map_items, progress
+from ..utils._tags import scene_tags
 from ._inference_chain import (
     UNARY_ARGMAX,
     _captured,
@@ -432,10 +433,7 @@ default="auto"
         super().__setstate__(state)
 
     def __sklearn_tags__(self):
-        tags = super().__sklearn_tags__()
-        tags.input_tags.two_d_array = False
-        tags.input_tags.sparse = False
-        tags.target_tags.required = False
+        tags = scene_tags(super().__sklearn_tags__())
         tags.classifier_tags.multi_label = True
         return tags
 

@@ -33,6 +33,7 @@ from sklearn.utils._param_validation import Interval, StrOptions
 from ..utils._checks import AXES, N_JOBS
 from ..utils._numba import compile_kernels, import_numba
 from ..utils._progress import VerboseDefaultMixin, log, map_items, progress
+from ..utils._tags import scene_tags
 from ..utils._voxels import voxel_keys
 from ._gravity import _align
 from ._organised import _find, _grid_segments, _smallest_eigenvector  # shared with it
@@ -1582,11 +1583,7 @@ class SceneSegmenter(VerboseDefaultMixin, TransformerMixin, BaseEstimator,
         super().__setstate__(state)
 
     def __sklearn_tags__(self):
-        tags = super().__sklearn_tags__()
-        tags.input_tags.two_d_array = False  # X is a list of Scene
-        tags.input_tags.sparse = False
-        tags.target_tags.required = False  # y is ignored
-        tags.transformer_tags.preserves_dtype = []  # scenes out, not arrays
+        tags = scene_tags(super().__sklearn_tags__())
         tags.requires_fit = False  # stateless: transform works unfitted
         return tags
 
